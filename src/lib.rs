@@ -1,1 +1,25 @@
-//! brainsad
+//! brainsad: the Brain-SAD safe-driving RL agent on SUMO.
+//!
+//! This crate owns the SUMO side of the project: finding or installing SUMO ([`sumo`]), scene
+//! definitions ([`scene`]) and their compilation ([`prepare`]), the road network ([`network`]),
+//! the observation of eq (1) ([`observation`]), reward and cost ([`reward`]), the environment
+//! ([`env`], [`sumo_env`]), scripted policies and rollouts ([`scripted`], [`rollout`]), the
+//! environment benchmark ([`bench_env`]) and the command line ([`cli`]). The TraCI protocol lives
+//! in the `traci` workspace crate.
+
+pub mod bench_env;
+pub mod cli;
+pub mod env;
+pub mod error;
+pub mod geometry;
+pub mod network;
+pub mod observation;
+pub mod prepare;
+pub mod reward;
+pub mod rollout;
+pub mod scene;
+pub mod scripted;
+pub mod sumo;
+pub mod sumo_env;
+
+pub use error::{Error, Result};

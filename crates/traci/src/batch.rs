@@ -61,6 +61,26 @@ impl Batch {
         self.bytes.clear();
         self.queue.clear();
     }
+    /// Refuses batches SUMO cannot answer in order: a simulationStep must come last (SUMO
+    /// writes its answer last whatever its place), at most once, and not beside a subscribe
+    /// command (seen with SUMO 1.28: the subscribe's status and first result are dropped from
+    /// a reply that also holds a step).
+    pub fn check(&self) -> Result<(), TraciError> {
+        let steps = self.queue.iter().filter(|(_, a, _)| *a == Answer::Step).count();
+        if steps == 0 {
+            return Ok(());
+        }
+        if steps > 1 || self.queue.last().map(|(_, a, _)| *a) != Some(Answer::Step) {
+            return Err(TraciError::Protocol("a batch holds at most one simulationStep, as its last command".into()));
+        }
+        if self.queue.iter().any(|(_, a, _)| *a == Answer::Subscription) {
+            return Err(TraciError::Protocol(
+                "a subscribe command cannot share a message with simulationStep (SUMO drops its answer): send it in its own batch".into(),
+            ));
+        }
+        Ok(())
+    }
+
     /// The framed commands (without the message length).
     pub fn bytes(&self) -> &[u8] {
         &self.bytes
@@ -202,11 +222,7 @@ impl Batch {
 
 /// Decodes the reply to `batch`, one [`Response`] per queued command.
 pub fn decode_reply(batch: &Batch, reply: &[u8]) -> Result<Vec<Response>, TraciError> {
-    if let Some(pos) = batch.queue.iter().position(|(_, a, _)| *a == Answer::Step) {
-        if pos + 1 != batch.queue.len() {
-            return Err(TraciError::Protocol("simulationStep must be the last command of a batch".into()));
-        }
-    }
+    batch.check()?;
     let mut r = Reader::new(reply);
     let mut out = Vec::with_capacity(batch.queue.len());
     for (cmd, answer, name) in &batch.queue {
@@ -364,6 +380,10 @@ mod tests {
         b.step(0.0).vehicle_set_speed("ego", 1.0);
         let err = decode_reply(&b, &[]).unwrap_err();
         assert!(err.to_string().contains("last command"), "{err}");
+        let mut b = Batch::new();
+        b.subscribe(DOM_SIMULATION, "", 0.0, 1.0, &[VAR_TIME]).step(0.0);
+        let err = b.check().unwrap_err();
+        assert!(err.to_string().contains("own batch"), "{err}");
     }
 
     #[test]

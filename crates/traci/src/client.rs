@@ -111,6 +111,7 @@ impl Client {
 
     /// Sends the batch as one message and decodes the reply.
     pub fn execute(&mut self, batch: &Batch) -> Result<Vec<Response>, TraciError> {
+        batch.check()?;
         self.send_buf.clear();
         self.send_buf.extend_from_slice(&((batch.bytes().len() + 4) as i32).to_be_bytes());
         self.send_buf.extend_from_slice(batch.bytes());

@@ -1,0 +1,148 @@
+//! `brainsad bench env`: environment steps per second on scene C with full observations, next
+//! to (1) the official Python TraCI client making the same per-step queries on the same scene
+//! and seeds (scripts/bench/python_traci_env.py, which installs traci with pip itself) and (2)
+//! SUMO stepping the same scene alone over the same simulated time (the limit). All three are
+//! measured in the same run; the output is their ratios.
+
+use std::path::Path;
+use std::process::Command;
+use std::time::Instant;
+
+use clap::Args;
+
+use crate::env::Environment;
+use crate::error::{Error, Result};
+use crate::prepare::{self, CustomEgo, EgoSource, PreparedScene};
+use crate::scripted::{Idm, Scripted};
+use crate::sumo::{self, Sumo};
+use crate::sumo_env::{EnvOptions, SumoEnv, DT};
+
+#[derive(Args, Debug)]
+pub struct BenchEnvArgs {
+    /// Scene to measure on.
+    #[arg(long, default_value = "C")]
+    pub scene: String,
+    /// Episodes (one seed each) to time.
+    #[arg(long, default_value_t = 5)]
+    pub episodes: u32,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Skip the Python client comparator.
+    #[arg(long)]
+    pub no_python: bool,
+}
+
+/// Per-episode measurement of our environment.
+struct Episode {
+    seed: u64,
+    steps: u32,
+    seconds: f64,
+}
+
+fn time_sumo_alone(sumo: &Sumo, scene: &PreparedScene, seed: u64, end: f64) -> Result<f64> {
+    let args = scene.sumo_args(seed);
+    let t = Instant::now();
+    let out = sumo
+        .command(&sumo.sumo)
+        .args(&args)
+        .args(["--end", &format!("{end:.1}")])
+        .output()
+        .map_err(|e| Error::Sumo(format!("{} failed to start: {e}", sumo.sumo.display())))?;
+    if !out.status.success() {
+        return Err(Error::Sumo(format!("sumo alone failed: {}", String::from_utf8_lossy(&out.stderr))));
+    }
+    Ok(t.elapsed().as_secs_f64())
+}
+
+fn python_comparator(sumo: &Sumo, scene: &PreparedScene, episodes: &[Episode], depart: f64) -> Result<(u64, f64)> {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/bench/python_traci_env.py");
+    let plan: Vec<String> = episodes.iter().map(|e| format!("{}:{}", e.seed, e.steps)).collect();
+    let out = Command::new("python3")
+        .arg(&script)
+        .arg("--sumo")
+        .arg(&sumo.sumo)
+        .arg("--depart")
+        .arg(depart.to_string())
+        .arg("--radius")
+        .arg(scene.sensing_radius.to_string())
+        .arg("--episodes")
+        .arg(plan.join(","))
+        .arg("--")
+        .args(scene.sumo_args(0))
+        .output()
+        .map_err(|e| Error::Usage(format!("python3 failed to start: {e}")))?;
+    if !out.status.success() {
+        return Err(Error::Usage(format!(
+            "{} failed: {}",
+            script.display(),
+            String::from_utf8_lossy(&out.stderr).lines().rev().take(5).collect::<Vec<_>>().join(" | ")
+        )));
+    }
+    let text = String::from_utf8_lossy(&out.stdout);
+    let line = text.lines().rev().find(|l| l.starts_with("RESULT")).ok_or_else(|| Error::Usage(format!("no RESULT line from {}", script.display())))?;
+    let mut it = line.split_whitespace().skip(1);
+    let steps: u64 = it.next().and_then(|s| s.parse().ok()).unwrap_or(0);
+    let secs: f64 = it.next().and_then(|s| s.parse().ok()).unwrap_or(f64::NAN);
+    Ok((steps, secs))
+}
+
+pub fn run(sumo_flag: Option<&Path>, args: &BenchEnvArgs) -> Result<()> {
+    let sumo = sumo::locate(sumo_flag)?;
+    let scene = prepare::prepare(&args.scene, &sumo, &CustomEgo::default())?;
+    let depart = match &scene.ego {
+        EgoSource::InRoutes { depart: Some(d), .. } => *d,
+        _ => return Err(Error::Usage("bench env needs a scene whose ego has a fixed depart time".into())),
+    };
+    let mut env = SumoEnv::new(&sumo, scene.clone(), EnvOptions::default())?;
+    let mut policy = Scripted::Idm { idm: Idm::default(), max_accel: env.max_accel(), max_brake: env.max_brake() };
+
+    // (0) our environment: full observations (ego, sensing radius, every vehicle's pose).
+    let mut episodes = Vec::new();
+    for e in 0..args.episodes {
+        let seed = args.seed + e as u64;
+        let mut obs = env.reset(seed)?;
+        let mut steps = 0;
+        let t = Instant::now();
+        loop {
+            let tr = env.step(policy.act(&obs))?;
+            steps += 1;
+            if tr.ending.is_some() {
+                break;
+            }
+            obs = tr.obs;
+        }
+        episodes.push(Episode { seed, steps, seconds: t.elapsed().as_secs_f64() });
+    }
+    drop(env);
+    let our_steps: u32 = episodes.iter().map(|e| e.steps).sum();
+    let our_secs: f64 = episodes.iter().map(|e| e.seconds).sum();
+
+    // (2) SUMO alone over the same simulated windows: run to the end of each window and to
+    // the ego's departure, and take the difference (start-up and warm-up cancel).
+    let mut alone_secs = 0.0;
+    for e in &episodes {
+        let full = time_sumo_alone(&sumo, &scene, e.seed, depart + e.steps as f64 * DT)?;
+        let warm = time_sumo_alone(&sumo, &scene, e.seed, depart)?;
+        alone_secs += (full - warm).max(1e-6);
+    }
+
+    println!("bench env: scene {}, {} episodes, {} steps", scene.name, episodes.len(), our_steps);
+    let ours_rate = our_steps as f64 / our_secs;
+    let alone_rate = our_steps as f64 / alone_secs;
+    println!("  brainsad env (one round trip per step): {:8.0} steps/s  ({:.3} ms/step)", ours_rate, 1e3 / ours_rate);
+    println!("  SUMO alone, no client (the limit):      {:8.0} steps/s  ({:.3} ms/step)", alone_rate, 1e3 / alone_rate);
+    println!("  step time vs SUMO alone:                {:8.2}x  (target <= 1.3x)", alone_rate / ours_rate);
+    if args.no_python {
+        println!("  Python TraCI client: skipped (--no-python)");
+        return Ok(());
+    }
+    match python_comparator(&sumo, &scene, &episodes, depart) {
+        Ok((steps, secs)) => {
+            let py_rate = steps as f64 / secs;
+            println!("  Python TraCI client, per-vehicle gets:  {:8.0} steps/s  ({:.3} ms/step)", py_rate, 1e3 / py_rate);
+            println!("  brainsad vs Python client:              {:8.2}x  (target >= 2.5x)", ours_rate / py_rate);
+        }
+        Err(e) => println!("  Python TraCI client: not measured ({e})"),
+    }
+    Ok(())
+}

@@ -1,0 +1,214 @@
+//! The command line: raw flags parsed by clap (stage one), then resolved into SUMO, scenes and
+//! policies (stage two), then the command runs. `main` only maps the result to an exit code.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+
+use crate::env::Environment;
+use crate::error::{Error, Result};
+use crate::prepare::{self, CustomEgo};
+use crate::scene;
+use crate::scripted::{Idm, Scripted, SplitMix64};
+use crate::sumo::{self, Sumo};
+use crate::sumo_env::{EnvOptions, SumoEnv};
+
+#[derive(Parser, Debug)]
+#[command(name = "brainsad", version, about = "Brain-SAD safe-driving RL on SUMO: scenes, rollouts, benchmarks")]
+pub struct Cli {
+    /// The sumo binary (or a SUMO home) to use; default: SUMO_HOME, PATH, then brainsad's cache
+    /// (installing eclipse-sumo there when none is found).
+    #[arg(long, global = true, value_name = "PATH")]
+    pub sumo: Option<PathBuf>,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Which SUMO is used (path, version) and where the caches live.
+    Doctor,
+    /// List, build and roll out scenes.
+    #[command(subcommand)]
+    Scene(SceneCommand),
+    /// Benchmarks, reported as ratios against comparators measured in the same run.
+    #[command(subcommand)]
+    Bench(BenchCommand),
+}
+
+#[derive(Subcommand, Debug)]
+pub enum SceneCommand {
+    /// The built-in scenes.
+    List,
+    /// Write a scene's SUMO files (cached) and print where they are.
+    Build {
+        /// A built-in scene name, or a scene .yaml.
+        scene: String,
+    },
+    /// Drive a scripted policy through a scene and write one CSV row per step.
+    Rollout(RolloutArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct ScenarioArgs {
+    /// A built-in scene (A, B, C, stress), a scene .yaml, or a custom .sumocfg / .net.xml.
+    pub scene: String,
+    /// Custom scenario: the id of the ego vehicle in its routes.
+    #[arg(long)]
+    pub ego: Option<String>,
+    /// Custom scenario: insert the ego on these edges (comma-separated) instead.
+    #[arg(long, value_delimiter = ',')]
+    pub ego_route: Option<Vec<String>>,
+    /// Custom scenario: the inserted ego's depart time, s.
+    #[arg(long, default_value_t = 0.0)]
+    pub ego_depart: f64,
+    /// Override the scene's step cap.
+    #[arg(long)]
+    pub max_steps: Option<u32>,
+}
+
+#[derive(Copy, Clone, Debug, ValueEnum, PartialEq)]
+pub enum PolicyKind {
+    /// The fixed --action.
+    Constant,
+    /// IDM car-following; yields to vehicles with a short predicted TTC.
+    Idm,
+    /// IDM that also waits for approaching front-half traffic (oncoming included) to pass.
+    Cautious,
+    /// Uniform in [-1, 1]^2, seeded by --seed.
+    Random,
+}
+
+#[derive(Args, Debug)]
+pub struct RolloutArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    #[arg(long, value_enum, default_value_t = PolicyKind::Idm)]
+    pub policy: PolicyKind,
+    /// The constant policy's action "steer,accel", each in [-1, 1].
+    #[arg(long, default_value = "0,0", allow_hyphen_values = true)]
+    pub action: String,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    #[arg(long, default_value_t = 1)]
+    pub episodes: u32,
+    /// CSV output file (one row per step).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum BenchCommand {
+    /// Environment steps per second on scene C, against the Python TraCI client and SUMO alone.
+    Env(crate::bench_env::BenchEnvArgs),
+}
+
+/// Parses `--action "s,a"`.
+pub fn parse_action(s: &str) -> Result<[f32; 2]> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    let bad = || Error::Usage(format!("--action '{s}': expected 'steer,accel' with both in [-1, 1], e.g. --action 0,0.5"));
+    if parts.len() != 2 {
+        return Err(bad());
+    }
+    let steer: f32 = parts[0].parse().map_err(|_| bad())?;
+    let accel: f32 = parts[1].parse().map_err(|_| bad())?;
+    if !(-1.0..=1.0).contains(&steer) || !(-1.0..=1.0).contains(&accel) {
+        return Err(bad());
+    }
+    Ok([steer, accel])
+}
+
+impl ScenarioArgs {
+    pub fn custom(&self) -> CustomEgo {
+        CustomEgo { id: self.ego.clone(), route: self.ego_route.clone(), depart: self.ego_depart }
+    }
+    /// Stage two: the environment for these arguments.
+    pub fn open_env(&self, sumo: &Sumo, record_poses: bool) -> Result<SumoEnv> {
+        let scene = prepare::prepare(&self.scene, sumo, &self.custom())?;
+        let opts = EnvOptions { record_poses, max_steps: self.max_steps, ..EnvOptions::default() };
+        SumoEnv::new(sumo, scene, opts)
+    }
+}
+
+pub fn run(cli: Cli) -> Result<()> {
+    let sumo_flag = cli.sumo.as_deref();
+    match cli.command {
+        Command::Doctor => doctor(sumo_flag),
+        Command::Scene(SceneCommand::List) => {
+            for (name, _) in scene::BUILTIN {
+                let s = scene::builtin(name).expect("built-in");
+                println!("{name:8} {:5} steps  {}", s.max_steps, s.description);
+            }
+            Ok(())
+        }
+        Command::Scene(SceneCommand::Build { scene: name }) => {
+            let sumo = sumo::locate(sumo_flag)?;
+            let p = prepare::prepare(&name, &sumo, &CustomEgo::default())?;
+            println!("scene {} built in {}", p.name, p.dir.display());
+            println!("  network: {}", p.net_file.display());
+            println!("  config:  {}", p.dir.join("scene.sumocfg").display());
+            Ok(())
+        }
+        Command::Scene(SceneCommand::Rollout(args)) => rollout(sumo_flag, args),
+        Command::Bench(BenchCommand::Env(args)) => crate::bench_env::run(sumo_flag, &args),
+    }
+}
+
+fn doctor(sumo_flag: Option<&std::path::Path>) -> Result<()> {
+    let sumo = sumo::locate(sumo_flag)?;
+    println!("sumo:       {}", sumo.sumo.display());
+    println!("netconvert: {}", sumo.netconvert.display());
+    println!("version:    {}", sumo.version);
+    println!("found via:  {}", sumo.source);
+    if let Some(h) = &sumo.home {
+        println!("SUMO_HOME:  {}", h.display());
+    }
+    println!("cache:      {}", sumo::cache_dir().display());
+    println!("scenes:     {}", sumo::cache_dir().join("scenes").display());
+    if !sumo.version.contains(sumo::PINNED_VERSION) {
+        println!("note: brainsad is tested with SUMO {}", sumo::PINNED_VERSION);
+    }
+    Ok(())
+}
+
+fn rollout(sumo_flag: Option<&std::path::Path>, args: RolloutArgs) -> Result<()> {
+    let action = parse_action(&args.action)?;
+    if args.episodes == 0 {
+        return Err(Error::Usage("--episodes must be at least 1".into()));
+    }
+    let sumo = sumo::locate(sumo_flag)?;
+    let mut env = args.scenario.open_env(&sumo, false)?;
+    let mut policy = match args.policy {
+        PolicyKind::Constant => Scripted::Constant(action),
+        PolicyKind::Random => Scripted::Random(SplitMix64::new(args.seed)),
+        PolicyKind::Idm => Scripted::Idm { idm: Idm::default(), max_accel: env.max_accel(), max_brake: env.max_brake() },
+        PolicyKind::Cautious => Scripted::Idm {
+            idm: Idm { yield_oncoming: true, ..Idm::default() },
+            max_accel: env.max_accel(),
+            max_brake: env.max_brake(),
+        },
+    };
+    let mut file = match &args.out {
+        Some(p) => Some(std::io::BufWriter::new(std::fs::File::create(p).map_err(|e| Error::io(p, e))?)),
+        None => None,
+    };
+    let out = file.as_mut().map(|f| f as &mut dyn std::io::Write);
+    let summaries = crate::rollout::rollout(&mut env, &mut policy, args.seed, args.episodes, out, |s| {
+        println!(
+            "episode {} seed {}: {} after {} steps ({:.1} s), reward {:.2}, cost {:.2}",
+            s.episode,
+            s.seed,
+            s.ending.as_str(),
+            s.steps,
+            s.end_time - s.start_time,
+            s.total_reward,
+            s.total_cost
+        );
+    })?;
+    let ok = summaries.iter().filter(|s| s.ending == crate::env::Ending::Success).count();
+    println!("{ok}/{} episodes reached the goal", summaries.len());
+    if let Some(p) = &args.out {
+        println!("steps written to {}", p.display());
+    }
+    Ok(())
+}

@@ -1,0 +1,61 @@
+//! brainsad's error type. Every message names what was wrong (the file, the key, the value) and,
+//! where there is one, the fix; `main` prints it and exits non-zero.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug)]
+pub enum Error {
+    /// Finding, installing or running SUMO's tools.
+    Sumo(String),
+    /// A scene definition or custom scenario that cannot be used.
+    Scene { file: PathBuf, message: String },
+    /// The TraCI client failed.
+    Traci(traci::TraciError),
+    /// A file could not be read or written.
+    Io { path: PathBuf, source: std::io::Error },
+    /// A bad command-line value.
+    Usage(String),
+    /// The environment reached a state it cannot continue from.
+    Env(String),
+}
+
+impl Error {
+    pub fn io(path: &Path, source: std::io::Error) -> Self {
+        Error::Io { path: path.to_path_buf(), source }
+    }
+    pub fn scene(file: &Path, message: impl Into<String>) -> Self {
+        Error::Scene { file: file.to_path_buf(), message: message.into() }
+    }
+}
+
+impl fmt::Display for Error {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Error::Sumo(m) => write!(f, "SUMO: {m}"),
+            Error::Scene { file, message } => write!(f, "{}: {message}", file.display()),
+            Error::Traci(e) => write!(f, "TraCI: {e}"),
+            Error::Io { path, source } => write!(f, "{}: {source}", path.display()),
+            Error::Usage(m) => write!(f, "{m}"),
+            Error::Env(m) => write!(f, "environment: {m}"),
+        }
+    }
+}
+
+impl std::error::Error for Error {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Error::Traci(e) => Some(e),
+            Error::Io { source, .. } => Some(source),
+            _ => None,
+        }
+    }
+}
+
+impl From<traci::TraciError> for Error {
+    fn from(e: traci::TraciError) -> Self {
+        Error::Traci(e)
+    }
+}
+
+pub type Result<T, E = Error> = std::result::Result<T, E>;

@@ -1,0 +1,96 @@
+//! Reward and cost of one step (docs/environment.md).
+//!
+//! Reward = progress + terminal terms, scaled to the route so that the cumulative reward of a
+//! successful episode is about 100 whatever its length (the paper's Reward is 85-105 in every
+//! table, for 22 s and 240 s episodes alike):
+//!   r_t = 80 * (route progress this step / route length)
+//!         - 0.05 * (overspeed / speed limit)        (per step, overspeed = max(0, v - limit))
+//!         + 20 on success, - 30 on collision or leaving the road.
+//! Cost c_t in [0, 1]: 1 on collision or leaving the road, else max(0, 1 - minTTC / 3 s).
+
+/// Reward of reaching the end of the route, spread over the progress.
+pub const PROGRESS_REWARD: f64 = 80.0;
+pub const SUCCESS_BONUS: f64 = 20.0;
+pub const CRASH_PENALTY: f64 = 30.0;
+pub const OVERSPEED_WEIGHT: f64 = 0.05;
+/// TTC below which the cost grows linearly from 0 (at this TTC) to 1 (at TTC 0), s.
+pub const COST_TTC: f64 = 3.0;
+
+/// How an episode ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Ending {
+    /// The ego arrived at its destination.
+    Success,
+    Collision,
+    OffRoad,
+    /// The step cap was reached.
+    Timeout,
+}
+
+impl Ending {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Ending::Success => "success",
+            Ending::Collision => "collision",
+            Ending::OffRoad => "off_road",
+            Ending::Timeout => "timeout",
+        }
+    }
+    pub fn is_crash(&self) -> bool {
+        matches!(self, Ending::Collision | Ending::OffRoad)
+    }
+}
+
+/// r_t for `progress` metres of a `route_length` route at `speed` under `limit`.
+pub fn reward(progress: f64, route_length: f64, speed: f64, limit: f64, ending: Option<Ending>) -> f64 {
+    let mut r = PROGRESS_REWARD * progress.max(0.0) / route_length.max(1.0);
+    if limit > 0.0 {
+        r -= OVERSPEED_WEIGHT * (speed - limit).max(0.0) / limit;
+    }
+    match ending {
+        Some(Ending::Success) => r += SUCCESS_BONUS,
+        Some(e) if e.is_crash() => r -= CRASH_PENALTY,
+        _ => {}
+    }
+    r
+}
+
+/// c_t in [0, 1].
+pub fn cost(min_ttc: f64, crashed: bool) -> f64 {
+    if crashed {
+        1.0
+    } else {
+        (1.0 - min_ttc / COST_TTC).clamp(0.0, 1.0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_whole_route_earns_eighty_plus_the_bonus() {
+        // 300 m route in 300 steps of 1 m each, never over the limit, then success.
+        let total: f64 = (0..300)
+            .map(|i| reward(1.0, 300.0, 10.0, 13.89, if i == 299 { Some(Ending::Success) } else { None }))
+            .sum();
+        assert!((total - 100.0).abs() < 1e-9, "{total}");
+    }
+
+    #[test]
+    fn overspeed_and_crash_terms() {
+        // 0 progress, 2 m/s over a 10 m/s limit: -0.05 * 0.2 = -0.01; collision: -30.
+        assert!((reward(0.0, 100.0, 12.0, 10.0, None) + 0.01).abs() < 1e-12);
+        assert!((reward(0.0, 100.0, 5.0, 10.0, Some(Ending::Collision)) + 30.0).abs() < 1e-12);
+        assert_eq!(reward(0.0, 100.0, 5.0, 10.0, Some(Ending::Timeout)), 0.0);
+    }
+
+    #[test]
+    fn cost_ramps_with_ttc() {
+        assert_eq!(cost(f64::INFINITY, false), 0.0);
+        assert_eq!(cost(3.0, false), 0.0);
+        assert!((cost(1.5, false) - 0.5).abs() < 1e-12);
+        assert_eq!(cost(0.0, false), 1.0);
+        assert_eq!(cost(10.0, true), 1.0);
+    }
+}

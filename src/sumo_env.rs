@@ -1,0 +1,398 @@
+//! The SUMO driving environment: one SUMO process per environment, reloaded through TraCI load
+//! on every reset (no process restart), and one TCP round trip per step: the speed and lateral
+//! commands and the simulationStep travel in one message, and the reply carries the
+//! subscriptions (the simulation's arrivals and collisions, the ego's variables, every vehicle
+//! within the sensing radius of the ego, and optionally every vehicle of the scene).
+
+use std::path::Path;
+
+use traci::ids::*;
+use traci::{Batch, Client, ContextResult, Response, SubscriptionResult, VariableResult, VehicleState};
+
+use crate::env::{Action, Ending, Environment, Observation, StepInfo, Transition};
+use crate::error::{Error, Result};
+use crate::geometry::{boxes_overlap, Pose};
+use crate::network::Network;
+use crate::observation::{predicted_ttc, sectors, state_vector};
+use crate::prepare::{EgoSource, PreparedScene};
+use crate::reward;
+use crate::sumo::Sumo;
+
+/// Step length, s.
+pub const DT: f64 = 0.1;
+/// Tolerance beyond the road's edge before the ego counts as off the road, m.
+pub const OFF_ROAD_MARGIN: f64 = 0.3;
+/// Speed mode of the ego: every SUMO check off (bit 5 only), so the agent, not SUMO, must avoid
+/// collisions; the action's own scaling keeps the physical limits.
+pub const EGO_SPEED_MODE: i32 = 32;
+const VAR_EDGES: u8 = 0x54;
+const EGO_VARS: &[u8] = &[
+    VAR_POSITION,
+    VAR_ANGLE,
+    VAR_SPEED,
+    VAR_LENGTH,
+    VAR_WIDTH,
+    VAR_ACCELERATION,
+    VAR_LANE_ID,
+    VAR_LATERAL_LANE_POSITION,
+    VAR_ALLOWED_SPEED,
+    VAR_DISTANCE,
+    VAR_LANEPOSITION,
+];
+const SIM_VARS: &[u8] = &[VAR_TIME, VAR_DEPARTED_VEHICLES_IDS, VAR_ARRIVED_VEHICLES_IDS, VAR_COLLIDING_VEHICLES_IDS];
+
+/// Options of the environment that are not part of the scene.
+#[derive(Debug, Clone)]
+pub struct EnvOptions {
+    /// Subscribe to every vehicle of the scene (for traces); off = only the sensing radius.
+    pub record_poses: bool,
+    /// Override the scene's step cap.
+    pub max_steps: Option<u32>,
+    /// Where SUMO's stderr file goes.
+    pub log_dir: std::path::PathBuf,
+}
+
+impl Default for EnvOptions {
+    fn default() -> Self {
+        EnvOptions { record_poses: true, max_steps: None, log_dir: std::env::temp_dir().join("brainsad-sumo") }
+    }
+}
+
+/// The ego's subscribed variables after a step.
+#[derive(Debug, Clone, Default)]
+struct EgoVars {
+    state: VehicleState,
+    accel: f64,
+    lane: String,
+    lat_pos: f64,
+    allowed_speed: f64,
+    odometer: f64,
+    lane_pos: f64,
+}
+
+impl EgoVars {
+    fn from_result(v: &VariableResult) -> Result<Self> {
+        Ok(EgoVars {
+            state: VehicleState::from_result(v)?,
+            accel: v.f64(VAR_ACCELERATION).unwrap_or(0.0),
+            lane: v.string(VAR_LANE_ID).unwrap_or_default().to_string(),
+            lat_pos: v.f64(VAR_LATERAL_LANE_POSITION).unwrap_or(0.0),
+            allowed_speed: v.f64(VAR_ALLOWED_SPEED).unwrap_or(13.89),
+            odometer: v.f64(VAR_DISTANCE).unwrap_or(0.0),
+            lane_pos: v.f64(VAR_LANEPOSITION).unwrap_or(0.0),
+        })
+    }
+}
+
+pub struct SumoEnv {
+    client: Client,
+    scene: PreparedScene,
+    net: Network,
+    opts: EnvOptions,
+    ego_id: String,
+    batch: Batch,
+    pose_junction: Option<String>,
+    ego: EgoVars,
+    last_obs: Option<Observation>,
+    route_length: f64,
+    start_odometer: f64,
+    steps: u32,
+    time: f64,
+    poses: Vec<(String, Pose)>,
+    nearby: Vec<(String, Pose)>,
+    done: bool,
+}
+
+impl SumoEnv {
+    /// Starts SUMO for `scene`. The first `reset` loads the first episode.
+    pub fn new(sumo: &Sumo, scene: PreparedScene, opts: EnvOptions) -> Result<Self> {
+        let net = Network::load(&scene.net_file)?;
+        let client = Client::launch(&sumo.sumo, &scene.sumo_args(0), &opts.log_dir)?;
+        let pose_junction = if opts.record_poses { net.junctions.first().cloned() } else { None };
+        Ok(SumoEnv {
+            client,
+            ego_id: scene.ego.id().to_string(),
+            scene,
+            net,
+            opts,
+            batch: Batch::new(),
+            pose_junction,
+            ego: EgoVars::default(),
+            last_obs: None,
+            route_length: 1.0,
+            start_odometer: 0.0,
+            steps: 0,
+            time: 0.0,
+            poses: Vec::new(),
+            nearby: Vec::new(),
+            done: true,
+        })
+    }
+
+    pub fn scene(&self) -> &PreparedScene {
+        &self.scene
+    }
+    pub fn network(&self) -> &Network {
+        &self.net
+    }
+    /// The TraCI client (for tests and benchmarks that need raw access).
+    pub fn client_mut(&mut self) -> &mut Client {
+        &mut self.client
+    }
+    pub fn sumo_version(&self) -> &str {
+        &self.client.software
+    }
+    pub fn net_file(&self) -> &Path {
+        &self.scene.net_file
+    }
+
+    fn sim_strings<'a>(subs: &'a [SubscriptionResult], var: u8) -> &'a [String] {
+        for s in subs {
+            if let SubscriptionResult::Variable(v) = s {
+                if v.response == 0xeb {
+                    return v.get(var).and_then(|x| x.as_string_list()).unwrap_or(&[]);
+                }
+            }
+        }
+        &[]
+    }
+
+    /// Steps until the ego has departed; returns the step's subscription results.
+    fn wait_for_ego(&mut self, max_steps: u32) -> Result<()> {
+        for _ in 0..max_steps {
+            let subs = self.client.step(0.0)?;
+            if Self::sim_strings(&subs, VAR_DEPARTED_VEHICLES_IDS).iter().any(|v| v == &self.ego_id) {
+                return Ok(());
+            }
+        }
+        Err(Error::Env(format!(
+            "the ego '{}' did not depart within {max_steps} steps of its depart time in scene '{}' (insertion blocked, or no such vehicle)",
+            self.ego_id, self.scene.name
+        )))
+    }
+
+    fn absorb(&mut self, result: &SubscriptionResult) -> Result<()> {
+        match result {
+            SubscriptionResult::Variable(v) if v.response == 0xe4 && v.object == self.ego_id => {
+                self.ego = EgoVars::from_result(v)?;
+            }
+            SubscriptionResult::Variable(v) if v.response == 0xeb => {
+                if let Some(t) = v.f64(VAR_TIME) {
+                    self.time = t;
+                }
+            }
+            SubscriptionResult::Context(c) if c.response == 0x94 => Self::poses_of(c, &mut self.nearby)?,
+            SubscriptionResult::Context(c) if c.response == 0x99 => Self::poses_of(c, &mut self.poses)?,
+            _ => {}
+        }
+        Ok(())
+    }
+
+    fn poses_of(c: &ContextResult, out: &mut Vec<(String, Pose)>) -> Result<()> {
+        out.clear();
+        for v in &c.objects {
+            let s = VehicleState::from_result(v)?;
+            out.push((s.id.clone(), Pose::from_sumo(&s)));
+        }
+        Ok(())
+    }
+
+    /// Lateral offset of the ego's centre from its road's centre line (positive = left), and
+    /// the road's half width.
+    fn lateral_offset(&self) -> (f64, f64) {
+        let Some(edge) = self.net.edge_of_lane(&self.ego.lane) else { return (0.0, f64::INFINITY) };
+        let index: usize = self.ego.lane.rsplit('_').next().and_then(|i| i.parse().ok()).unwrap_or(0);
+        let below: f64 = edge.lanes.iter().take(index).map(|l| l.width).sum();
+        let lane_w = edge.lanes.get(index).map(|l| l.width).unwrap_or(3.2);
+        let half = 0.5 * edge.width();
+        (below + 0.5 * lane_w + self.ego.lat_pos - half, half)
+    }
+
+    fn observe(&self) -> Observation {
+        let ego = Pose::from_sumo(&self.ego.state);
+        let others = self.nearby.iter().filter(|(id, _)| id != &self.ego_id).map(|(id, p)| (id.as_str(), p));
+        let neighbours = sectors(&ego, others, self.scene.sensing_radius);
+        let in_junction = self.ego.lane.starts_with(':');
+        let lane_length = self
+            .net
+            .edge_of_lane(&self.ego.lane)
+            .and_then(|e| e.lanes.iter().find(|l| l.id == self.ego.lane))
+            .map(|l| l.length)
+            .unwrap_or(f64::INFINITY);
+        Observation {
+            state: state_vector(&neighbours, &ego, self.scene.sensing_radius),
+            neighbours,
+            ego_speed: self.ego.state.speed,
+            speed_limit: self.ego.allowed_speed,
+            to_junction: if in_junction { 0.0 } else { (lane_length - self.ego.lane_pos).max(0.0) },
+            in_junction,
+        }
+    }
+}
+
+impl Environment for SumoEnv {
+    fn reset(&mut self, seed: u64) -> Result<Observation> {
+        self.client.load(&self.scene.sumo_args(seed))?;
+        self.batch.clear();
+        self.batch.subscribe(DOM_SIMULATION, "", 0.0, 1e9, SIM_VARS);
+        self.client.execute_ok(&self.batch)?;
+        self.batch.clear();
+        let depart = match &self.scene.ego {
+            EgoSource::InRoutes { depart, .. } => *depart,
+            EgoSource::Insert { depart, .. } => Some(*depart),
+        };
+        if let Some(d) = depart.filter(|d| *d > DT) {
+            self.batch.step(d - DT);
+            self.client.execute_ok(&self.batch)?;
+        }
+        if let EgoSource::Insert { id, route, depart_speed, .. } = &self.scene.ego {
+            self.batch.clear();
+            self.batch.route_add("brainsad_ego_route", route).vehicle_add(
+                id,
+                "brainsad_ego_route",
+                "DEFAULT_VEHTYPE",
+                "now",
+                &depart_speed.to_string(),
+            );
+            self.client.execute_ok(&self.batch)?;
+        }
+        self.wait_for_ego(if depart.is_some() { 600 } else { 36_000 })?;
+
+        self.batch.clear();
+        let ego = self.ego_id.clone();
+        self.batch
+            .vehicle_set_speed_mode(&ego, EGO_SPEED_MODE)
+            .vehicle_set_lane_change_mode(&ego, 0)
+            .vehicle_set_color(&ego, [255, 0, 0, 255])
+            .subscribe(DOM_VEHICLE, &ego, 0.0, 1e9, EGO_VARS)
+            .subscribe_context(DOM_VEHICLE, &ego, 0.0, 1e9, DOM_VEHICLE, self.scene.sensing_radius, traci::VEHICLE_STATE_VARS)
+            .get(DOM_VEHICLE, VAR_EDGES, &ego);
+        if let Some(j) = &self.pose_junction {
+            let range = self.net.diameter() + 10.0;
+            self.batch.subscribe_context(DOM_JUNCTION, j, 0.0, 1e9, DOM_VEHICLE, range, traci::VEHICLE_STATE_VARS);
+        }
+        let batch = std::mem::take(&mut self.batch);
+        let replies = self.client.execute_ok(&batch);
+        self.batch = batch;
+        for r in replies? {
+            match r {
+                Response::Subscribed(s) => self.absorb(&s)?,
+                Response::Value(v) => {
+                    let edges = v.as_string_list().unwrap_or(&[]).to_vec();
+                    self.route_length = self.net.route_length(&edges).map_err(|m| Error::scene(&self.scene.net_file, m))?;
+                }
+                _ => {}
+            }
+        }
+        self.start_odometer = self.ego.odometer;
+        self.steps = 0;
+        self.done = false;
+        let obs = self.observe();
+        self.last_obs = Some(obs.clone());
+        Ok(obs)
+    }
+
+    fn step(&mut self, action: Action) -> Result<Transition> {
+        if self.done {
+            return Err(Error::Env("step after the episode ended: call reset first".into()));
+        }
+        let steer = action[0].clamp(-1.0, 1.0) as f64;
+        let accel_cmd = action[1].clamp(-1.0, 1.0) as f64;
+        let accel = if accel_cmd >= 0.0 { accel_cmd * self.scene.ego_accel } else { accel_cmd * self.scene.ego_decel };
+        let speed = (self.ego.state.speed + accel * DT).clamp(0.0, self.scene.ego_max_speed);
+        // Steer > 0 = right; SUMO's lateral distance > 0 = left.
+        let lat_dist = -steer * self.scene.ego_lat_speed * DT;
+        let (offset, half_width) = self.lateral_offset();
+        let off_road = (offset + lat_dist).abs() + 0.5 * self.ego.state.width > half_width + OFF_ROAD_MARGIN;
+        let prev_odometer = self.ego.odometer;
+
+        self.batch.clear();
+        let ego = self.ego_id.clone();
+        self.batch.vehicle_set_speed(&ego, speed);
+        if lat_dist.abs() > 1e-4 && !off_road {
+            self.batch.vehicle_change_sublane(&ego, lat_dist);
+        }
+        self.batch.step(0.0);
+        let batch = std::mem::take(&mut self.batch);
+        let replies = self.client.execute(&batch);
+        self.batch = batch;
+        let mut refused = Vec::new();
+        let mut subs = Vec::new();
+        for r in replies? {
+            match r {
+                Response::Failed { command, message, .. } => refused.push(format!("{command}: {message}")),
+                Response::Step(s) => subs = s,
+                _ => {}
+            }
+        }
+        self.steps += 1;
+        let arrived = Self::sim_strings(&subs, VAR_ARRIVED_VEHICLES_IDS).iter().any(|v| v == &ego);
+        let sumo_collision = Self::sim_strings(&subs, VAR_COLLIDING_VEHICLES_IDS).iter().any(|v| v == &ego);
+        let ego_seen = subs.iter().any(|s| matches!(s, SubscriptionResult::Variable(v) if v.response == 0xe4 && v.object == ego));
+        if !ego_seen {
+            self.nearby.clear();
+        }
+        for s in &subs {
+            self.absorb(s)?;
+        }
+        if !ego_seen && !arrived && !sumo_collision {
+            return Err(Error::Env(format!("the ego '{ego}' left the simulation without arriving at step {}", self.steps)));
+        }
+
+        let ego_pose = Pose::from_sumo(&self.ego.state);
+        let geometric_collision =
+            ego_seen && self.nearby.iter().any(|(id, p)| id != &ego && boxes_overlap(&ego_pose, p));
+        let collision = sumo_collision || geometric_collision;
+        let ending = if collision {
+            Some(Ending::Collision)
+        } else if off_road {
+            Some(Ending::OffRoad)
+        } else if arrived {
+            Some(Ending::Success)
+        } else if self.steps >= self.max_steps() {
+            Some(Ending::Timeout)
+        } else {
+            None
+        };
+        let done_before = prev_odometer - self.start_odometer;
+        let progress = if arrived { (self.route_length - done_before).max(0.0) } else { self.ego.odometer - prev_odometer };
+        let obs = if ego_seen { self.observe() } else { self.last_obs.clone().expect("reset first") };
+        // Over every vehicle in the sensing radius, not only the six sector neighbours.
+        let min_ttc = if ego_seen {
+            self.nearby.iter().filter(|(id, _)| id != &ego).map(|(_, p)| predicted_ttc(&ego_pose, p)).fold(f64::INFINITY, f64::min)
+        } else {
+            f64::INFINITY
+        };
+        let crashed = ending.is_some_and(|e| e.is_crash());
+        let reward = reward::reward(progress, self.route_length, self.ego.state.speed, self.ego.allowed_speed, ending);
+        let cost = reward::cost(min_ttc, crashed);
+        let info = StepInfo {
+            time: self.time,
+            ego: ego_pose,
+            ego_accel: self.ego.accel,
+            speed_limit: self.ego.allowed_speed,
+            lateral_offset: self.lateral_offset().0,
+            neighbours: obs.neighbours.clone(),
+            min_ttc,
+            collision,
+            progress,
+            route_done: (done_before + progress).min(self.route_length),
+            route_length: self.route_length,
+            refused,
+            poses: if self.opts.record_poses { self.poses.clone() } else { Vec::new() },
+        };
+        self.done = ending.is_some();
+        self.last_obs = Some(obs.clone());
+        Ok(Transition { obs, reward, cost, ending, info })
+    }
+
+    fn max_brake(&self) -> f64 {
+        self.scene.ego_decel
+    }
+    fn max_accel(&self) -> f64 {
+        self.scene.ego_accel
+    }
+    fn max_steps(&self) -> u32 {
+        self.opts.max_steps.unwrap_or(self.scene.max_steps)
+    }
+}
