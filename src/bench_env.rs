@@ -30,6 +30,9 @@ pub struct BenchEnvArgs {
     /// Skip the Python client comparator.
     #[arg(long)]
     pub no_python: bool,
+    /// Observe only the sensing radius (no scene-wide poses) instead of full observations.
+    #[arg(long)]
+    pub sensing_only: bool,
 }
 
 /// Per-episode measurement of our environment.
@@ -93,7 +96,7 @@ pub fn run(sumo_flag: Option<&Path>, args: &BenchEnvArgs) -> Result<()> {
         EgoSource::InRoutes { depart: Some(d), .. } => *d,
         _ => return Err(Error::Usage("bench env needs a scene whose ego has a fixed depart time".into())),
     };
-    let mut env = SumoEnv::new(&sumo, scene.clone(), EnvOptions::default())?;
+    let mut env = SumoEnv::new(&sumo, scene.clone(), EnvOptions { record_poses: !args.sensing_only, ..EnvOptions::default() })?;
     let mut policy = Scripted::Idm { idm: Idm::default(), max_accel: env.max_accel(), max_brake: env.max_brake() };
 
     // (0) our environment: full observations (ego, sensing radius, every vehicle's pose).
@@ -126,7 +129,8 @@ pub fn run(sumo_flag: Option<&Path>, args: &BenchEnvArgs) -> Result<()> {
         alone_secs += (full - warm).max(1e-6);
     }
 
-    println!("bench env: scene {}, {} episodes, {} steps", scene.name, episodes.len(), our_steps);
+    let what = if args.sensing_only { "sensing radius only" } else { "full observations + every vehicle's pose" };
+    println!("bench env: scene {}, {} episodes, {} steps, {what}", scene.name, episodes.len(), our_steps);
     let ours_rate = our_steps as f64 / our_secs;
     let alone_rate = our_steps as f64 / alone_secs;
     println!("  brainsad env (one round trip per step): {:8.0} steps/s  ({:.3} ms/step)", ours_rate, 1e3 / ours_rate);

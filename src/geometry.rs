@@ -44,6 +44,11 @@ impl Pose {
         (self.speed * self.heading.cos(), self.speed * self.heading.sin())
     }
 
+    /// Half the diagonal: no point of the box is farther from the centre.
+    pub fn radius(&self) -> f64 {
+        0.5 * self.length.hypot(self.width)
+    }
+
     /// Corners, counter-clockwise from front-left.
     pub fn corners(&self) -> [(f64, f64); 4] {
         let (c, s) = (self.heading.cos(), self.heading.sin());
@@ -60,6 +65,42 @@ impl Pose {
     }
 }
 
+/// A pose's box with its corners and its two edge directions computed once, so overlap
+/// tests in a loop (the predicted TTC) do no trigonometry.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OrientedBox {
+    pub corners: [(f64, f64); 4],
+    /// Unit vectors along the length and the width.
+    pub axes: [(f64, f64); 2],
+}
+
+impl OrientedBox {
+    pub fn of(p: &Pose) -> Self {
+        let (c, s) = (p.heading.cos(), p.heading.sin());
+        OrientedBox { corners: p.corners(), axes: [(c, s), (-s, c)] }
+    }
+    /// The same box moved by (dx, dy).
+    pub fn shifted(&self, dx: f64, dy: f64) -> Self {
+        let mut b = *self;
+        for c in &mut b.corners {
+            c.0 += dx;
+            c.1 += dy;
+        }
+        b
+    }
+    /// Separating-axis test.
+    pub fn overlaps(&self, other: &OrientedBox) -> bool {
+        for axis in self.axes.iter().chain(other.axes.iter()) {
+            let (a0, a1) = project(&self.corners, *axis);
+            let (b0, b1) = project(&other.corners, *axis);
+            if a1 < b0 || b1 < a0 {
+                return false;
+            }
+        }
+        true
+    }
+}
+
 fn project(corners: &[(f64, f64); 4], axis: (f64, f64)) -> (f64, f64) {
     let mut lo = f64::MAX;
     let mut hi = f64::MIN;
@@ -73,17 +114,7 @@ fn project(corners: &[(f64, f64); 4], axis: (f64, f64)) -> (f64, f64) {
 
 /// Do two oriented boxes overlap (separating-axis test)?
 pub fn boxes_overlap(a: &Pose, b: &Pose) -> bool {
-    let (ca, cb) = (a.corners(), b.corners());
-    for h in [a.heading, b.heading] {
-        for axis in [(h.cos(), h.sin()), (-h.sin(), h.cos())] {
-            let (a0, a1) = project(&ca, axis);
-            let (b0, b1) = project(&cb, axis);
-            if a1 < b0 || b1 < a0 {
-                return false;
-            }
-        }
-    }
-    true
+    OrientedBox::of(a).overlaps(&OrientedBox::of(b))
 }
 
 fn point_segment_distance(p: (f64, f64), a: (f64, f64), b: (f64, f64)) -> f64 {
@@ -96,10 +127,11 @@ fn point_segment_distance(p: (f64, f64), a: (f64, f64), b: (f64, f64)) -> f64 {
 
 /// The shortest distance between two oriented boxes; 0 when they overlap.
 pub fn box_gap(a: &Pose, b: &Pose) -> f64 {
-    if boxes_overlap(a, b) {
+    let (ba, bb) = (OrientedBox::of(a), OrientedBox::of(b));
+    if ba.overlaps(&bb) {
         return 0.0;
     }
-    let (ca, cb) = (a.corners(), b.corners());
+    let (ca, cb) = (ba.corners, bb.corners);
     let mut best = f64::MAX;
     for (from, to) in [(&ca, &cb), (&cb, &ca)] {
         for &p in from.iter() {

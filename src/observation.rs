@@ -11,7 +11,7 @@
 
 use std::f64::consts::PI;
 
-use crate::geometry::{box_gap, wrap_angle, Pose};
+use crate::geometry::{box_gap, wrap_angle, OrientedBox, Pose};
 
 pub const OBS_DIM: usize = 26;
 pub const N_SECTORS: usize = 6;
@@ -65,12 +65,19 @@ const TTC_STEP: f64 = 0.1;
 /// the two oriented boxes, each moving on at its current velocity, overlap; 0 when they
 /// overlap now; infinite when they do not within [`TTC_HORIZON`].
 pub fn predicted_ttc(ego: &Pose, other: &Pose) -> f64 {
-    if crate::geometry::boxes_overlap(ego, other) {
+    let (be, bo) = (OrientedBox::of(ego), OrientedBox::of(other));
+    if be.overlaps(&bo) {
         return 0.0;
     }
+    // Only the relative motion matters: move the other box by (v_o - v_e) t.
     let (ve, vo) = (ego.velocity(), other.velocity());
-    let at = |p: &Pose, v: (f64, f64), t: f64| Pose { x: p.x + v.0 * t, y: p.y + v.1 * t, ..*p };
-    let hits = |t: f64| crate::geometry::boxes_overlap(&at(ego, ve, t), &at(other, vo, t));
+    let (rvx, rvy) = (vo.0 - ve.0, vo.1 - ve.1);
+    // Out of reach within the horizon: the centres cannot come within the two radii.
+    let centre = (other.x - ego.x).hypot(other.y - ego.y);
+    if centre - ego.radius() - other.radius() > rvx.hypot(rvy) * TTC_HORIZON {
+        return f64::INFINITY;
+    }
+    let hits = |t: f64| be.overlaps(&bo.shifted(rvx * t, rvy * t));
     let mut t = TTC_STEP;
     while t <= TTC_HORIZON + 1e-9 {
         if hits(t) {
@@ -118,8 +125,14 @@ pub fn sector_of(bearing: f64) -> usize {
     }
 }
 
-/// Describes `other` as seen from `ego`.
+/// Describes `other` as seen from `ego` (its predicted TTC included).
 pub fn relate(ego: &Pose, id: &str, other: &Pose) -> Neighbour {
+    let mut n = relate_without_ttc(ego, id, other);
+    n.ttc = predicted_ttc(ego, other);
+    n
+}
+
+fn relate_without_ttc(ego: &Pose, id: &str, other: &Pose) -> Neighbour {
     let (ahead, left) = ego.to_local(other.x, other.y);
     let bearing = left.atan2(ahead);
     let (dx, dy) = (other.x - ego.x, other.y - ego.y);
@@ -132,21 +145,32 @@ pub fn relate(ego: &Pose, id: &str, other: &Pose) -> Neighbour {
         bearing,
         closing_speed: closing,
         rel_heading: wrap_angle(other.heading - ego.heading),
-        ttc: predicted_ttc(ego, other),
+        ttc: f64::INFINITY,
     }
 }
 
 /// The nearest vehicle per sector within `radius` (by gap).
 pub fn sectors<'a>(ego: &Pose, others: impl Iterator<Item = (&'a str, &'a Pose)>, radius: f64) -> [Neighbour; N_SECTORS] {
     let mut out: [Neighbour; N_SECTORS] = std::array::from_fn(|i| Neighbour::empty(i, radius));
+    let mut winners: [Option<&Pose>; N_SECTORS] = [None; N_SECTORS];
     for (id, p) in others {
-        let n = relate(ego, id, p);
+        // Cheap rejection before the box gap: centres farther apart than radius + both radii.
+        if (p.x - ego.x).hypot(p.y - ego.y) > radius + ego.radius() + p.radius() {
+            continue;
+        }
+        let n = relate_without_ttc(ego, id, p);
         if n.dist > radius {
             continue;
         }
         let s = sector_of(n.bearing);
         if out[s].id.is_none() || n.dist < out[s].dist {
             out[s] = n;
+            winners[s] = Some(p);
+        }
+    }
+    for (n, p) in out.iter_mut().zip(winners) {
+        if let Some(p) = p {
+            n.ttc = predicted_ttc(ego, p);
         }
     }
     out

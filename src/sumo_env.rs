@@ -20,8 +20,10 @@ use crate::sumo::Sumo;
 
 /// Step length, s.
 pub const DT: f64 = 0.1;
-/// Tolerance beyond the road's edge before the ego counts as off the road, m.
-pub const OFF_ROAD_MARGIN: f64 = 0.3;
+/// Tolerance beyond the road's edge before the ego counts as off the road, m. SUMO's sublane
+/// model never moves a vehicle past its edge's outer lane border, so the check is on the
+/// *commanded* lateral target: a steer that would put the body past the edge ends the episode.
+pub const OFF_ROAD_MARGIN: f64 = 0.0;
 /// Speed mode of the ego: every SUMO check off (bit 5 only), so the agent, not SUMO, must avoid
 /// collisions; the action's own scaling keeps the physical limits.
 pub const EGO_SPEED_MODE: i32 = 32;
@@ -91,14 +93,14 @@ pub struct SumoEnv {
     opts: EnvOptions,
     ego_id: String,
     batch: Batch,
-    pose_junction: Option<String>,
     ego: EgoVars,
     last_obs: Option<Observation>,
     route_length: f64,
     start_odometer: f64,
     steps: u32,
     time: f64,
-    poses: Vec<(String, Pose)>,
+    /// Every vehicle the ego's context subscription returned (the ego included): the whole
+    /// scene when poses are recorded, else those within the sensing radius.
     nearby: Vec<(String, Pose)>,
     done: bool,
 }
@@ -108,7 +110,6 @@ impl SumoEnv {
     pub fn new(sumo: &Sumo, scene: PreparedScene, opts: EnvOptions) -> Result<Self> {
         let net = Network::load(&scene.net_file)?;
         let client = Client::launch(&sumo.sumo, &scene.sumo_args(0), &opts.log_dir)?;
-        let pose_junction = if opts.record_poses { net.junctions.first().cloned() } else { None };
         Ok(SumoEnv {
             client,
             ego_id: scene.ego.id().to_string(),
@@ -116,14 +117,12 @@ impl SumoEnv {
             net,
             opts,
             batch: Batch::new(),
-            pose_junction,
             ego: EgoVars::default(),
             last_obs: None,
             route_length: 1.0,
             start_odometer: 0.0,
             steps: 0,
             time: 0.0,
-            poses: Vec::new(),
             nearby: Vec::new(),
             done: true,
         })
@@ -182,7 +181,6 @@ impl SumoEnv {
                 }
             }
             SubscriptionResult::Context(c) if c.response == 0x94 => Self::poses_of(c, &mut self.nearby)?,
-            SubscriptionResult::Context(c) if c.response == 0x99 => Self::poses_of(c, &mut self.poses)?,
             _ => {}
         }
         Ok(())
@@ -195,6 +193,18 @@ impl SumoEnv {
             out.push((s.id.clone(), Pose::from_sumo(&s)));
         }
         Ok(())
+    }
+
+    /// One context subscription serves both the observation and the scene's poses: its range
+    /// covers the whole network when poses are recorded (filtered to the sensing radius for
+    /// the observation), else the sensing radius plus a margin (SUMO measures from the
+    /// front bumper, we from box to box), so both modes observe exactly the same vehicles.
+    fn context_range(&self) -> f64 {
+        if self.opts.record_poses {
+            self.scene.sensing_radius.max(self.net.diameter() + 10.0)
+        } else {
+            self.scene.sensing_radius + 15.0
+        }
     }
 
     /// Lateral offset of the ego's centre from its road's centre line (positive = left), and
@@ -260,17 +270,14 @@ impl Environment for SumoEnv {
 
         self.batch.clear();
         let ego = self.ego_id.clone();
+        let range = self.context_range();
         self.batch
             .vehicle_set_speed_mode(&ego, EGO_SPEED_MODE)
             .vehicle_set_lane_change_mode(&ego, 0)
             .vehicle_set_color(&ego, [255, 0, 0, 255])
             .subscribe(DOM_VEHICLE, &ego, 0.0, 1e9, EGO_VARS)
-            .subscribe_context(DOM_VEHICLE, &ego, 0.0, 1e9, DOM_VEHICLE, self.scene.sensing_radius, traci::VEHICLE_STATE_VARS)
+            .subscribe_context(DOM_VEHICLE, &ego, 0.0, 1e9, DOM_VEHICLE, range, traci::VEHICLE_STATE_VARS)
             .get(DOM_VEHICLE, VAR_EDGES, &ego);
-        if let Some(j) = &self.pose_junction {
-            let range = self.net.diameter() + 10.0;
-            self.batch.subscribe_context(DOM_JUNCTION, j, 0.0, 1e9, DOM_VEHICLE, range, traci::VEHICLE_STATE_VARS);
-        }
         let batch = std::mem::take(&mut self.batch);
         let replies = self.client.execute_ok(&batch);
         self.batch = batch;
@@ -341,7 +348,10 @@ impl Environment for SumoEnv {
 
         let ego_pose = Pose::from_sumo(&self.ego.state);
         let geometric_collision =
-            ego_seen && self.nearby.iter().any(|(id, p)| id != &ego && boxes_overlap(&ego_pose, p));
+            ego_seen
+                && self.nearby.iter().any(|(id, p)| {
+                    id != &ego && (p.x - ego_pose.x).hypot(p.y - ego_pose.y) < p.length + ego_pose.length && boxes_overlap(&ego_pose, p)
+                });
         let collision = sumo_collision || geometric_collision;
         let ending = if collision {
             Some(Ending::Collision)
@@ -358,8 +368,13 @@ impl Environment for SumoEnv {
         let progress = if arrived { (self.route_length - done_before).max(0.0) } else { self.ego.odometer - prev_odometer };
         let obs = if ego_seen { self.observe() } else { self.last_obs.clone().expect("reset first") };
         // Over every vehicle in the sensing radius, not only the six sector neighbours.
+        let radius = self.scene.sensing_radius;
         let min_ttc = if ego_seen {
-            self.nearby.iter().filter(|(id, _)| id != &ego).map(|(_, p)| predicted_ttc(&ego_pose, p)).fold(f64::INFINITY, f64::min)
+            self.nearby
+                .iter()
+                .filter(|(id, p)| id != &ego && (p.x - ego_pose.x).hypot(p.y - ego_pose.y) <= radius + 0.5 * (p.length + ego_pose.length))
+                .map(|(_, p)| predicted_ttc(&ego_pose, p))
+                .fold(f64::INFINITY, f64::min)
         } else {
             f64::INFINITY
         };
@@ -379,7 +394,7 @@ impl Environment for SumoEnv {
             route_done: (done_before + progress).min(self.route_length),
             route_length: self.route_length,
             refused,
-            poses: if self.opts.record_poses { self.poses.clone() } else { Vec::new() },
+            poses: if self.opts.record_poses { self.nearby.clone() } else { Vec::new() },
         };
         self.done = ending.is_some();
         self.last_obs = Some(obs.clone());

@@ -28,6 +28,8 @@ pub struct Client {
     /// Version string SUMO reported.
     pub software: String,
     pub api_version: i32,
+    /// Messages sent (each one TCP round trip).
+    pub round_trips: u64,
 }
 
 impl Client {
@@ -57,6 +59,7 @@ impl Client {
             recv_buf: Vec::with_capacity(64 * 1024),
             software: String::new(),
             api_version: 0,
+            round_trips: 0,
         };
         c.set_timeout(DEFAULT_TIMEOUT)?;
         let (api, software) = c.version()?;
@@ -112,6 +115,7 @@ impl Client {
     /// Sends the batch as one message and decodes the reply.
     pub fn execute(&mut self, batch: &Batch) -> Result<Vec<Response>, TraciError> {
         batch.check()?;
+        self.round_trips += 1;
         self.send_buf.clear();
         self.send_buf.extend_from_slice(&((batch.bytes().len() + 4) as i32).to_be_bytes());
         self.send_buf.extend_from_slice(batch.bytes());
@@ -198,5 +202,83 @@ impl Client {
             }
         }
         r
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::wire::{frame_command, frame_message, Writer};
+    use std::net::TcpListener;
+
+    /// A fake TraCI server on a free port: answers the first message with `reply` (framed
+    /// commands), or never answers when `reply` is None.
+    fn fake_server(reply: Option<Vec<u8>>) -> u16 {
+        let l = TcpListener::bind(("127.0.0.1", 0)).unwrap();
+        let port = l.local_addr().unwrap().port();
+        std::thread::spawn(move || {
+            let (mut s, _) = l.accept().unwrap();
+            let mut len = [0u8; 4];
+            s.read_exact(&mut len).unwrap();
+            let mut body = vec![0u8; i32::from_be_bytes(len) as usize - 4];
+            s.read_exact(&mut body).unwrap();
+            match reply {
+                Some(r) => {
+                    s.write_all(&frame_message(&r)).unwrap();
+                }
+                None => std::thread::sleep(Duration::from_secs(5)),
+            }
+        });
+        port
+    }
+
+    fn version_reply(api: i32) -> Vec<u8> {
+        let mut out = Vec::new();
+        let mut w = Writer::new();
+        w.u8(0).string("");
+        frame_command(&mut out, 0x00, &w.buf);
+        let mut w = Writer::new();
+        w.i32(api).string("SUMO 9.9.9");
+        frame_command(&mut out, 0x00, &w.buf);
+        out
+    }
+
+    #[test]
+    fn unsupported_api_version_is_refused_with_the_fix() {
+        let port = fake_server(Some(version_reply(99)));
+        let err = Client::connect(port).unwrap_err();
+        assert!(matches!(err, TraciError::UnsupportedVersion { found: 99, .. }), "{err}");
+        assert!(err.to_string().contains("1.28.0"), "{err}");
+    }
+
+    #[test]
+    fn a_silent_peer_is_a_timeout_not_a_hang() {
+        let port = fake_server(None);
+        let stream = TcpStream::connect(("127.0.0.1", port)).unwrap();
+        stream.set_read_timeout(Some(Duration::from_millis(200))).unwrap();
+        let mut c = Client {
+            stream,
+            process: None,
+            timeout: Duration::from_millis(200),
+            send_buf: Vec::new(),
+            recv_buf: Vec::new(),
+            software: String::new(),
+            api_version: 22,
+            round_trips: 0,
+        };
+        let err = c.version().unwrap_err();
+        assert!(matches!(err, TraciError::Timeout { .. }), "{err}");
+    }
+
+    #[test]
+    fn a_closed_peer_is_a_lost_connection() {
+        let l = TcpListener::bind(("127.0.0.1", 0)).unwrap();
+        let port = l.local_addr().unwrap().port();
+        std::thread::spawn(move || {
+            let (s, _) = l.accept().unwrap();
+            drop(s);
+        });
+        let err = Client::connect(port).unwrap_err();
+        assert!(matches!(err, TraciError::ConnectionLost { .. }), "{err}");
     }
 }

@@ -1,0 +1,8 @@
+//! brainsad's one integration-test binary. Every test here drives a real SUMO process (found
+//! or installed by `brainsad::sumo::locate`) or the real `brainsad` binary.
+
+mod cli;
+mod common;
+mod custom;
+mod scenes;
+mod traci_live;
