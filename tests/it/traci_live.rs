@@ -90,3 +90,32 @@ fn many_sumo_instances_run_side_by_side() {
         assert!(h.join().unwrap() > 0.0);
     }
 }
+
+#[test]
+fn vehicle_add_move_colour_and_remove_through_our_client() {
+    use traci::ids::*;
+    use traci::Batch;
+    let mut env = env("A");
+    env.reset(3).unwrap();
+    let c = env.client_mut();
+    let mut b = Batch::new();
+    b.route_add("probe_route", &["E2C".to_string(), "C2W".to_string()]).vehicle_add("probe", "probe_route", "car", "now", "5");
+    c.execute_ok(&b).unwrap();
+    c.step(0.0).unwrap();
+    let mut b = Batch::new();
+    b.vehicle_set_color("probe", [0, 0, 255, 255]).vehicle_move_to_xy("probe", "E2C", 0, 100.0, -1.6, 270.0, 2);
+    c.execute_ok(&b).unwrap();
+    c.step(0.0).unwrap();
+    assert_eq!(c.get(DOM_VEHICLE, VAR_COLOR, "probe").unwrap(), Value::Color([0, 0, 255, 255]));
+    let (x, y) = c.get(DOM_VEHICLE, VAR_POSITION, "probe").unwrap().as_position().unwrap();
+    assert!((x - 100.0).abs() < 1.0 && (y + 1.6).abs() < 1.0, "moved to ({x}, {y})");
+    let mut b = Batch::new();
+    b.vehicle_remove("probe");
+    c.execute_ok(&b).unwrap();
+    c.step(0.0).unwrap();
+    let ids = c.get(DOM_VEHICLE, TRACI_ID_LIST, "").unwrap();
+    assert!(!ids.as_string_list().unwrap().iter().any(|v| v == "probe"));
+    // A refused command names itself and carries SUMO's message.
+    let err = c.get(DOM_VEHICLE, VAR_SPEED, "nobody").unwrap_err();
+    assert!(matches!(err, TraciError::Command { .. }) && err.to_string().contains("nobody"), "{err}");
+}
