@@ -7,15 +7,20 @@
 //! environment benchmark ([`bench_env`]) and the command line ([`cli`]). The TraCI protocol lives
 //! in the `traci` workspace crate.
 
+pub mod agent_config;
 pub mod bench_env;
 pub mod cli;
 pub mod env;
 pub mod error;
+pub mod fear;
 pub mod geometry;
 pub mod network;
 pub mod observation;
+pub mod posterior;
+pub mod projection;
 pub mod prepare;
 pub mod reward;
+pub mod rng;
 pub mod rollout;
 pub mod scene;
 pub mod scripted;

@@ -5,26 +5,7 @@
 
 use crate::env::{Action, Observation};
 
-/// A small deterministic generator (SplitMix64) so scripted rollouts depend on the seed only.
-#[derive(Debug, Clone)]
-pub struct SplitMix64(u64);
-
-impl SplitMix64 {
-    pub fn new(seed: u64) -> Self {
-        SplitMix64(seed)
-    }
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    /// Uniform in [-1, 1).
-    pub fn symmetric(&mut self) -> f32 {
-        ((self.next_u64() >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
-    }
-}
+pub use crate::rng::Rng as SplitMix64;
 
 /// IDM parameters of the cautious driver.
 #[derive(Debug, Clone)]
@@ -140,16 +121,5 @@ mod tests {
         assert!((idm.acceleration(5.0, 10.0, None) - 1.875).abs() < 1e-12);
         // Stopped at the desired gap behind a stopped leader: s* = 4 = gap: 2 * (1 - 0 - 1) = -2... at v=0, free = 1.
         assert!((idm.acceleration(0.0, 10.0, Some((4.0, 0.0))) - 0.0).abs() < 1e-12);
-    }
-
-    #[test]
-    fn splitmix_is_seeded_and_in_range() {
-        let mut a = SplitMix64::new(7);
-        let mut b = SplitMix64::new(7);
-        let xs: Vec<f32> = (0..100).map(|_| a.symmetric()).collect();
-        let ys: Vec<f32> = (0..100).map(|_| b.symmetric()).collect();
-        assert_eq!(xs, ys);
-        assert!(xs.iter().all(|x| (-1.0..1.0).contains(x)));
-        assert_ne!(SplitMix64::new(8).next_u64(), SplitMix64::new(7).next_u64());
     }
 }

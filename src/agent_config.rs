@@ -1,0 +1,288 @@
+//! The agent's configuration: every hyper-parameter with its documented default, and the
+//! ablation switches of the paper's combos 1-10 (READING-GUIDE.md, "ablation combos"), each a
+//! documented field read at exactly one place in the code (named next to it).
+
+use serde::{Deserialize, Serialize};
+
+/// How the policy is selected each step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GateMode {
+    /// Eq (4): g_PFC from the NE and 5-HT signals, long-term when g > 0.5 (combos 1-3).
+    Learned,
+    /// g_PFC ~ U(0, 1) (combo 4: no scene imagination).
+    Random,
+    /// Always the long-term policy, g = 1 (combos 5-7).
+    LongOnly,
+    /// Always the short-term policy, g = 0 (combos 8-10).
+    ShortOnly,
+}
+
+/// What the short-term policy's action is projected onto.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ProjectionMode {
+    /// Eq (13-15): the box [-1, 1]^2 and the dynamic braking bound b_req (combos 1-8).
+    FearBoundary,
+    /// The box only, no b_req (combo 9).
+    BoxOnly,
+    /// No fear boundary: the raw action, clamped only by the vehicle's physical limits (the
+    /// environment's [-1, 1] scaling) (combo 10).
+    None,
+}
+
+/// The ablation switches. Defaults = combo 1 (FULL).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Ablation {
+    /// Policy selection. Read in `Agent::select_policy`.
+    pub gate: GateMode,
+    /// Psi = phi * Q_cost + (1 - phi) * Fear (true) or Psi = Q_cost (false, combo 4).
+    /// Read in `posterior::fear_cost`'s caller `Agent::long_term_step`.
+    pub fear_in_cost: bool,
+    /// The dynamic fear cost multiplier lambda (true) or lambda = 0 (false, combos 6-7).
+    /// Read in `Agent::long_term_step`.
+    pub fear_cost_multiplier: bool,
+    /// The KL trust region: eta fitted by the dual and the KL term of eq (11) (true), or a
+    /// fixed eta and no KL term (false, combo 7). Read in `Agent::trust_region`.
+    pub trust_region: bool,
+    /// Projection of the short-term action. Read in `Agent::short_term_step`.
+    pub projection: ProjectionMode,
+}
+
+impl Default for Ablation {
+    fn default() -> Self {
+        Ablation {
+            gate: GateMode::Learned,
+            fear_in_cost: true,
+            fear_cost_multiplier: true,
+            trust_region: true,
+            projection: ProjectionMode::FearBoundary,
+        }
+    }
+}
+
+/// Every hyper-parameter of Brain-SAD. Field docs give the default and its source.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AgentConfig {
+    /// K: ensemble environment models. Default 5.
+    pub ensemble_size: usize,
+    /// L: imagination horizon, steps. Default 5.
+    pub horizon: usize,
+    /// N_c: candidate actions sampled from the long-term policy. Default 32.
+    pub candidates: usize,
+    /// N_q: critics in each critic ensemble. Default 2.
+    pub critics: usize,
+    /// Hidden width of every MLP (two hidden layers). Default 256.
+    pub hidden: usize,
+    /// Learning rates (Adam): ensemble model, critics, long-term actor (online M-step),
+    /// short-term actor, gate parameters. Defaults 1e-3, 3e-4, 3e-4, 3e-4, 1e-2.
+    pub lr_model: f64,
+    pub lr_critic: f64,
+    pub lr_actor: f64,
+    pub lr_short_actor: f64,
+    pub lr_gate: f64,
+    /// gamma: discount. Default 0.99.
+    pub gamma: f64,
+    /// tau: target-network Polyak rate. Default 0.005.
+    pub tau: f64,
+    /// beta (eq 3): weight of collision risk against state deviation in Fear. Default 0.5.
+    /// Combo 2 sets 0, combo 3 sets 1. Read in `fear::fear_signal`'s caller `Agent::imagine`.
+    pub beta: f64,
+    /// phi (eq 6): weight of Q_cost against Fear in Psi. Default 0.5.
+    pub phi: f64,
+    /// eps_F (eq 7): bound on E_q[Psi]. Default 0.2.
+    pub eps_fear: f64,
+    /// eps_KL (eq 7): KL trust region of the E-step. Default 0.1.
+    pub eps_kl: f64,
+    /// beta_KL (eq 11): weight of KL(pi_theta || pi_old) in the M-step. Default 1.0.
+    pub kl_weight: f64,
+    /// eta's start (and its fixed value when the trust region is ablated). Default 1.0.
+    pub eta_init: f64,
+    /// lambda's start. Default 0.0.
+    pub lambda_init: f64,
+    /// lambda's projected dual-ascent rate. Default 0.01.
+    pub lambda_lr: f64,
+    /// dist_r (eq 12): risk-neighbour distance, m. Default 30.
+    pub dist_risk: f64,
+    /// TTC_r (eq 12): risk-neighbour TTC, s. Default 3.
+    pub ttc_risk: f64,
+    /// dist_min (eq 12): the gap to keep when braking, m. Default 2.
+    pub dist_min: f64,
+    /// beta of eq (19): weight of the imitation term against the critic term. Default 0.5.
+    pub imitation_weight: f64,
+    /// Exploration noise std of the short-term actor. Default 0.1.
+    pub short_noise: f64,
+    /// An offline update (eq 20) every this many environment steps. Default 5 (the paper).
+    pub offline_every: usize,
+    /// Offline batch size. Default 64.
+    pub batch_size: usize,
+    /// Recent buffer states added to the M-step's KL term (eq 11). Default 16.
+    pub online_batch: usize,
+    /// Episode segment length for the gate's eq (17). Default 32.
+    pub gate_segment: usize,
+    /// Environment steps before offline updates start. Default 256.
+    pub warmup_steps: usize,
+    /// Replay capacity, rows. Default 1_000_000 (the paper).
+    pub buffer_capacity: usize,
+    /// lambda_1..4 of eq (20). Defaults 1.
+    pub w_model: f64,
+    pub w_gate: f64,
+    pub w_long_critic: f64,
+    pub w_short: f64,
+    /// eq (16)'s lambda: weight of the collision BCE. Default 1.0.
+    pub col_weight: f64,
+    /// eq (17)'s lambda_safe, lambda_Reward, lambda_NE, lambda_5HT. Defaults 1.
+    pub gate_w_safe: f64,
+    pub gate_w_reward: f64,
+    pub gate_w_ne: f64,
+    pub gate_w_5ht: f64,
+    /// Gate parameters' start: eta_NE = eta_5HT, gamma_NE = gamma_5HT. Defaults 0.9, 0.1
+    /// (a steady Fear f then gives g = sigmoid(1 - 2f): long-term below Fear 0.5).
+    pub gate_eta_init: f64,
+    pub gate_gamma_init: f64,
+    /// Newton steps of the eta dual per online step. Default 5.
+    pub eta_steps: usize,
+    /// The ablation switches (combo 1 = FULL by default).
+    pub ablation: Ablation,
+}
+
+impl Default for AgentConfig {
+    fn default() -> Self {
+        AgentConfig {
+            ensemble_size: 5,
+            horizon: 5,
+            candidates: 32,
+            critics: 2,
+            hidden: 256,
+            lr_model: 1e-3,
+            lr_critic: 3e-4,
+            lr_actor: 3e-4,
+            lr_short_actor: 3e-4,
+            lr_gate: 1e-2,
+            gamma: 0.99,
+            tau: 0.005,
+            beta: 0.5,
+            phi: 0.5,
+            eps_fear: 0.2,
+            eps_kl: 0.1,
+            kl_weight: 1.0,
+            eta_init: 1.0,
+            lambda_init: 0.0,
+            lambda_lr: 0.01,
+            dist_risk: 30.0,
+            ttc_risk: 3.0,
+            dist_min: 2.0,
+            imitation_weight: 0.5,
+            short_noise: 0.1,
+            offline_every: 5,
+            batch_size: 64,
+            online_batch: 16,
+            gate_segment: 32,
+            warmup_steps: 256,
+            buffer_capacity: 1_000_000,
+            w_model: 1.0,
+            w_gate: 1.0,
+            w_long_critic: 1.0,
+            w_short: 1.0,
+            col_weight: 1.0,
+            gate_w_safe: 1.0,
+            gate_w_reward: 1.0,
+            gate_w_ne: 1.0,
+            gate_w_5ht: 1.0,
+            gate_eta_init: 0.9,
+            gate_gamma_init: 0.1,
+            eta_steps: 5,
+            ablation: Ablation::default(),
+        }
+    }
+}
+
+/// The named presets of Tables 1-2.
+pub const COMBOS: &[&str] = &[
+    "combo-01-full",
+    "combo-02-fear-deviation-only",
+    "combo-03-fear-collision-only",
+    "combo-04-no-imagination",
+    "combo-05-long-only",
+    "combo-06-long-no-fear-cost",
+    "combo-07-long-no-trust-region",
+    "combo-08-short-only",
+    "combo-09-short-no-brake-bound",
+    "combo-10-no-fear-boundary",
+];
+
+impl AgentConfig {
+    /// The default config with combo `n` (1-10) applied.
+    pub fn combo(n: usize) -> Option<Self> {
+        let mut c = AgentConfig::default();
+        let a = &mut c.ablation;
+        match n {
+            1 => {}
+            2 => c.beta = 0.0,
+            3 => c.beta = 1.0,
+            4 => {
+                a.gate = GateMode::Random;
+                a.fear_in_cost = false;
+            }
+            5 => a.gate = GateMode::LongOnly,
+            6 => {
+                a.gate = GateMode::LongOnly;
+                a.fear_cost_multiplier = false;
+            }
+            7 => {
+                a.gate = GateMode::LongOnly;
+                a.fear_cost_multiplier = false;
+                a.trust_region = false;
+            }
+            8 => a.gate = GateMode::ShortOnly,
+            9 => {
+                a.gate = GateMode::ShortOnly;
+                a.projection = ProjectionMode::BoxOnly;
+            }
+            10 => {
+                a.gate = GateMode::ShortOnly;
+                a.projection = ProjectionMode::None;
+            }
+            _ => return None,
+        }
+        Some(c)
+    }
+
+    /// A preset by name (`combo-08-short-only`, or just `combo-08`).
+    pub fn preset(name: &str) -> Option<Self> {
+        let n = COMBOS.iter().position(|c| *c == name || c.starts_with(&format!("{name}-")))?;
+        Self::combo(n + 1)
+    }
+
+    /// Is scene imagination needed at all? Not when neither the gate nor Psi reads Fear.
+    pub fn needs_imagination(&self) -> bool {
+        self.ablation.gate == GateMode::Learned || self.ablation.fear_in_cost
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_by_name_and_number() {
+        assert_eq!(AgentConfig::preset("combo-08").unwrap().ablation.gate, GateMode::ShortOnly);
+        assert_eq!(AgentConfig::preset("combo-10-no-fear-boundary").unwrap().ablation.projection, ProjectionMode::None);
+        assert_eq!(AgentConfig::preset("combo-02").unwrap().beta, 0.0);
+        assert!(AgentConfig::preset("combo-11").is_none());
+        assert_eq!(AgentConfig::combo(1).unwrap(), AgentConfig::default());
+        assert!(!AgentConfig::combo(4).unwrap().needs_imagination());
+    }
+
+    #[test]
+    fn yaml_overrides_reject_unknown_keys() {
+        let c: AgentConfig = serde_yaml::from_str("horizon: 3\nablation: {gate: long_only}\n").unwrap();
+        assert_eq!(c.horizon, 3);
+        assert_eq!(c.ablation.gate, GateMode::LongOnly);
+        assert_eq!(c.candidates, 32);
+        let e = serde_yaml::from_str::<AgentConfig>("horizonn: 3\n").unwrap_err().to_string();
+        assert!(e.contains("horizonn"), "{e}");
+    }
+}

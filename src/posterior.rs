@@ -1,0 +1,122 @@
+//! Eq (6)-(10): the long-term policy's E-step. For N_c candidates drawn from the old policy,
+//! the fear cost Psi (eq 6), the posterior weights softmax((Q_R - lambda Psi) / eta) (eq 9-10,
+//! the sample-based MPO E-step), the temperature eta fitted by the KL dual, and lambda by
+//! projected dual ascent on E_q[Psi] <= eps_F. Pure functions on f64 slices.
+
+/// Eq (6): Psi = phi * Q_cost * (1 - gamma) + (1 - phi) * Fear. Q_cost estimates a discounted
+/// sum of per-step costs in [0, 1], so (1 - gamma) brings it to Fear's [0, 1] scale. Without
+/// Fear (combo 4) Psi = Q_cost * (1 - gamma).
+pub fn fear_cost(q_cost: f64, fear: f64, phi: f64, gamma: f64, with_fear: bool) -> f64 {
+    let cost = q_cost * (1.0 - gamma);
+    if with_fear {
+        phi * cost + (1.0 - phi) * fear
+    } else {
+        cost
+    }
+}
+
+/// The advantages the weights exponentiate: Q_R - lambda * Psi.
+pub fn advantages(q_reward: &[f64], psi: &[f64], lambda: f64) -> Vec<f64> {
+    q_reward.iter().zip(psi).map(|(q, p)| q - lambda * p).collect()
+}
+
+/// Eq (9)-(10): w_i = exp(A_i / eta) / sum_j exp(A_j / eta) (the prior's density cancels
+/// because the candidates were drawn from it).
+pub fn posterior_weights(adv: &[f64], eta: f64) -> Vec<f64> {
+    let m = adv.iter().cloned().fold(f64::MIN, f64::max);
+    let e: Vec<f64> = adv.iter().map(|a| ((a - m) / eta).exp()).collect();
+    let z: f64 = e.iter().sum();
+    e.into_iter().map(|x| x / z).collect()
+}
+
+/// The MPO dual g(eta) = eta * eps_KL + eta * log mean_i exp(A_i / eta).
+pub fn eta_dual(adv: &[f64], eta: f64, eps_kl: f64) -> f64 {
+    let m = adv.iter().cloned().fold(f64::MIN, f64::max);
+    let mean: f64 = adv.iter().map(|a| ((a - m) / eta).exp()).sum::<f64>() / adv.len() as f64;
+    eta * eps_kl + m + eta * mean.ln()
+}
+
+/// Minimises the dual over eta > 0 with `steps` Newton steps on log eta, from `eta0`:
+/// g'(eta) = eps + log mean exp(A/eta) - E_w[A]/eta, g''(eta) = Var_w[A] / eta^3.
+pub fn fit_eta(adv: &[f64], eta0: f64, eps_kl: f64, steps: usize) -> f64 {
+    let mut log_eta = eta0.clamp(1e-3, 1e3).ln();
+    for _ in 0..steps {
+        let eta = log_eta.exp();
+        let w = posterior_weights(adv, eta);
+        let m = adv.iter().cloned().fold(f64::MIN, f64::max);
+        let lme = m / eta + (adv.iter().map(|a| ((a - m) / eta).exp()).sum::<f64>() / adv.len() as f64).ln();
+        let ew: f64 = w.iter().zip(adv).map(|(w, a)| w * a).sum();
+        let var: f64 = w.iter().zip(adv).map(|(w, a)| w * (a - ew).powi(2)).sum();
+        let g1 = eps_kl + lme - ew / eta;
+        let g2 = var / eta.powi(3);
+        // In log space: d/dlog = eta g1, d2/dlog2 = eta g1 + eta^2 g2.
+        let (d1, d2) = (eta * g1, eta * g1 + eta * eta * g2);
+        let step = if d2 > 1e-12 { d1 / d2 } else { d1.signum() * 0.5 };
+        log_eta = (log_eta - step.clamp(-1.0, 1.0)).clamp(1e-3f64.ln(), 1e3f64.ln());
+    }
+    log_eta.exp()
+}
+
+/// Projected dual ascent: lambda <- max(0, lambda + lr (E_q[Psi] - eps_F)).
+pub fn update_lambda(lambda: f64, expected_psi: f64, eps_fear: f64, lr: f64) -> f64 {
+    (lambda + lr * (expected_psi - eps_fear)).max(0.0)
+}
+
+/// Entropy of the weights, nats (log N_c for uniform weights).
+pub fn weight_entropy(w: &[f64]) -> f64 {
+    -w.iter().filter(|x| **x > 0.0).map(|x| x * x.ln()).sum::<f64>()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn psi_by_hand() {
+        // Q_cost 20 with gamma 0.99 -> 0.2 per step; phi 0.5, Fear 0.6: 0.1 + 0.3 = 0.4.
+        assert!((fear_cost(20.0, 0.6, 0.5, 0.99, true) - 0.4).abs() < 1e-12);
+        assert!((fear_cost(20.0, 0.6, 0.5, 0.99, false) - 0.2).abs() < 1e-12);
+    }
+
+    #[test]
+    fn weights_by_hand() {
+        // A = [1, 0] - 2 * [0, 0.5] = [1, -1]; eta = 1: w = [e, e^-1] / (e + e^-1)
+        // = [0.880797, 0.119203].
+        let a = advantages(&[1.0, 0.0], &[0.0, 0.5], 2.0);
+        assert_eq!(a, vec![1.0, -1.0]);
+        let w = posterior_weights(&a, 1.0);
+        assert!((w[0] - 0.880_797).abs() < 1e-6 && (w[1] - 0.119_203).abs() < 1e-6, "{w:?}");
+        // Entropy: -(0.8808 ln 0.8808 + 0.1192 ln 0.1192) = 0.36533
+        assert!((weight_entropy(&w) - 0.365_33).abs() < 1e-4);
+        assert!((weight_entropy(&[0.25; 4]) - 4f64.ln()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn eta_minimises_the_dual() {
+        // Reference: a fine grid over eta in [0.01, 10] of g(eta) for A = [0, 1, 2, 5],
+        // eps = 0.1; the Newton fit lands at the grid's minimum.
+        let a = [0.0, 1.0, 2.0, 5.0];
+        let (mut best, mut best_g) = (0.0, f64::MAX);
+        let mut eta = 0.01;
+        while eta < 10.0 {
+            let g = eta_dual(&a, eta, 0.1);
+            if g < best_g {
+                best = eta;
+                best_g = g;
+            }
+            eta += 0.001;
+        }
+        let fit = fit_eta(&a, 1.0, 0.1, 20);
+        assert!((fit - best).abs() < 0.01, "fit {fit} grid {best}");
+        // Its weights' KL to uniform is then close to eps (the active trust region).
+        let w = posterior_weights(&a, fit);
+        let kl: f64 = w.iter().map(|w| w * (w * 4.0).ln()).sum();
+        assert!((kl - 0.1).abs() < 0.01, "{kl}");
+    }
+
+    #[test]
+    fn lambda_rises_above_eps_and_stays_non_negative() {
+        assert!((update_lambda(0.5, 0.4, 0.2, 0.1) - 0.52).abs() < 1e-12);
+        assert_eq!(update_lambda(0.01, 0.0, 0.2, 0.1), 0.0);
+    }
+}

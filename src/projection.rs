@@ -1,0 +1,94 @@
+//! Eq (12)-(15): the short-term policy's dynamic fear boundary. Risk neighbours (distance
+//! below dist_r, approaching, TTC below TTC_r), their braking demand brake_req, the bound
+//! b_req (the most negative demand, normalised by the ego's maximum braking), and the
+//! minimum-shift projection of the risk action onto the box [-1, 1]^2 with the vertical
+//! component capped at b_req.
+
+use crate::agent_config::ProjectionMode;
+
+/// Eq (12)'s epsilon.
+pub const EPS: f64 = 1e-3;
+
+/// brake_req = -max(v_rel, 0)^2 / (2 max(dist - dist_min, eps)), m/s^2 (<= 0).
+pub fn brake_req(dist: f64, closing: f64, dist_min: f64) -> f64 {
+    -(closing.max(0.0).powi(2)) / (2.0 * (dist - dist_min).max(EPS))
+}
+
+/// Eq (12)'s TTC = dist / max(v_rel, eps).
+pub fn ttc(dist: f64, closing: f64) -> f64 {
+    dist / closing.max(EPS)
+}
+
+/// The risk set's brake demands: neighbours with dist < dist_r, v_rel > 0, TTC < TTC_r.
+pub fn risk_brake_demands(neighbours: &[(f64, f64)], dist_r: f64, ttc_r: f64, dist_min: f64) -> Vec<f64> {
+    neighbours
+        .iter()
+        .filter(|(d, v)| *d < dist_r && *v > 0.0 && ttc(*d, *v) < ttc_r)
+        .map(|(d, v)| brake_req(*d, *v, dist_min))
+        .collect()
+}
+
+/// Eq (15)'s b_req normalised by the maximum braking, floored at -1; None without risk.
+pub fn brake_bound(demands: &[f64], max_brake: f64) -> Option<f64> {
+    demands.iter().cloned().reduce(f64::min).map(|b| (b / max_brake).max(-1.0))
+}
+
+/// Eq (13)-(15): the minimum-shift safe action. Each component is clipped to [-1, 1]
+/// (tau_safe); with a bound, the vertical component is also capped at b_req. Both constraints
+/// act on separate coordinates, so the componentwise clip is the Euclidean projection.
+pub fn project(risk: [f32; 2], bound: Option<f64>, mode: ProjectionMode) -> [f32; 2] {
+    match mode {
+        ProjectionMode::None => risk,
+        ProjectionMode::BoxOnly => [risk[0].clamp(-1.0, 1.0), risk[1].clamp(-1.0, 1.0)],
+        ProjectionMode::FearBoundary => {
+            let vertical = risk[1].clamp(-1.0, 1.0);
+            let vertical = match bound {
+                Some(b) => vertical.min(b as f32),
+                None => vertical,
+            };
+            [risk[0].clamp(-1.0, 1.0), vertical]
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn brake_req_and_ttc_by_hand() {
+        // Closing at 10 m/s, 12 m away, keeping 2 m: -100 / (2 * 10) = -5 m/s^2; TTC 1.2 s.
+        assert!((brake_req(12.0, 10.0, 2.0) + 5.0).abs() < 1e-12);
+        assert!((ttc(12.0, 10.0) - 1.2).abs() < 1e-12);
+        assert_eq!(brake_req(12.0, -3.0, 2.0), 0.0);
+        // Inside dist_min: the denominator floors at 2 eps: -4 / 0.002 = -2000.
+        assert!((brake_req(1.0, 2.0, 2.0) + 2000.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn risk_set_filters_distance_approach_and_ttc() {
+        let n = [(12.0, 10.0), (40.0, 20.0), (10.0, -1.0), (20.0, 2.0)];
+        // (40, 20): beyond dist_r 30; (10, -1): receding; (20, 2): TTC 10 > 3.
+        let d = risk_brake_demands(&n, 30.0, 3.0, 2.0);
+        assert_eq!(d.len(), 1);
+        assert!((brake_bound(&d, 6.0).unwrap() + 5.0 / 6.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn projection_cases() {
+        let m = ProjectionMode::FearBoundary;
+        // No risk neighbour: only the box.
+        assert_eq!(project([1.5, 0.5], None, m), [1.0, 0.5]);
+        // Bound active: vertical capped at -0.3.
+        assert_eq!(project([0.2, 0.5], Some(-0.3), m), [0.2, -0.3]);
+        // A bound below -1 is floored at -1 by brake_bound: -12 / 6 -> -1.
+        let b = brake_bound(&[-12.0], 6.0);
+        assert_eq!(b, Some(-1.0));
+        assert_eq!(project([0.0, 0.9], b, m), [0.0, -1.0]);
+        // Already below the bound: unchanged.
+        assert_eq!(project([0.0, -0.8], Some(-0.3), m), [0.0, -0.8]);
+        // Ablations: box only ignores the bound; none passes the raw action.
+        assert_eq!(project([0.2, 0.5], Some(-0.3), ProjectionMode::BoxOnly), [0.2, 0.5]);
+        assert_eq!(project([1.2, 0.5], Some(-0.3), ProjectionMode::None), [1.2, 0.5]);
+    }
+}
