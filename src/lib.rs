@@ -9,11 +9,14 @@
 
 pub mod agent_config;
 pub mod bench_env;
+pub mod buffer;
 pub mod cli;
 pub mod env;
 pub mod error;
 pub mod fear;
 pub mod geometry;
+pub mod losses;
+pub mod nets;
 pub mod network;
 pub mod observation;
 pub mod posterior;

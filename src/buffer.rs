@@ -1,0 +1,244 @@
+//! The replay buffer of section 3.4: a ring of transitions {s, a, s', r, c, Fear, policy_flag,
+//! y, episode, step} plus the per-step collision label (eq 16's p_col target), the terminal
+//! flag and the braking bound of s' (eq 19's safe next action), with uniform sampling of
+//! batches (all rows, or only long / short rows) and of episode segments for eq (17).
+
+use crate::observation::OBS_DIM;
+use crate::rng::Rng;
+
+/// A braking bound value meaning "no bound" (the vertical action is at most 1 anyway).
+pub const NO_BOUND: f32 = 1.0;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Row {
+    pub s: [f32; OBS_DIM],
+    pub a: [f32; 2],
+    pub s_next: [f32; OBS_DIM],
+    pub r: f32,
+    pub c: f32,
+    pub fear: f32,
+    /// policy_flag: true = long-term.
+    pub long: bool,
+    /// y: the episode ended in a collision (set on every row of the episode at its end).
+    pub y: bool,
+    /// This step collided.
+    pub col: bool,
+    /// s' is terminal (collision, off-road, success): no bootstrap. Timeouts are not.
+    pub done: bool,
+    pub episode: u32,
+    pub step: u32,
+    /// Eq (15)'s normalised bound at s' ([`NO_BOUND`] without risk neighbours).
+    pub bound_next: f32,
+}
+
+/// A sampled batch, flattened row-major.
+#[derive(Debug, Clone, Default)]
+pub struct Batch {
+    pub len: usize,
+    pub s: Vec<f32>,
+    pub a: Vec<f32>,
+    pub s_next: Vec<f32>,
+    pub r: Vec<f32>,
+    pub c: Vec<f32>,
+    pub done: Vec<f32>,
+    pub col: Vec<f32>,
+    pub bound_next: Vec<f32>,
+}
+
+impl Batch {
+    fn push(&mut self, row: &Row) {
+        self.len += 1;
+        self.s.extend_from_slice(&row.s);
+        self.a.extend_from_slice(&row.a);
+        self.s_next.extend_from_slice(&row.s_next);
+        self.r.push(row.r);
+        self.c.push(row.c);
+        self.done.push(row.done as u8 as f32);
+        self.col.push(row.col as u8 as f32);
+        self.bound_next.push(row.bound_next);
+    }
+}
+
+/// Which rows a batch may hold.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Rows {
+    All,
+    Long,
+    Short,
+}
+
+pub struct ReplayBuffer {
+    rows: Vec<Row>,
+    capacity: usize,
+    /// Rows ever written; row g lives at g % capacity while g >= written - len.
+    written: u64,
+    /// Global index of each episode's first row.
+    episode_starts: Vec<u64>,
+    current_start: Option<u64>,
+    long_count: usize,
+}
+
+impl ReplayBuffer {
+    pub fn new(capacity: usize) -> Self {
+        ReplayBuffer { rows: Vec::new(), capacity: capacity.max(1), written: 0, episode_starts: Vec::new(), current_start: None, long_count: 0 }
+    }
+    pub fn len(&self) -> usize {
+        self.rows.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.rows.is_empty()
+    }
+    pub fn long_rows(&self) -> usize {
+        self.long_count
+    }
+    fn oldest(&self) -> u64 {
+        self.written - self.rows.len() as u64
+    }
+
+    pub fn push(&mut self, row: Row) {
+        if self.current_start.is_none() || row.step == 0 {
+            self.current_start = Some(self.written);
+            self.episode_starts.push(self.written);
+        }
+        self.long_count += row.long as usize;
+        if self.rows.len() < self.capacity {
+            self.rows.push(row);
+        } else {
+            let i = (self.written % self.capacity as u64) as usize;
+            self.long_count -= self.rows[i].long as usize;
+            self.rows[i] = row;
+        }
+        self.written += 1;
+        let oldest = self.oldest();
+        self.episode_starts.retain(|g| *g >= oldest);
+    }
+
+    /// Ends the current episode; `collided` sets y on all of its rows.
+    pub fn end_episode(&mut self, collided: bool) {
+        if let Some(start) = self.current_start.take() {
+            if collided {
+                for g in start.max(self.oldest())..self.written {
+                    let i = (g % self.capacity as u64) as usize;
+                    self.rows[i].y = true;
+                }
+            }
+        }
+    }
+
+    pub fn row(&self, global: u64) -> &Row {
+        &self.rows[(global % self.capacity as u64) as usize]
+    }
+
+    /// Up to `n` rows drawn uniformly (with replacement) among those `which` allows.
+    pub fn sample(&self, n: usize, which: Rows, rng: &mut Rng) -> Batch {
+        let mut b = Batch::default();
+        let available = match which {
+            Rows::All => self.rows.len(),
+            Rows::Long => self.long_count,
+            Rows::Short => self.rows.len() - self.long_count,
+        };
+        if available == 0 {
+            return b;
+        }
+        let mut attempts = 0;
+        while b.len < n && attempts < 50 * n {
+            attempts += 1;
+            let row = &self.rows[rng.below(self.rows.len())];
+            let ok = match which {
+                Rows::All => true,
+                Rows::Long => row.long,
+                Rows::Short => !row.long,
+            };
+            if ok {
+                b.push(row);
+            }
+        }
+        b
+    }
+
+    /// The most recent `n` states (for the M-step's KL term).
+    pub fn recent_states(&self, n: usize) -> Vec<f32> {
+        let n = n.min(self.rows.len()) as u64;
+        let mut out = Vec::with_capacity(n as usize * OBS_DIM);
+        for g in self.written - n..self.written {
+            out.extend_from_slice(&self.row(g).s);
+        }
+        out
+    }
+
+    /// Rows [start, start + len) of a random stored episode, from its first row (eq 17
+    /// recomputes the signals from 0.5 at the episode's start).
+    pub fn episode_segment(&self, max_len: usize, rng: &mut Rng) -> Vec<&Row> {
+        if self.episode_starts.is_empty() {
+            return Vec::new();
+        }
+        let start = self.episode_starts[rng.below(self.episode_starts.len())];
+        let first = self.row(start).episode;
+        (start..self.written.min(start + max_len as u64)).map(|g| self.row(g)).take_while(|r| r.episode == first).collect()
+    }
+
+    /// All stored states (for the normaliser).
+    pub fn states(&self) -> impl Iterator<Item = &[f32]> {
+        self.rows.iter().map(|r| &r.s[..])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(episode: u32, step: u32, long: bool) -> Row {
+        Row {
+            s: [step as f32; OBS_DIM],
+            a: [0.0; 2],
+            s_next: [0.0; OBS_DIM],
+            r: 1.0,
+            c: 0.0,
+            fear: 0.1,
+            long,
+            y: false,
+            col: false,
+            done: false,
+            episode,
+            step,
+            bound_next: NO_BOUND,
+        }
+    }
+
+    #[test]
+    fn y_marks_every_row_of_a_crashed_episode() {
+        let mut b = ReplayBuffer::new(100);
+        for t in 0..3 {
+            b.push(row(0, t, true));
+        }
+        b.end_episode(false);
+        for t in 0..4 {
+            b.push(row(1, t, false));
+        }
+        b.end_episode(true);
+        assert!((0..3).all(|g| !b.row(g).y));
+        assert!((3..7).all(|g| b.row(g).y));
+        assert_eq!(b.long_rows(), 3);
+    }
+
+    #[test]
+    fn the_ring_overwrites_the_oldest_and_segments_stay_inside_episodes() {
+        let mut b = ReplayBuffer::new(5);
+        for e in 0..3 {
+            for t in 0..3 {
+                b.push(row(e, t, t % 2 == 0));
+            }
+            b.end_episode(false);
+        }
+        assert_eq!(b.len(), 5);
+        // Rows 4..9 remain: episode 1 steps 1-2 and episode 2 steps 0-2; only episode 2's
+        // start is still stored.
+        let mut rng = Rng::new(1);
+        let seg = b.episode_segment(10, &mut rng);
+        assert_eq!(seg.iter().map(|r| (r.episode, r.step)).collect::<Vec<_>>(), vec![(2, 0), (2, 1), (2, 2)]);
+        let long = b.sample(8, Rows::Long, &mut rng);
+        assert_eq!(long.len, 8);
+        assert_eq!(b.long_rows(), 3);
+        assert_eq!(b.recent_states(2), [[1.0; OBS_DIM], [2.0; OBS_DIM]].concat());
+    }
+}

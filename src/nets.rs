@@ -1,0 +1,306 @@
+//! The networks of Brain-SAD in candle, one struct per block, built from a named parameter
+//! store with brainsad's own seeded initialisation (so a seed fixes the weights):
+//! - [`EnsembleMlp`]: M independent MLPs evaluated as one batched matmul per layer over the
+//!   members (weights [M, in, out]); every network below is one, M = 1 for single networks.
+//! - [`EnvModel`] (eq 2): K members, (s, a) -> next-state delta mean, log std, collision logit,
+//!   in state units normalised by the buffer's statistics.
+//! - [`Actor`]: the long-term tanh-Gaussian policy. [`ShortActor`]: the short-term
+//!   deterministic tanh policy. [`Critics`]: N_q Q-networks over (s, a).
+
+use candle_core::{DType, Device, Result, Tensor, Var, D};
+
+use crate::rng::Rng;
+
+/// Named trainable variables, in creation order (the checkpoint's keys).
+#[derive(Default)]
+pub struct Params {
+    pub named: Vec<(String, Var)>,
+}
+
+impl Params {
+    pub fn vars(&self) -> Vec<Var> {
+        self.named.iter().map(|(_, v)| v.clone()).collect()
+    }
+    fn add(&mut self, name: String, data: Vec<f32>, shape: &[usize], dev: &Device) -> Result<Var> {
+        let v = Var::from_tensor(&Tensor::from_vec(data, shape, dev)?)?;
+        self.named.push((name, v.clone()));
+        Ok(v)
+    }
+}
+
+/// One layer of M independent linear maps: x [M, B, in] -> x W + b, W [M, in, out], b [M, 1, out].
+pub struct EnsembleLinear {
+    pub w: Var,
+    pub b: Var,
+}
+
+impl EnsembleLinear {
+    /// Uniform(-1/sqrt(in), 1/sqrt(in)) weights and biases, PyTorch's default.
+    pub fn new(p: &mut Params, name: &str, m: usize, din: usize, dout: usize, rng: &mut Rng, dev: &Device) -> Result<Self> {
+        let bound = 1.0 / (din as f32).sqrt();
+        let w = (0..m * din * dout).map(|_| rng.symmetric() * bound).collect();
+        let b = (0..m * dout).map(|_| rng.symmetric() * bound).collect();
+        Ok(EnsembleLinear {
+            w: p.add(format!("{name}.weight"), w, &[m, din, dout], dev)?,
+            b: p.add(format!("{name}.bias"), b, &[m, 1, dout], dev)?,
+        })
+    }
+    pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        x.matmul(self.w.as_tensor())?.broadcast_add(self.b.as_tensor())
+    }
+}
+
+/// M MLPs with ReLU hidden layers, evaluated together.
+pub struct EnsembleMlp {
+    pub members: usize,
+    pub layers: Vec<EnsembleLinear>,
+}
+
+impl EnsembleMlp {
+    /// `sizes` = [in, hidden..., out].
+    pub fn new(p: &mut Params, name: &str, members: usize, sizes: &[usize], rng: &mut Rng, dev: &Device) -> Result<Self> {
+        let layers = sizes
+            .windows(2)
+            .enumerate()
+            .map(|(i, w)| EnsembleLinear::new(p, &format!("{name}.l{i}"), members, w[0], w[1], rng, dev))
+            .collect::<Result<_>>()?;
+        Ok(EnsembleMlp { members, layers })
+    }
+    /// x [M, B, in] -> [M, B, out].
+    pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        let mut h = x.clone();
+        for (i, l) in self.layers.iter().enumerate() {
+            h = l.forward(&h)?;
+            if i + 1 < self.layers.len() {
+                h = h.relu()?;
+            }
+        }
+        Ok(h)
+    }
+    /// Broadcasts x [B, in] to every member: [M, B, in].
+    pub fn spread(&self, x: &Tensor) -> Result<Tensor> {
+        let (b, d) = x.dims2()?;
+        x.unsqueeze(0)?.broadcast_as((self.members, b, d))?.contiguous()
+    }
+    /// Sets these weights to `src`'s.
+    pub fn copy_from(&self, src: &EnsembleMlp) -> Result<()> {
+        self.polyak(src, 1.0)
+    }
+    /// target <- (1 - tau) target + tau src.
+    pub fn polyak(&self, src: &EnsembleMlp, tau: f64) -> Result<()> {
+        for (t, s) in self.layers.iter().zip(&src.layers) {
+            for (tv, sv) in [(&t.w, &s.w), (&t.b, &s.b)] {
+                let mixed = ((tv.as_tensor() * (1.0 - tau))? + (sv.as_tensor() * tau)?)?;
+                tv.set(&mixed.detach())?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Per-dimension state statistics fitted from the buffer; the model works in z = (s - m) / sd.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Normaliser {
+    pub mean: Vec<f32>,
+    pub std: Vec<f32>,
+}
+
+impl Normaliser {
+    pub fn identity(dim: usize) -> Self {
+        Normaliser { mean: vec![0.0; dim], std: vec![1.0; dim] }
+    }
+    /// Mean and std (floored at 1e-2) over rows.
+    pub fn fit<'a>(rows: impl Iterator<Item = &'a [f32]>, dim: usize) -> Self {
+        let (mut n, mut sum, mut sq) = (0f64, vec![0f64; dim], vec![0f64; dim]);
+        for r in rows {
+            n += 1.0;
+            for i in 0..dim {
+                sum[i] += r[i] as f64;
+                sq[i] += (r[i] as f64).powi(2);
+            }
+        }
+        if n < 2.0 {
+            return Self::identity(dim);
+        }
+        let mean: Vec<f32> = sum.iter().map(|s| (s / n) as f32).collect();
+        let std = sq.iter().zip(&mean).map(|(q, m)| ((q / n - (*m as f64).powi(2)).max(0.0).sqrt().max(1e-2)) as f32).collect();
+        Normaliser { mean, std }
+    }
+    pub fn tensors(&self, dev: &Device) -> Result<(Tensor, Tensor)> {
+        let d = self.mean.len();
+        Ok((Tensor::from_slice(&self.mean, (1, d), dev)?, Tensor::from_slice(&self.std, (1, d), dev)?))
+    }
+}
+
+/// The ensemble environment model of eq (2).
+pub struct EnvModel {
+    pub net: EnsembleMlp,
+    pub state_dim: usize,
+}
+
+/// One model evaluation: shapes [K, B, S], [K, B, S], [K, B, 1].
+pub struct ModelOut {
+    pub delta: Tensor,
+    pub log_std: Tensor,
+    pub col_logit: Tensor,
+}
+
+/// log std of the model lies in (MODEL_LOG_STD_MIN, MODEL_LOG_STD_MIN + MODEL_LOG_STD_SPAN).
+pub const MODEL_LOG_STD_MIN: f64 = -5.0;
+pub const MODEL_LOG_STD_SPAN: f64 = 7.0;
+
+impl EnvModel {
+    pub fn new(p: &mut Params, k: usize, s: usize, a: usize, hidden: usize, rng: &mut Rng, dev: &Device) -> Result<Self> {
+        Ok(EnvModel { net: EnsembleMlp::new(p, "model", k, &[s + a, hidden, hidden, 2 * s + 1], rng, dev)?, state_dim: s })
+    }
+    /// z [K, B, S] (normalised state), a [K, B, A].
+    pub fn forward(&self, z: &Tensor, a: &Tensor) -> Result<ModelOut> {
+        let out = self.net.forward(&Tensor::cat(&[z, a], D::Minus1)?)?;
+        let s = self.state_dim;
+        let raw_std = out.narrow(D::Minus1, s, s)?;
+        Ok(ModelOut {
+            delta: out.narrow(D::Minus1, 0, s)?,
+            log_std: ((candle_nn::ops::sigmoid(&raw_std)? * MODEL_LOG_STD_SPAN)? + MODEL_LOG_STD_MIN)?,
+            col_logit: out.narrow(D::Minus1, 2 * s, 1)?,
+        })
+    }
+}
+
+/// log std of the long-term actor is clamped to [ACTOR_LOG_STD_MIN, ACTOR_LOG_STD_MAX].
+pub const ACTOR_LOG_STD_MIN: f64 = -5.0;
+pub const ACTOR_LOG_STD_MAX: f64 = 1.0;
+
+/// The long-term tanh-Gaussian policy: a = tanh(u), u ~ N(mu(s), sigma(s)^2).
+pub struct Actor {
+    pub net: EnsembleMlp,
+    pub action_dim: usize,
+}
+
+impl Actor {
+    pub fn new(p: &mut Params, name: &str, s: usize, a: usize, hidden: usize, rng: &mut Rng, dev: &Device) -> Result<Self> {
+        Ok(Actor { net: EnsembleMlp::new(p, name, 1, &[s, hidden, hidden, 2 * a], rng, dev)?, action_dim: a })
+    }
+    /// s [B, S] (or [1, B, S] already spread) -> (mu, log_std), each [B, A].
+    pub fn dist(&self, s: &Tensor) -> Result<(Tensor, Tensor)> {
+        let x = if s.rank() == 2 { s.unsqueeze(0)? } else { s.clone() };
+        let out = self.net.forward(&x)?.squeeze(0)?;
+        let a = self.action_dim;
+        let log_std = out.narrow(D::Minus1, a, a)?.clamp(ACTOR_LOG_STD_MIN, ACTOR_LOG_STD_MAX)?;
+        Ok((out.narrow(D::Minus1, 0, a)?, log_std))
+    }
+}
+
+/// log N(u; mu, sigma) - log(1 - tanh(u)^2), summed over the action dims: [.., A] -> [..].
+/// `a` are squashed actions; u = atanh(clip(a, +-0.999)).
+pub fn tanh_gaussian_log_prob(mu: &Tensor, log_std: &Tensor, a: &Tensor) -> Result<Tensor> {
+    let ac = a.clamp(-0.999f32, 0.999f32)?;
+    let u = ((((&ac + 1.0)? / (1.0 - &ac)?)?.log()?) * 0.5)?;
+    let z = u.broadcast_sub(mu)?.broadcast_div(&log_std.exp()?)?;
+    let log_n = ((z.sqr()? * -0.5)?.broadcast_sub(log_std)? - 0.5 * (2.0 * std::f64::consts::PI).ln())?;
+    let jac = ((1.0 - ac.sqr()?)? + 1e-6)?.log()?;
+    (log_n - jac)?.sum(D::Minus1)
+}
+
+/// KL(p || q) of diagonal Gaussians (= of their tanh images), summed over the last dim.
+pub fn gaussian_kl(mu_p: &Tensor, ls_p: &Tensor, mu_q: &Tensor, ls_q: &Tensor) -> Result<Tensor> {
+    let var_p = (ls_p * 2.0)?.exp()?;
+    let var_q = (ls_q * 2.0)?.exp()?;
+    let term = ((var_p + (mu_p - mu_q)?.sqr()?)? / (var_q * 2.0)?)?;
+    ((ls_q - ls_p)? + term)?.affine(1.0, -0.5)?.sum(D::Minus1)
+}
+
+/// The short-term deterministic policy: a = tanh(net(s)).
+pub struct ShortActor {
+    pub net: EnsembleMlp,
+}
+
+impl ShortActor {
+    pub fn new(p: &mut Params, s: usize, a: usize, hidden: usize, rng: &mut Rng, dev: &Device) -> Result<Self> {
+        Ok(ShortActor { net: EnsembleMlp::new(p, "short_actor", 1, &[s, hidden, hidden, a], rng, dev)? })
+    }
+    /// s [B, S] -> a [B, A].
+    pub fn forward(&self, s: &Tensor) -> Result<Tensor> {
+        self.net.forward(&s.unsqueeze(0)?)?.squeeze(0)?.tanh()
+    }
+}
+
+/// N_q critics over (s, a).
+pub struct Critics {
+    pub net: EnsembleMlp,
+}
+
+impl Critics {
+    pub fn new(p: &mut Params, name: &str, n: usize, s: usize, a: usize, hidden: usize, rng: &mut Rng, dev: &Device) -> Result<Self> {
+        Ok(Critics { net: EnsembleMlp::new(p, name, n, &[s + a, hidden, hidden, 1], rng, dev)? })
+    }
+    /// s [B, S], a [B, A] -> [N_q, B].
+    pub fn q(&self, s: &Tensor, a: &Tensor) -> Result<Tensor> {
+        let x = self.net.spread(&Tensor::cat(&[s, a], D::Minus1)?)?;
+        self.net.forward(&x)?.squeeze(D::Minus1)
+    }
+    /// The ensemble mean, [B].
+    pub fn mean_q(&self, s: &Tensor, a: &Tensor) -> Result<Tensor> {
+        self.q(s, a)?.mean(0)
+    }
+}
+
+/// A scalar tensor's value.
+pub fn scalar(t: &Tensor) -> Result<f32> {
+    t.to_dtype(DType::F32)?.to_scalar::<f32>()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ensemble_members_are_independent_maps() {
+        let dev = Device::Cpu;
+        let mut p = Params::default();
+        let mut rng = Rng::new(1);
+        let l = EnsembleLinear::new(&mut p, "l", 2, 3, 1, &mut rng, &dev).unwrap();
+        let x = Tensor::from_vec(vec![1f32, 0., 0., 0., 1., 0.], (2, 1, 3), &dev).unwrap();
+        let y = l.forward(&x).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        let w = l.w.as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        let b = l.b.as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        // Member 0 sees e1: w[0,0,0] + b0; member 1 sees e2: w[1,1,0] + b1.
+        assert!((y[0] - (w[0] + b[0])).abs() < 1e-6 && (y[1] - (w[4] + b[1])).abs() < 1e-6);
+    }
+
+    #[test]
+    fn tanh_gaussian_log_prob_by_hand() {
+        let dev = Device::Cpu;
+        // mu 0, sigma 1, a = tanh(0.5) = 0.462117: log N(0.5) = -0.125 - 0.918939 = -1.043939,
+        // log(1 - a^2) = log(0.786448) = -0.240229 -> log pi = -0.803710 per dim.
+        let mu = Tensor::zeros((1, 1), DType::F32, &dev).unwrap();
+        let ls = Tensor::zeros((1, 1), DType::F32, &dev).unwrap();
+        let a = Tensor::new(&[[0.462_117f32]], &dev).unwrap();
+        let lp = tanh_gaussian_log_prob(&mu, &ls, &a).unwrap().to_vec1::<f32>().unwrap();
+        assert!((lp[0] + 0.803_71).abs() < 1e-3, "{lp:?}");
+    }
+
+    #[test]
+    fn gaussian_kl_by_hand() {
+        let dev = Device::Cpu;
+        // p = N(1, 1), q = N(0, e^2): log e - 0 + (1 + 1) / (2 e^2) - 0.5 = 1 + 0.135335 - 0.5.
+        let t = |v: f32| Tensor::new(&[[v]], &dev).unwrap();
+        let kl = gaussian_kl(&t(1.0), &t(0.0), &t(0.0), &t(1.0)).unwrap().to_vec1::<f32>().unwrap();
+        assert!((kl[0] - 0.635_335).abs() < 1e-5, "{kl:?}");
+    }
+
+    #[test]
+    fn polyak_moves_targets_towards_sources() {
+        let dev = Device::Cpu;
+        let mut p = Params::default();
+        let mut rng = Rng::new(2);
+        let a = EnsembleMlp::new(&mut p, "a", 1, &[2, 3, 1], &mut rng, &dev).unwrap();
+        let b = EnsembleMlp::new(&mut p, "b", 1, &[2, 3, 1], &mut rng, &dev).unwrap();
+        let before = b.layers[0].w.as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        let src = a.layers[0].w.as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        b.polyak(&a, 0.25).unwrap();
+        let after = b.layers[0].w.as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        for i in 0..after.len() {
+            assert!((after[i] - (0.75 * before[i] + 0.25 * src[i])).abs() < 1e-6);
+        }
+    }
+}
