@@ -18,6 +18,8 @@ pub enum Error {
     Usage(String),
     /// The environment reached a state it cannot continue from.
     Env(String),
+    /// A tensor operation of the agent failed (shape, NaN check, checkpoint I/O).
+    Model(String),
 }
 
 impl Error {
@@ -38,6 +40,7 @@ impl fmt::Display for Error {
             Error::Io { path, source } => write!(f, "{}: {source}", path.display()),
             Error::Usage(m) => write!(f, "{m}"),
             Error::Env(m) => write!(f, "environment: {m}"),
+            Error::Model(m) => write!(f, "agent: {m}"),
         }
     }
 }
@@ -55,6 +58,12 @@ impl std::error::Error for Error {
 impl From<traci::TraciError> for Error {
     fn from(e: traci::TraciError) -> Self {
         Error::Traci(e)
+    }
+}
+
+impl From<candle_core::Error> for Error {
+    fn from(e: candle_core::Error) -> Self {
+        Error::Model(e.to_string())
     }
 }
 

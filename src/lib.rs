@@ -7,7 +7,9 @@
 //! environment benchmark ([`bench_env`]) and the command line ([`cli`]). The TraCI protocol lives
 //! in the `traci` workspace crate.
 
+pub mod agent;
 pub mod agent_config;
+pub mod agent_offline;
 pub mod bench_env;
 pub mod buffer;
 pub mod cli;
@@ -29,5 +31,6 @@ pub mod scene;
 pub mod scripted;
 pub mod sumo;
 pub mod sumo_env;
+pub mod train;
 
 pub use error::{Error, Result};

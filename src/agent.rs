@@ -1,0 +1,382 @@
+//! The Brain-SAD agent: its networks and state, and the online step of Section 3.1-3.3.
+//!
+//! One call of [`Agent::act`] reads top to bottom like the paper:
+//! 1. sample N_c candidates from the old long-term policy (eq 2, 5);
+//! 2. imagine L steps from each with the K-member ensemble: Fear per candidate (eq 2-3, 6);
+//! 3. update NE / 5-HT from the first candidate's Fear (the "one prior action") and gate (eq 4);
+//! 4. long-term: Psi, posterior weights, eta and lambda, one M-step, then sample the executed
+//!    action from the updated policy (eq 6-11); short-term: the risk action projected onto the
+//!    dynamic fear boundary (eq 12-15).
+//!
+//! Storing the transition and the offline update (eq 16-20) are in `agent_offline`.
+
+use candle_core::{DType, Device, Result, Tensor, Var, D};
+use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+
+use crate::agent_config::{AgentConfig, GateMode};
+use crate::buffer::ReplayBuffer;
+use crate::env::{Action, Observation};
+use crate::fear::{fear_signal, gate_step, GateParams, Signals};
+use crate::nets::{gaussian_kl, tanh_gaussian_log_prob, Actor, Critics, EnvModel, Normaliser, Params, ShortActor};
+use crate::observation::OBS_DIM;
+use crate::posterior::{advantages, fear_cost, fit_eta, posterior_weights, update_lambda, weight_entropy};
+use crate::projection::{brake_bound, project, risk_brake_demands};
+use crate::rng::Rng;
+
+pub const ACTION_DIM: usize = 2;
+
+/// What one online step computed: the per-step values for metrics and traces.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepTrace {
+    /// Fear of the prior action (eq 3), and its two parts.
+    pub fear: f64,
+    pub p_col: f64,
+    pub deviation: f64,
+    pub ne: f64,
+    pub serotonin: f64,
+    pub gate: f64,
+    /// Selected policy: true = long-term.
+    pub long: bool,
+    /// Long-term: the candidates' posterior weights and their entropy.
+    pub weights: Vec<f64>,
+    pub weight_entropy: f64,
+    /// Short-term: the risk action and its projection; the bound used.
+    pub risk_action: Option<Action>,
+    pub safe_action: Option<Action>,
+    pub brake_bound: Option<f64>,
+    pub lambda: f64,
+    pub eta: f64,
+    /// The M-step's loss (long-term steps).
+    pub actor_loss: Option<f64>,
+    /// The executed action.
+    pub action: Action,
+}
+
+fn adamw(vars: Vec<Var>, lr: f64) -> Result<AdamW> {
+    AdamW::new(vars, ParamsAdamW { lr, weight_decay: 0.0, ..ParamsAdamW::default() })
+}
+
+fn vec_of(t: &Tensor) -> Result<Vec<f32>> {
+    t.flatten_all()?.to_dtype(DType::F32)?.to_vec1::<f32>()
+}
+
+/// Every network, its optimiser, and the agent's non-network state.
+pub struct Agent {
+    pub cfg: AgentConfig,
+    pub dev: Device,
+    pub rng: Rng,
+    pub model_params: Params,
+    pub model: EnvModel,
+    pub actor_params: Params,
+    pub actor: Actor,
+    /// pi_old of eq (11)'s KL: a Polyak-averaged copy of the actor (with one M-step per
+    /// environment step, the KL to theta_{t-1} itself would have zero gradient).
+    pub actor_target_params: Params,
+    pub actor_target: Actor,
+    pub critic_params: Params,
+    pub reward_critics: Critics,
+    pub cost_critics: Critics,
+    pub short_critic: Critics,
+    pub target_params: Params,
+    pub reward_target: Critics,
+    pub cost_target: Critics,
+    pub short_target: Critics,
+    pub short_params: Params,
+    pub short_actor: ShortActor,
+    /// eq (4)'s raw parameters: eta = sigmoid(raw), gamma = sigmoid(raw).
+    pub gate_params: Params,
+    pub gate_raw: [Var; 4],
+    pub gate: GateParams,
+    pub opt_model: AdamW,
+    pub opt_actor: AdamW,
+    pub opt_critics: AdamW,
+    pub opt_short: AdamW,
+    pub opt_gate: AdamW,
+    pub normaliser: Normaliser,
+    pub fitted_at: usize,
+    pub buffer: ReplayBuffer,
+    pub signals: Signals,
+    pub lambda: f64,
+    pub eta: f64,
+    /// Environment steps taken and offline updates made.
+    pub steps: usize,
+    pub updates: usize,
+    pub episode: u32,
+    pub episode_step: u32,
+}
+
+fn logit(p: f64) -> f32 {
+    (p / (1.0 - p)).ln() as f32
+}
+
+impl Agent {
+    pub fn new(cfg: AgentConfig, seed: u64) -> Result<Self> {
+        let dev = Device::Cpu;
+        let mut rng = Rng::new(seed);
+        let (s, a, h) = (OBS_DIM, ACTION_DIM, cfg.hidden);
+        let mut model_params = Params::default();
+        let model = EnvModel::new(&mut model_params, cfg.ensemble_size, s, a, h, &mut rng, &dev)?;
+        let mut actor_params = Params::default();
+        let actor = Actor::new(&mut actor_params, "actor", s, a, h, &mut rng, &dev)?;
+        let mut actor_target_params = Params::default();
+        let actor_target = Actor::new(&mut actor_target_params, "actor_target", s, a, h, &mut rng, &dev)?;
+        actor_target.net.copy_from(&actor.net)?;
+        let n = cfg.critics;
+        let mut critic_params = Params::default();
+        let reward_critics = Critics::new(&mut critic_params, "reward_critics", n, s, a, h, &mut rng, &dev)?;
+        let cost_critics = Critics::new(&mut critic_params, "cost_critics", n, s, a, h, &mut rng, &dev)?;
+        let short_critic = Critics::new(&mut critic_params, "short_critics", n, s, a, h, &mut rng, &dev)?;
+        let mut target_params = Params::default();
+        let reward_target = Critics::new(&mut target_params, "reward_target", n, s, a, h, &mut rng, &dev)?;
+        let cost_target = Critics::new(&mut target_params, "cost_target", n, s, a, h, &mut rng, &dev)?;
+        let short_target = Critics::new(&mut target_params, "short_target", n, s, a, h, &mut rng, &dev)?;
+        reward_target.net.copy_from(&reward_critics.net)?;
+        cost_target.net.copy_from(&cost_critics.net)?;
+        short_target.net.copy_from(&short_critic.net)?;
+        let mut short_params = Params::default();
+        let short_actor = ShortActor::new(&mut short_params, s, a, h, &mut rng, &dev)?;
+        let mut gate_params = Params::default();
+        let (e0, g0) = (logit(cfg.gate_eta_init), logit(cfg.gate_gamma_init));
+        let mut raw = Vec::new();
+        for (name, v) in [("gate.eta_ne", e0), ("gate.gamma_ne", g0), ("gate.eta_5ht", e0), ("gate.gamma_5ht", g0)] {
+            let var = Var::from_tensor(&Tensor::new(v, &dev)?)?;
+            gate_params.named.push((name.into(), var.clone()));
+            raw.push(var);
+        }
+        let gate_raw: [Var; 4] = raw.try_into().map_err(|_| candle_core::Error::Msg("gate".into()))?;
+        let opt_model = adamw(model_params.vars(), cfg.lr_model)?;
+        let opt_actor = adamw(actor_params.vars(), cfg.lr_actor)?;
+        let opt_critics = adamw(critic_params.vars(), cfg.lr_critic)?;
+        let opt_short = adamw(short_params.vars(), cfg.lr_short_actor)?;
+        let opt_gate = adamw(gate_params.vars(), cfg.lr_gate)?;
+        let mut agent = Agent {
+            buffer: ReplayBuffer::new(cfg.buffer_capacity),
+            lambda: cfg.lambda_init,
+            eta: cfg.eta_init,
+            cfg,
+            dev,
+            rng,
+            model_params,
+            model,
+            actor_params,
+            actor,
+            actor_target_params,
+            actor_target,
+            critic_params,
+            reward_critics,
+            cost_critics,
+            short_critic,
+            target_params,
+            reward_target,
+            cost_target,
+            short_target,
+            short_params,
+            short_actor,
+            gate_params,
+            gate_raw,
+            gate: GateParams { eta_ne: 0.0, gamma_ne: 0.0, eta_5ht: 0.0, gamma_5ht: 0.0 },
+            opt_model,
+            opt_actor,
+            opt_critics,
+            opt_short,
+            opt_gate,
+            normaliser: Normaliser::identity(OBS_DIM),
+            fitted_at: 0,
+            signals: Signals::default(),
+            steps: 0,
+            updates: 0,
+            episode: 0,
+            episode_step: 0,
+        };
+        agent.refresh_gate()?;
+        Ok(agent)
+    }
+
+    /// Reads eq (4)'s parameters out of their raw variables.
+    pub fn refresh_gate(&mut self) -> Result<()> {
+        let v: Vec<f64> = self.gate_raw.iter().map(|r| r.as_tensor().to_scalar::<f32>().map(|x| crate::fear::sigmoid(x as f64))).collect::<Result<_>>()?;
+        self.gate = GateParams { eta_ne: v[0], gamma_ne: v[1], eta_5ht: v[2], gamma_5ht: v[3] };
+        Ok(())
+    }
+
+    /// Signals back to 0.5 at an episode's start.
+    pub fn start_episode(&mut self) {
+        self.signals = Signals::default();
+        self.episode_step = 0;
+    }
+
+    fn state_tensor(&self, s: &[f32]) -> Result<Tensor> {
+        Tensor::from_slice(s, (s.len() / OBS_DIM, OBS_DIM), &self.dev)
+    }
+
+    fn normal_tensor(&mut self, shape: &[usize]) -> Result<Tensor> {
+        let n = shape.iter().product();
+        Tensor::from_vec(self.rng.normals(n), shape, &self.dev)
+    }
+
+    /// Samples tanh(mu + sigma eps): mu, log_std [B, A] -> [B, A].
+    fn sample_actions(&mut self, mu: &Tensor, log_std: &Tensor) -> Result<Tensor> {
+        let eps = self.normal_tensor(mu.dims())?;
+        (mu + (log_std.exp()? * eps)?)?.tanh()
+    }
+
+    /// Eq (2)-(3): L-step imagination from (s, a_i) for every candidate with all K members
+    /// batched: returns per candidate (Fear, mean p_col, mean sigma).
+    pub fn imagine(&mut self, s: &[f32], candidates: &Tensor) -> Result<Vec<(f64, f64, f64)>> {
+        let (k, n, l) = (self.cfg.ensemble_size, candidates.dim(0)?, self.cfg.horizon);
+        let (mean, std) = self.normaliser.tensors(&self.dev)?;
+        let z0 = self.state_tensor(s)?.broadcast_sub(&mean)?.broadcast_div(&std)?;
+        let mut z = z0.unsqueeze(0)?.broadcast_as((k, n, OBS_DIM))?.contiguous()?;
+        let mut a = candidates.unsqueeze(0)?.broadcast_as((k, n, ACTION_DIM))?.contiguous()?;
+        let mut p_sum = Tensor::zeros((k, n), DType::F32, &self.dev)?;
+        let mut sigma_sum = Tensor::zeros((k, n), DType::F32, &self.dev)?;
+        for step in 0..l {
+            let out = self.model.forward(&z, &a)?;
+            let sigma = out.log_std.exp()?;
+            p_sum = (p_sum + candle_nn::ops::sigmoid(&out.col_logit)?.squeeze(D::Minus1)?)?;
+            sigma_sum = (sigma_sum + sigma.mean(D::Minus1)?)?;
+            let eps = self.normal_tensor(&[k, n, OBS_DIM])?;
+            z = ((z + out.delta)? + (sigma * eps)?)?;
+            if step + 1 < l {
+                // The old policy acts at the imagined state (back in state units).
+                let s_hat = z.broadcast_mul(&std)?.broadcast_add(&mean)?.reshape((k * n, OBS_DIM))?;
+                let (mu, ls) = self.actor.dist(&s_hat)?;
+                a = self.sample_actions(&mu, &ls)?.reshape((k, n, ACTION_DIM))?;
+            }
+        }
+        let norm = (k * l) as f64;
+        let p = vec_of(&p_sum.sum(0)?)?;
+        let sg = vec_of(&sigma_sum.sum(0)?)?;
+        let beta = self.cfg.beta;
+        Ok(p.iter().zip(&sg).map(|(p, s)| {
+            let (p, s) = (*p as f64 / norm, *s as f64 / norm);
+            (fear_signal(p, s, beta), p, s)
+        }).collect())
+    }
+
+    /// Eq (4) and the ablations' alternatives: (g_PFC, long-term selected?).
+    fn select_policy(&mut self, fear: f64) -> (f64, bool) {
+        let (signals, g) = gate_step(&self.gate, self.signals, fear);
+        self.signals = signals;
+        let g = match self.cfg.ablation.gate {
+            GateMode::Learned => g,
+            GateMode::Random => self.rng.uniform() as f64,
+            GateMode::LongOnly => 1.0,
+            GateMode::ShortOnly => 0.0,
+        };
+        (g, g > 0.5)
+    }
+
+    /// (fit eta by the dual?, KL weight of eq 11): the trust-region ablation, read here only.
+    fn trust_region(&self) -> (bool, f64) {
+        if self.cfg.ablation.trust_region {
+            (true, self.cfg.kl_weight)
+        } else {
+            (false, 0.0)
+        }
+    }
+
+    /// Eq (6)-(11) for the current state and candidates; returns the executed action.
+    fn long_term_step(&mut self, s: &[f32], candidates: &Tensor, fears: &[f64], trace: &mut StepTrace) -> Result<Action> {
+        let n = candidates.dim(0)?;
+        let st = self.state_tensor(s)?;
+        let s_rep = st.broadcast_as((n, OBS_DIM))?.contiguous()?;
+        let q_r: Vec<f64> = vec_of(&self.reward_critics.mean_q(&s_rep, candidates)?)?.into_iter().map(f64::from).collect();
+        let q_c: Vec<f64> = vec_of(&self.cost_critics.mean_q(&s_rep, candidates)?)?.into_iter().map(f64::from).collect();
+        let with_fear = self.cfg.ablation.fear_in_cost;
+        let psi: Vec<f64> = q_c.iter().zip(fears).map(|(c, f)| fear_cost(*c, *f, self.cfg.phi, self.cfg.gamma, with_fear)).collect();
+        let multiplier = self.cfg.ablation.fear_cost_multiplier;
+        let lambda = if multiplier { self.lambda } else { 0.0 };
+        let adv = advantages(&q_r, &psi, lambda);
+        let (fit, kl_weight) = self.trust_region();
+        if fit {
+            self.eta = fit_eta(&adv, self.eta, self.cfg.eps_kl, self.cfg.eta_steps);
+        }
+        let w = posterior_weights(&adv, self.eta);
+        if multiplier {
+            let expected: f64 = w.iter().zip(&psi).map(|(w, p)| w * p).sum();
+            self.lambda = update_lambda(self.lambda, expected, self.cfg.eps_fear, self.cfg.lambda_lr);
+        }
+        // M-step (eq 11): weighted log-likelihood of the candidates at s, plus the KL to
+        // pi_old at s and at recent buffer states.
+        let (mu, ls) = self.actor.dist(&st)?;
+        let wt = Tensor::from_vec(w.iter().map(|x| *x as f32).collect::<Vec<_>>(), n, &self.dev)?;
+        let logp = tanh_gaussian_log_prob(&mu.broadcast_as((n, ACTION_DIM))?, &ls.broadcast_as((n, ACTION_DIM))?, candidates)?;
+        let mut loss = (logp * wt)?.sum_all()?.neg()?;
+        if kl_weight > 0.0 {
+            let mut states = s.to_vec();
+            states.extend(self.buffer.recent_states(self.cfg.online_batch));
+            let sb = self.state_tensor(&states)?;
+            let (mu_b, ls_b) = self.actor.dist(&sb)?;
+            let (mu_o, ls_o) = self.actor_target.dist(&sb)?;
+            let kl = gaussian_kl(&mu_b, &ls_b, &mu_o.detach(), &ls_o.detach())?.mean_all()?;
+            loss = (loss + (kl * kl_weight)?)?;
+        }
+        trace.actor_loss = Some(loss.to_scalar::<f32>()? as f64);
+        self.opt_actor.backward_step(&loss)?;
+        self.actor_target.net.polyak(&self.actor.net, self.cfg.tau)?;
+        trace.weight_entropy = weight_entropy(&w);
+        trace.weights = w;
+        // The executed action: sampled from the updated policy theta_t.
+        let (mu, ls) = self.actor.dist(&st)?;
+        let a = vec_of(&self.sample_actions(&mu, &ls)?)?;
+        Ok([a[0], a[1]])
+    }
+
+    /// Eq (12)-(15)'s normalised braking bound for an observation.
+    pub fn bound_of(&self, obs: &Observation, max_brake: f64) -> Option<f64> {
+        let n: Vec<(f64, f64)> = obs.neighbours.iter().filter(|n| n.id.is_some()).map(|n| (n.dist, n.closing_speed)).collect();
+        brake_bound(&risk_brake_demands(&n, self.cfg.dist_risk, self.cfg.ttc_risk, self.cfg.dist_min), max_brake)
+    }
+
+    /// Eq (12)-(15): risk action + exploration noise, projected (per the projection ablation).
+    fn short_term_step(&mut self, obs: &Observation, max_brake: f64, trace: &mut StepTrace) -> Result<Action> {
+        let a = vec_of(&self.short_actor.forward(&self.state_tensor(&obs.state)?)?)?;
+        let noise = self.cfg.short_noise as f32;
+        let risk = [a[0] + noise * self.rng.normal(), a[1] + noise * self.rng.normal()];
+        let bound = self.bound_of(obs, max_brake);
+        let safe = project(risk, bound, self.cfg.ablation.projection);
+        trace.risk_action = Some(risk);
+        trace.safe_action = Some(safe);
+        trace.brake_bound = bound;
+        Ok(safe)
+    }
+
+    /// The online step: the action to execute in `obs`, and what was computed on the way.
+    pub fn act(&mut self, obs: &Observation, max_brake: f64) -> Result<(Action, StepTrace)> {
+        let s = obs.state;
+        // 1. Candidates from the old long-term policy (candidate 0 is the prior action).
+        let (mu, ls) = self.actor.dist(&self.state_tensor(&s)?)?;
+        let nc = self.cfg.candidates;
+        let candidates = self.sample_actions(&mu.broadcast_as((nc, ACTION_DIM))?.contiguous()?, &ls.broadcast_as((nc, ACTION_DIM))?.contiguous()?)?;
+        // 2. Scene imagination: Fear per candidate.
+        let imagined = if self.cfg.needs_imagination() { self.imagine(&s, &candidates)? } else { vec![(0.0, 0.0, 0.0); nc] };
+        let fears: Vec<f64> = imagined.iter().map(|x| x.0).collect();
+        // 3. Policy selection.
+        let (gate, long) = self.select_policy(fears[0]);
+        let mut trace = StepTrace {
+            fear: fears[0],
+            p_col: imagined[0].1,
+            deviation: imagined[0].2,
+            ne: self.signals.ne,
+            serotonin: self.signals.serotonin,
+            gate,
+            long,
+            weights: Vec::new(),
+            weight_entropy: 0.0,
+            risk_action: None,
+            safe_action: None,
+            brake_bound: None,
+            lambda: self.lambda,
+            eta: self.eta,
+            actor_loss: None,
+            action: [0.0; 2],
+        };
+        // 4. The selected policy acts.
+        let action = if long { self.long_term_step(&s, &candidates, &fears, &mut trace)? } else { self.short_term_step(obs, max_brake, &mut trace)? };
+        trace.lambda = self.lambda;
+        trace.eta = self.eta;
+        trace.action = action;
+        Ok((action, trace))
+    }
+}

@@ -1,0 +1,181 @@
+//! The agent's side of Section 3.4: storing each transition, and every `offline_every` steps
+//! the offline update of eq (20) = w_model eq(16) + w_gate eq(17) + w_long eq(18) +
+//! w_short eq(19): one backward of the weighted sum for the model, the gate and all critics
+//! (each group with its own Adam learning rate), and a separate backward for the short-term
+//! actor's term (its critic-to-actor part must not move the critic).
+
+use candle_core::{Result, Tensor};
+use candle_nn::Optimizer;
+
+use crate::agent::{Agent, StepTrace, ACTION_DIM};
+use crate::buffer::{Row, Rows, NO_BOUND};
+use crate::env::{Ending, Observation, Transition};
+use crate::losses::{bce_with_logits, ensemble_mse, gate_loss, gaussian_nll, mean_sq_dist, td_targets};
+use crate::nets::Normaliser;
+use crate::observation::OBS_DIM;
+use crate::projection::project;
+
+/// The losses of one offline update (NaN where a part had no rows yet).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LossTrace {
+    pub update: usize,
+    /// Eq (16): Gaussian NLL and collision BCE.
+    pub model_nll: f64,
+    pub model_bce: f64,
+    /// Eq (17).
+    pub gate: f64,
+    /// Eq (18): reward and cost critics.
+    pub reward_critic: f64,
+    pub cost_critic: f64,
+    /// Eq (19): short-term critic and actor.
+    pub short_critic: f64,
+    pub short_actor: f64,
+    /// Eq (20)'s weighted sum (without the actor term, stepped on its own).
+    pub total: f64,
+}
+
+fn value(t: &Tensor) -> Result<f64> {
+    Ok(t.to_scalar::<f32>()? as f64)
+}
+
+impl Agent {
+    /// Stores the transition made by `act`; runs an offline update when one is due.
+    pub fn observe(&mut self, prev: &Observation, trace: &StepTrace, t: &Transition, max_brake: f64) -> Result<Option<LossTrace>> {
+        let bound_next = self.bound_of(&t.obs, max_brake).map(|b| b as f32).unwrap_or(NO_BOUND);
+        self.buffer.push(Row {
+            s: prev.state,
+            a: trace.action,
+            s_next: t.obs.state,
+            r: t.reward as f32,
+            c: t.cost as f32,
+            fear: trace.fear as f32,
+            long: trace.long,
+            y: false,
+            col: t.info.collision,
+            done: matches!(t.ending, Some(e) if e != Ending::Timeout),
+            episode: self.episode,
+            step: self.episode_step,
+            bound_next,
+        });
+        self.steps += 1;
+        self.episode_step += 1;
+        if let Some(e) = t.ending {
+            self.buffer.end_episode(e == Ending::Collision);
+            self.episode += 1;
+        }
+        if self.steps >= self.cfg.warmup_steps && self.steps % self.cfg.offline_every.max(1) == 0 {
+            return self.offline_update().map(Some);
+        }
+        Ok(None)
+    }
+
+    fn tensor(&self, v: &[f32], cols: usize) -> Result<Tensor> {
+        Tensor::from_slice(v, (v.len() / cols, cols), &self.dev)
+    }
+
+    /// Eq (20) once.
+    pub fn offline_update(&mut self) -> Result<LossTrace> {
+        let cfg = self.cfg.clone();
+        // The model's normaliser, refitted whenever the buffer has grown by a tenth.
+        if self.buffer.len() as f64 > 1.1 * self.fitted_at as f64 {
+            self.normaliser = Normaliser::fit(self.buffer.states(), OBS_DIM);
+            self.fitted_at = self.buffer.len();
+        }
+        let mut trace = LossTrace {
+            update: self.updates,
+            model_nll: f64::NAN,
+            model_bce: f64::NAN,
+            gate: f64::NAN,
+            reward_critic: f64::NAN,
+            cost_critic: f64::NAN,
+            short_critic: f64::NAN,
+            short_actor: f64::NAN,
+            total: 0.0,
+        };
+        // Eq (16): every member on the same batch; targets in normalised units.
+        let b = self.buffer.sample(cfg.batch_size, Rows::All, &mut self.rng);
+        let (mean, std) = self.normaliser.tensors(&self.dev)?;
+        let z = self.tensor(&b.s, OBS_DIM)?.broadcast_sub(&mean)?.broadcast_div(&std)?;
+        let z_next = self.tensor(&b.s_next, OBS_DIM)?.broadcast_sub(&mean)?.broadcast_div(&std)?;
+        let net = &self.model.net;
+        let out = self.model.forward(&net.spread(&z)?, &net.spread(&self.tensor(&b.a, ACTION_DIM)?)?)?;
+        let nll = gaussian_nll(&net.spread(&(z_next - &z)?)?, &out.delta, &out.log_std)?;
+        let col = self.tensor(&b.col, 1)?;
+        let bce = bce_with_logits(&out.col_logit, &col.unsqueeze(0)?)?;
+        trace.model_nll = value(&nll)?;
+        trace.model_bce = value(&bce)?;
+        let mut total = ((nll + (bce * cfg.col_weight)?)? * cfg.w_model)?;
+
+        // Eq (17): the gate along a stored episode segment (only when the gate is learned).
+        if cfg.ablation.gate == crate::agent_config::GateMode::Learned {
+            let seg = self.buffer.episode_segment(cfg.gate_segment, &mut self.rng);
+            if !seg.is_empty() {
+                let raw = [self.gate_raw[0].as_tensor(), self.gate_raw[1].as_tensor(), self.gate_raw[2].as_tensor(), self.gate_raw[3].as_tensor()];
+                let g = gate_loss(raw, &seg, [cfg.gate_w_safe, cfg.gate_w_reward, cfg.gate_w_ne, cfg.gate_w_5ht])?;
+                trace.gate = value(&g)?;
+                total = (total + (g * cfg.w_gate)?)?;
+            }
+        }
+
+        // Eq (18): reward and cost critics on long-term rows, next actions from the policy.
+        let lb = self.buffer.sample(cfg.batch_size, Rows::Long, &mut self.rng);
+        if lb.len > 0 {
+            let (s, a, s2) = (self.tensor(&lb.s, OBS_DIM)?, self.tensor(&lb.a, ACTION_DIM)?, self.tensor(&lb.s_next, OBS_DIM)?);
+            let (mu, ls) = self.actor.dist(&s2)?;
+            let eps = Tensor::from_vec(self.rng.normals(lb.len * ACTION_DIM), (lb.len, ACTION_DIM), &self.dev)?;
+            let a2 = (mu + (ls.exp()? * eps)?)?.tanh()?.detach();
+            let qr_next: Vec<f32> = self.reward_target.mean_q(&s2, &a2)?.to_vec1()?;
+            let qc_next: Vec<f32> = self.cost_target.mean_q(&s2, &a2)?.to_vec1()?;
+            let yr = Tensor::from_vec(td_targets(&lb.r, &lb.done, &qr_next, cfg.gamma), lb.len, &self.dev)?;
+            let yc = Tensor::from_vec(td_targets(&lb.c, &lb.done, &qc_next, cfg.gamma), lb.len, &self.dev)?;
+            let lr = ensemble_mse(&self.reward_critics.q(&s, &a)?, &yr)?;
+            let lc = ensemble_mse(&self.cost_critics.q(&s, &a)?, &yc)?;
+            trace.reward_critic = value(&lr)?;
+            trace.cost_critic = value(&lc)?;
+            total = (total + ((lr + lc)? * cfg.w_long_critic)?)?;
+        }
+
+        // Eq (19): the short-term critic on short-term rows; the next safe action is the
+        // short-term actor's, projected with s' 's stored bound.
+        let sb = self.buffer.sample(cfg.batch_size, Rows::Short, &mut self.rng);
+        let mut actor_loss = None;
+        if sb.len > 0 {
+            let (s, a, s2) = (self.tensor(&sb.s, OBS_DIM)?, self.tensor(&sb.a, ACTION_DIM)?, self.tensor(&sb.s_next, OBS_DIM)?);
+            let raw_next = self.short_actor.forward(&s2)?.flatten_all()?.to_vec1::<f32>()?;
+            let mut safe_next = Vec::with_capacity(raw_next.len());
+            for (i, a) in raw_next.chunks(ACTION_DIM).enumerate() {
+                let bound = (sb.bound_next[i] < NO_BOUND).then_some(sb.bound_next[i] as f64);
+                safe_next.extend(project([a[0], a[1]], bound, cfg.ablation.projection));
+            }
+            let a2 = self.tensor(&safe_next, ACTION_DIM)?;
+            let q_next: Vec<f32> = self.short_target.mean_q(&s2, &a2)?.to_vec1()?;
+            let y = Tensor::from_vec(td_targets(&sb.r, &sb.done, &q_next, cfg.gamma), sb.len, &self.dev)?;
+            let lq = ensemble_mse(&self.short_critic.q(&s, &a)?, &y)?;
+            trace.short_critic = value(&lq)?;
+            total = (total + (lq * cfg.w_short)?)?;
+            // Actor: -(1 - beta) Q(s, pi(s)) + beta ||pi(s) - a_safe||^2.
+            let a_hat = self.short_actor.forward(&s)?;
+            let q = self.short_critic.mean_q(&s, &a_hat)?.mean_all()?;
+            let imitation = mean_sq_dist(&a_hat, &a)?;
+            let la = ((q * -(1.0 - cfg.imitation_weight))? + (imitation * cfg.imitation_weight)?)?;
+            trace.short_actor = value(&la)?;
+            actor_loss = Some((la * cfg.w_short)?);
+        }
+
+        trace.total = value(&total)?;
+        let grads = total.backward()?;
+        self.opt_model.step(&grads)?;
+        self.opt_critics.step(&grads)?;
+        self.opt_gate.step(&grads)?;
+        if let Some(la) = actor_loss {
+            let grads = la.backward()?;
+            self.opt_short.step(&grads)?;
+        }
+        for (t, s) in [(&self.reward_target, &self.reward_critics), (&self.cost_target, &self.cost_critics), (&self.short_target, &self.short_critic)] {
+            t.net.polyak(&s.net, cfg.tau)?;
+        }
+        self.refresh_gate()?;
+        self.updates += 1;
+        Ok(trace)
+    }
+}
