@@ -17,7 +17,7 @@ use crate::agent_config::{AgentConfig, GateMode};
 use crate::buffer::ReplayBuffer;
 use crate::env::{Action, Observation};
 use crate::fear::{fear_signal, gate_step, GateParams, Signals};
-use crate::nets::{gaussian_kl, tanh_gaussian_log_prob, Actor, Critics, EnvModel, Normaliser, Params, ShortActor};
+use crate::nets::{gaussian_kl, mean_penalty, tanh_gaussian_log_prob, Actor, Critics, EnvModel, Normaliser, Params, ShortActor};
 use crate::observation::OBS_DIM;
 use crate::posterior::{advantages, fear_cost, fit_eta, posterior_weights, update_lambda, weight_entropy};
 use crate::projection::{brake_bound, project, risk_brake_demands};
@@ -117,9 +117,9 @@ impl Agent {
         let mut model_params = Params::default();
         let model = EnvModel::new(&mut model_params, cfg.ensemble_size, s, a, h, &mut rng, &dev)?;
         let mut actor_params = Params::default();
-        let actor = Actor::new(&mut actor_params, "actor", s, a, h, &mut rng, &dev)?;
+        let actor = Actor::new(&mut actor_params, "actor", s, a, h, cfg.actor_log_std_min, &mut rng, &dev)?;
         let mut actor_target_params = Params::default();
-        let actor_target = Actor::new(&mut actor_target_params, "actor_target", s, a, h, &mut rng, &dev)?;
+        let actor_target = Actor::new(&mut actor_target_params, "actor_target", s, a, h, cfg.actor_log_std_min, &mut rng, &dev)?;
         actor_target.net.copy_from(&actor.net)?;
         let n = cfg.critics;
         let mut critic_params = Params::default();
@@ -297,12 +297,28 @@ impl Agent {
             let expected: f64 = w.iter().zip(&psi).map(|(w, p)| w * p).sum();
             self.lambda = update_lambda(self.lambda, expected, self.cfg.eps_fear, self.cfg.lambda_lr);
         }
-        // M-step (eq 11): weighted log-likelihood of the candidates at s, plus the KL to
-        // pi_old at s and at recent buffer states.
+        // The M-step waits for the warm-up: before it, the critics are untrained and their
+        // arbitrary ranking would drag the policy away.
+        if self.steps >= self.cfg.warmup_steps {
+            trace.actor_loss = Some(self.m_step(s, candidates, &w, kl_weight)?);
+        }
+        trace.weight_entropy = weight_entropy(&w);
+        trace.weights = w;
+        // The executed action: sampled from the updated policy theta_t.
+        let (mu, ls) = self.actor.dist(&st)?;
+        let a = vec_of(&self.sample_actions(&mu, &ls)?)?;
+        Ok([a[0], a[1]])
+    }
+
+    /// Eq (11), one gradient step: -sum_i w_i log pi_theta(a_i | s) + beta_KL KL(pi_theta ||
+    /// pi_old) at s and at recent buffer states. Returns the loss before the step.
+    pub fn m_step(&mut self, s: &[f32], candidates: &Tensor, w: &[f64], kl_weight: f64) -> Result<f64> {
+        let n = candidates.dim(0)?;
+        let st = self.state_tensor(s)?;
         let (mu, ls) = self.actor.dist(&st)?;
         let wt = Tensor::from_vec(w.iter().map(|x| *x as f32).collect::<Vec<_>>(), n, &self.dev)?;
         let logp = tanh_gaussian_log_prob(&mu.broadcast_as((n, ACTION_DIM))?, &ls.broadcast_as((n, ACTION_DIM))?, candidates)?;
-        let mut loss = (logp * wt)?.sum_all()?.neg()?;
+        let mut loss = ((logp * wt)?.sum_all()?.neg()? + mean_penalty(&mu)?)?;
         if kl_weight > 0.0 {
             let mut states = s.to_vec();
             states.extend(self.buffer.recent_states(self.cfg.online_batch));
@@ -312,15 +328,10 @@ impl Agent {
             let kl = gaussian_kl(&mu_b, &ls_b, &mu_o.detach(), &ls_o.detach())?.mean_all()?;
             loss = (loss + (kl * kl_weight)?)?;
         }
-        trace.actor_loss = Some(loss.to_scalar::<f32>()? as f64);
+        let value = loss.to_scalar::<f32>()? as f64;
         self.opt_actor.backward_step(&loss)?;
         self.actor_target.net.polyak(&self.actor.net, self.cfg.tau)?;
-        trace.weight_entropy = weight_entropy(&w);
-        trace.weights = w;
-        // The executed action: sampled from the updated policy theta_t.
-        let (mu, ls) = self.actor.dist(&st)?;
-        let a = vec_of(&self.sample_actions(&mu, &ls)?)?;
-        Ok([a[0], a[1]])
+        Ok(value)
     }
 
     /// Eq (12)-(15)'s normalised braking bound for an observation.

@@ -77,7 +77,7 @@ pub struct AgentConfig {
     /// Hidden width of every MLP (two hidden layers). Default 256.
     pub hidden: usize,
     /// Learning rates (Adam): ensemble model, critics, long-term actor (online M-step),
-    /// short-term actor, gate parameters. Defaults 1e-3, 3e-4, 3e-4, 3e-4, 1e-2.
+    /// short-term actor, gate parameters. Defaults 1e-3, 3e-4, 1e-4, 3e-4, 1e-2.
     pub lr_model: f64,
     pub lr_critic: f64,
     pub lr_actor: f64,
@@ -96,8 +96,12 @@ pub struct AgentConfig {
     pub eps_fear: f64,
     /// eps_KL (eq 7): KL trust region of the E-step. Default 0.1.
     pub eps_kl: f64,
-    /// beta_KL (eq 11): weight of KL(pi_theta || pi_old) in the M-step. Default 1.0.
+    /// beta_KL (eq 11): weight of KL(pi_theta || pi_old) in the M-step. Default 10 (with 1,
+    /// Adam's per-step moves drag the policy into tanh saturation before the critics learn).
     pub kl_weight: f64,
+    /// Floor of the long-term actor's log std (keeps exploration alive: the weighted
+    /// maximum-likelihood M-step on finite candidate sets shrinks the std). Default -1.5.
+    pub actor_log_std_min: f64,
     /// eta's start (and its fixed value when the trust region is ablated). Default 1.0.
     pub eta_init: f64,
     /// lambda's start. Default 0.0.
@@ -131,6 +135,10 @@ pub struct AgentConfig {
     pub w_gate: f64,
     pub w_long_critic: f64,
     pub w_short: f64,
+    /// eq (16)'s p_col target is 1 on the rows within this many steps before a collision
+    /// (a per-step label would be 1 on one row in hundreds, leaving p_col ~ 0). Default 10
+    /// (1 s).
+    pub collision_horizon: usize,
     /// eq (16)'s lambda: weight of the collision BCE. Default 1.0.
     pub col_weight: f64,
     /// eq (17)'s lambda_safe, lambda_Reward, lambda_NE, lambda_5HT. Defaults 1.
@@ -158,7 +166,7 @@ impl Default for AgentConfig {
             hidden: 256,
             lr_model: 1e-3,
             lr_critic: 3e-4,
-            lr_actor: 3e-4,
+            lr_actor: 1e-4,
             lr_short_actor: 3e-4,
             lr_gate: 1e-2,
             gamma: 0.99,
@@ -167,7 +175,8 @@ impl Default for AgentConfig {
             phi: 0.5,
             eps_fear: 0.2,
             eps_kl: 0.1,
-            kl_weight: 1.0,
+            kl_weight: 10.0,
+            actor_log_std_min: -1.5,
             eta_init: 1.0,
             lambda_init: 0.0,
             lambda_lr: 0.01,
@@ -186,6 +195,7 @@ impl Default for AgentConfig {
             w_gate: 1.0,
             w_long_critic: 1.0,
             w_short: 1.0,
+            collision_horizon: 10,
             col_weight: 1.0,
             gate_w_safe: 1.0,
             gate_w_reward: 1.0,

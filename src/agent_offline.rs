@@ -8,7 +8,7 @@ use candle_core::{Result, Tensor};
 use candle_nn::Optimizer;
 
 use crate::agent::{Agent, StepTrace, ACTION_DIM};
-use crate::buffer::{Row, Rows, NO_BOUND};
+use crate::buffer::{Batch, Row, Rows, NO_BOUND};
 use crate::env::{Ending, Observation, Transition};
 use crate::losses::{bce_with_logits, ensemble_mse, gate_loss, gaussian_nll, mean_sq_dist, td_targets};
 use crate::nets::Normaliser;
@@ -32,6 +32,16 @@ pub struct LossTrace {
     pub short_actor: f64,
     /// Eq (20)'s weighted sum (without the actor term, stepped on its own).
     pub total: f64,
+}
+
+/// What one offline update trains on.
+#[derive(Debug, Clone)]
+pub struct OfflineBatches {
+    pub all: Batch,
+    pub long: Batch,
+    pub short: Batch,
+    /// An episode segment from its first row (eq 17).
+    pub segment: Vec<Row>,
 }
 
 fn value(t: &Tensor) -> Result<f64> {
@@ -60,7 +70,7 @@ impl Agent {
         self.steps += 1;
         self.episode_step += 1;
         if let Some(e) = t.ending {
-            self.buffer.end_episode(e == Ending::Collision);
+            self.buffer.end_episode(e == Ending::Collision, self.cfg.collision_horizon);
             self.episode += 1;
         }
         if self.steps >= self.cfg.warmup_steps && self.steps % self.cfg.offline_every.max(1) == 0 {
@@ -73,14 +83,32 @@ impl Agent {
         Tensor::from_slice(v, (v.len() / cols, cols), &self.dev)
     }
 
-    /// Eq (20) once.
+    /// Eq (20) once, on freshly sampled batches.
     pub fn offline_update(&mut self) -> Result<LossTrace> {
-        let cfg = self.cfg.clone();
         // The model's normaliser, refitted whenever the buffer has grown by a tenth.
         if self.buffer.len() as f64 > 1.1 * self.fitted_at as f64 {
             self.normaliser = Normaliser::fit(self.buffer.states(), OBS_DIM);
             self.fitted_at = self.buffer.len();
         }
+        let batches = self.sample_batches();
+        self.update_on(&batches)
+    }
+
+    /// The batches one offline update uses.
+    pub fn sample_batches(&mut self) -> OfflineBatches {
+        let n = self.cfg.batch_size;
+        let segment = self.buffer.episode_segment(self.cfg.gate_segment, &mut self.rng).into_iter().cloned().collect();
+        OfflineBatches {
+            all: self.buffer.sample(n, Rows::All, &mut self.rng),
+            long: self.buffer.sample(n, Rows::Long, &mut self.rng),
+            short: self.buffer.sample(n, Rows::Short, &mut self.rng),
+            segment,
+        }
+    }
+
+    /// Eq (20) on given batches.
+    pub fn update_on(&mut self, batches: &OfflineBatches) -> Result<LossTrace> {
+        let cfg = self.cfg.clone();
         let mut trace = LossTrace {
             update: self.updates,
             model_nll: f64::NAN,
@@ -93,7 +121,10 @@ impl Agent {
             total: 0.0,
         };
         // Eq (16): every member on the same batch; targets in normalised units.
-        let b = self.buffer.sample(cfg.batch_size, Rows::All, &mut self.rng);
+        let b = &batches.all;
+        if b.len == 0 {
+            return Ok(trace);
+        }
         let (mean, std) = self.normaliser.tensors(&self.dev)?;
         let z = self.tensor(&b.s, OBS_DIM)?.broadcast_sub(&mean)?.broadcast_div(&std)?;
         let z_next = self.tensor(&b.s_next, OBS_DIM)?.broadcast_sub(&mean)?.broadcast_div(&std)?;
@@ -108,7 +139,7 @@ impl Agent {
 
         // Eq (17): the gate along a stored episode segment (only when the gate is learned).
         if cfg.ablation.gate == crate::agent_config::GateMode::Learned {
-            let seg = self.buffer.episode_segment(cfg.gate_segment, &mut self.rng);
+            let seg: Vec<&Row> = batches.segment.iter().collect();
             if !seg.is_empty() {
                 let raw = [self.gate_raw[0].as_tensor(), self.gate_raw[1].as_tensor(), self.gate_raw[2].as_tensor(), self.gate_raw[3].as_tensor()];
                 let g = gate_loss(raw, &seg, [cfg.gate_w_safe, cfg.gate_w_reward, cfg.gate_w_ne, cfg.gate_w_5ht])?;
@@ -118,7 +149,7 @@ impl Agent {
         }
 
         // Eq (18): reward and cost critics on long-term rows, next actions from the policy.
-        let lb = self.buffer.sample(cfg.batch_size, Rows::Long, &mut self.rng);
+        let lb = &batches.long;
         if lb.len > 0 {
             let (s, a, s2) = (self.tensor(&lb.s, OBS_DIM)?, self.tensor(&lb.a, ACTION_DIM)?, self.tensor(&lb.s_next, OBS_DIM)?);
             let (mu, ls) = self.actor.dist(&s2)?;
@@ -137,7 +168,7 @@ impl Agent {
 
         // Eq (19): the short-term critic on short-term rows; the next safe action is the
         // short-term actor's, projected with s' 's stored bound.
-        let sb = self.buffer.sample(cfg.batch_size, Rows::Short, &mut self.rng);
+        let sb = &batches.short;
         let mut actor_loss = None;
         if sb.len > 0 {
             let (s, a, s2) = (self.tensor(&sb.s, OBS_DIM)?, self.tensor(&sb.a, ACTION_DIM)?, self.tensor(&sb.s_next, OBS_DIM)?);

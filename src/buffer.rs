@@ -21,7 +21,8 @@ pub struct Row {
     pub long: bool,
     /// y: the episode ended in a collision (set on every row of the episode at its end).
     pub y: bool,
-    /// This step collided.
+    /// eq (16)'s p_col target: a collision at this step or within the configured horizon
+    /// after it (`AgentConfig::collision_horizon`).
     pub col: bool,
     /// s' is terminal (collision, off-road, success): no bootstrap. Timeouts are not.
     pub done: bool,
@@ -113,13 +114,18 @@ impl ReplayBuffer {
         self.episode_starts.retain(|g| *g >= oldest);
     }
 
-    /// Ends the current episode; `collided` sets y on all of its rows.
-    pub fn end_episode(&mut self, collided: bool) {
+    /// Ends the current episode. `collided` sets y on all of its rows, and the collision
+    /// label `col` on its last `horizon` rows (a collision within `horizon` steps).
+    pub fn end_episode(&mut self, collided: bool, horizon: usize) {
         if let Some(start) = self.current_start.take() {
             if collided {
-                for g in start.max(self.oldest())..self.written {
+                let first = start.max(self.oldest());
+                for g in first..self.written {
                     let i = (g % self.capacity as u64) as usize;
                     self.rows[i].y = true;
+                    if g + horizon as u64 >= self.written {
+                        self.rows[i].col = true;
+                    }
                 }
             }
         }
@@ -211,13 +217,15 @@ mod tests {
         for t in 0..3 {
             b.push(row(0, t, true));
         }
-        b.end_episode(false);
+        b.end_episode(false, 2);
         for t in 0..4 {
             b.push(row(1, t, false));
         }
-        b.end_episode(true);
+        b.end_episode(true, 2);
         assert!((0..3).all(|g| !b.row(g).y));
         assert!((3..7).all(|g| b.row(g).y));
+        // The last two rows of the crashed episode carry the collision label.
+        assert_eq!((0..7).map(|g| b.row(g).col).collect::<Vec<_>>(), [false, false, false, false, false, true, true]);
         assert_eq!(b.long_rows(), 3);
     }
 
@@ -228,7 +236,7 @@ mod tests {
             for t in 0..3 {
                 b.push(row(e, t, t % 2 == 0));
             }
-            b.end_episode(false);
+            b.end_episode(false, 1);
         }
         assert_eq!(b.len(), 5);
         // Rows 4..9 remain: episode 1 steps 1-2 and episode 2 steps 0-2; only episode 2's

@@ -166,26 +166,35 @@ impl EnvModel {
     }
 }
 
-/// log std of the long-term actor is clamped to [ACTOR_LOG_STD_MIN, ACTOR_LOG_STD_MAX].
-pub const ACTOR_LOG_STD_MIN: f64 = -5.0;
+/// log std of the long-term actor is clamped to [log_std_min, ACTOR_LOG_STD_MAX].
 pub const ACTOR_LOG_STD_MAX: f64 = 1.0;
+/// Beyond +-ACTOR_MEAN_MAX the pre-tanh mean pays a quadratic penalty in the M-step
+/// ([`mean_penalty`]), so the policy cannot saturate tanh so far that all candidates coincide
+/// and the posterior weights can no longer move it (tanh(2) = 0.96).
+pub const ACTOR_MEAN_MAX: f64 = 2.0;
+
+/// sum over dims of max(|mu| - ACTOR_MEAN_MAX, 0)^2, mean over rows.
+pub fn mean_penalty(mu: &Tensor) -> Result<Tensor> {
+    (mu.abs()? - ACTOR_MEAN_MAX)?.relu()?.sqr()?.sum(D::Minus1)?.mean_all()
+}
 
 /// The long-term tanh-Gaussian policy: a = tanh(u), u ~ N(mu(s), sigma(s)^2).
 pub struct Actor {
     pub net: EnsembleMlp,
     pub action_dim: usize,
+    pub log_std_min: f64,
 }
 
 impl Actor {
-    pub fn new(p: &mut Params, name: &str, s: usize, a: usize, hidden: usize, rng: &mut Rng, dev: &Device) -> Result<Self> {
-        Ok(Actor { net: EnsembleMlp::new(p, name, 1, &[s, hidden, hidden, 2 * a], rng, dev)?, action_dim: a })
+    pub fn new(p: &mut Params, name: &str, s: usize, a: usize, hidden: usize, log_std_min: f64, rng: &mut Rng, dev: &Device) -> Result<Self> {
+        Ok(Actor { net: EnsembleMlp::new(p, name, 1, &[s, hidden, hidden, 2 * a], rng, dev)?, action_dim: a, log_std_min })
     }
     /// s [B, S] (or [1, B, S] already spread) -> (mu, log_std), each [B, A].
     pub fn dist(&self, s: &Tensor) -> Result<(Tensor, Tensor)> {
         let x = if s.rank() == 2 { s.unsqueeze(0)? } else { s.clone() };
         let out = self.net.forward(&x)?.squeeze(0)?;
         let a = self.action_dim;
-        let log_std = out.narrow(D::Minus1, a, a)?.clamp(ACTOR_LOG_STD_MIN, ACTOR_LOG_STD_MAX)?;
+        let log_std = out.narrow(D::Minus1, a, a)?.clamp(self.log_std_min, ACTOR_LOG_STD_MAX)?;
         Ok((out.narrow(D::Minus1, 0, a)?, log_std))
     }
 }

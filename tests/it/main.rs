@@ -1,8 +1,10 @@
 //! brainsad's one integration-test binary. Every test here drives a real SUMO process (found
 //! or installed by `brainsad::sumo::locate`) or the real `brainsad` binary.
 
+mod agent;
 mod cli;
 mod common;
 mod custom;
 mod scenes;
+mod toy;
 mod traci_live;

@@ -1,0 +1,113 @@
+//! A tiny synthetic environment for the agent's learning tests (a test fixture only: results
+//! always come from SUMO). A 1-D car starts at 0 m at 5 m/s and must reach 80 m within 20 s;
+//! in half of the episodes (by seed) a stopped obstacle stands at 50 m for the first 12 s, and
+//! touching it is a collision. The observation has the real environment's layout: the obstacle
+//! in the front sector, the other sectors empty, ego speed and heading.
+
+use brainsad::env::{Action, Ending, Environment, Observation, StepInfo, Transition};
+use brainsad::geometry::Pose;
+use brainsad::observation::{Neighbour, OBS_DIM, SPEED_SCALE};
+use brainsad::reward;
+use brainsad::rng::Rng;
+
+pub const GOAL: f64 = 80.0;
+pub const OBSTACLE_AT: f64 = 50.0;
+pub const OBSTACLE_FOR: f64 = 12.0;
+pub const RADIUS: f64 = 50.0;
+const CAR: f64 = 4.0;
+
+pub struct ToyEnv {
+    x: f64,
+    v: f64,
+    t: f64,
+    steps: u32,
+    obstacle: bool,
+}
+
+impl ToyEnv {
+    pub fn new() -> Self {
+        ToyEnv { x: 0.0, v: 5.0, t: 0.0, steps: 0, obstacle: false }
+    }
+    fn gap(&self) -> Option<f64> {
+        (self.obstacle && self.t < OBSTACLE_FOR).then(|| OBSTACLE_AT - self.x - CAR)
+    }
+    fn observe(&self) -> Observation {
+        let mut neighbours: [Neighbour; 6] = std::array::from_fn(|i| Neighbour::empty(i, RADIUS));
+        if let Some(gap) = self.gap().filter(|g| *g <= RADIUS) {
+            neighbours[1] = Neighbour {
+                id: Some("obstacle".into()),
+                dist: gap.max(0.0),
+                bearing: 0.0,
+                closing_speed: self.v,
+                rel_heading: 0.0,
+                ttc: brainsad::observation::line_of_sight_ttc(gap.max(0.0), self.v),
+            };
+        }
+        let ego = Pose { x: self.x, y: 0.0, heading: 0.0, length: CAR, width: 1.8, speed: self.v };
+        let state = brainsad::observation::state_vector(&neighbours, &ego, RADIUS);
+        assert_eq!(state.len(), OBS_DIM);
+        let _ = SPEED_SCALE;
+        Observation { state, neighbours, ego_speed: self.v, speed_limit: 15.0, to_junction: f64::INFINITY, in_junction: false }
+    }
+}
+
+impl Environment for ToyEnv {
+    fn reset(&mut self, seed: u64) -> brainsad::Result<Observation> {
+        let mut rng = Rng::new(seed);
+        *self = ToyEnv { obstacle: rng.uniform() < 0.5, ..ToyEnv::new() };
+        Ok(self.observe())
+    }
+    fn step(&mut self, action: Action) -> brainsad::Result<Transition> {
+        let a = action[1].clamp(-1.0, 1.0) as f64;
+        let accel = if a >= 0.0 { 3.0 * a } else { 6.0 * a };
+        let x0 = self.x;
+        self.v = (self.v + accel * 0.1).clamp(0.0, 15.0);
+        self.x += self.v * 0.1;
+        self.t += 0.1;
+        self.steps += 1;
+        let collision = self.gap().is_some_and(|g| g <= 0.0);
+        let ending = if collision {
+            Some(Ending::Collision)
+        } else if self.x >= GOAL {
+            Some(Ending::Success)
+        } else if self.steps >= 200 {
+            Some(Ending::Timeout)
+        } else {
+            None
+        };
+        let obs = self.observe();
+        let min_ttc = obs.neighbours[1].ttc;
+        let progress = (self.x.min(GOAL) - x0).max(0.0);
+        let info = StepInfo {
+            time: self.t,
+            ego: Pose { x: self.x, y: 0.0, heading: 0.0, length: CAR, width: 1.8, speed: self.v },
+            ego_accel: accel,
+            speed_limit: 15.0,
+            lateral_offset: 0.0,
+            neighbours: obs.neighbours.clone(),
+            min_ttc,
+            collision,
+            progress,
+            route_done: self.x.min(GOAL),
+            route_length: GOAL,
+            refused: Vec::new(),
+            poses: Vec::new(),
+        };
+        Ok(Transition {
+            reward: reward::reward(progress, GOAL, self.v, 15.0, ending),
+            cost: reward::cost(min_ttc, collision),
+            obs,
+            ending,
+            info,
+        })
+    }
+    fn max_brake(&self) -> f64 {
+        6.0
+    }
+    fn max_accel(&self) -> f64 {
+        3.0
+    }
+    fn max_steps(&self) -> u32 {
+        200
+    }
+}
