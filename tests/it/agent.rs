@@ -168,3 +168,28 @@ fn the_agent_drives_real_sumo() {
     assert_eq!(stats.len(), 2);
     assert!(stats.iter().all(|s| s.steps > 0 && s.mean_fear >= 0.0 && s.mean_fear <= 1.0));
 }
+
+#[test]
+fn a_checkpoint_restores_weights_and_state() {
+    let mut env = ToyEnv::new();
+    let mut agent = Agent::new(small(AgentConfig::default()), 11).unwrap();
+    train(&mut agent, &mut env, 3, 50, &mut Quiet).unwrap();
+    let dir = crate::common::tempdir("checkpoint");
+    agent.save(&dir).unwrap();
+    let mut loaded = Agent::load(&dir).unwrap();
+    assert_eq!(weights(&agent), weights(&loaded));
+    assert_eq!((agent.lambda, agent.eta, agent.steps, agent.updates), (loaded.lambda, loaded.eta, loaded.steps, loaded.updates));
+    assert_eq!(agent.normaliser, loaded.normaliser);
+    assert_eq!(agent.cfg, loaded.cfg);
+    // Same state, same generator: the same imagination, Fear and gate on the next step.
+    let obs = env.reset(99).unwrap();
+    agent.start_episode();
+    loaded.start_episode();
+    let (_, t1) = agent.act(&obs, 6.0).unwrap();
+    let (_, t2) = loaded.act(&obs, 6.0).unwrap();
+    assert_eq!((t1.fear, t1.gate, t1.long), (t2.fear, t2.gate, t2.long));
+    // A damaged checkpoint names the file.
+    std::fs::write(dir.join("agent_state.json"), "{}").unwrap();
+    let err = Agent::load(&dir).err().unwrap().to_string();
+    assert!(err.contains("agent_state.json"), "{err}");
+}

@@ -1,0 +1,102 @@
+//! Agent checkpoints: every network's variables in one safetensors file, the non-network state
+//! (lambda, eta, the normaliser, counters, the random generator) and the config as JSON.
+//! Loading restores a run to continue from; the replay buffer and the optimisers' moment
+//! estimates are not saved (the buffer refills, Adam restarts its moments).
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::agent::Agent;
+use crate::agent_config::AgentConfig;
+use crate::error::{Error, Result};
+use crate::nets::Normaliser;
+use crate::rng::Rng;
+
+pub const WEIGHTS_FILE: &str = "weights.safetensors";
+pub const STATE_FILE: &str = "agent_state.json";
+
+/// The non-network state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AgentState {
+    pub config: AgentConfig,
+    pub lambda: f64,
+    pub eta: f64,
+    pub normaliser: Normaliser,
+    pub fitted_at: usize,
+    pub steps: usize,
+    pub updates: usize,
+    pub episode: u32,
+    pub rng: Rng,
+}
+
+impl Agent {
+    fn all_params(&self) -> Vec<&crate::nets::Params> {
+        vec![
+            &self.model_params,
+            &self.actor_params,
+            &self.actor_target_params,
+            &self.critic_params,
+            &self.target_params,
+            &self.short_params,
+            &self.gate_params,
+        ]
+    }
+
+    /// Writes `dir/weights.safetensors` and `dir/agent_state.json`.
+    pub fn save(&self, dir: &Path) -> Result<()> {
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+        let mut tensors = HashMap::new();
+        for p in self.all_params() {
+            for (name, v) in &p.named {
+                tensors.insert(name.clone(), v.as_tensor().clone());
+            }
+        }
+        let weights = dir.join(WEIGHTS_FILE);
+        candle_core::safetensors::save(&tensors, &weights).map_err(|e| Error::Model(format!("{}: {e}", weights.display())))?;
+        let state = AgentState {
+            config: self.cfg.clone(),
+            lambda: self.lambda,
+            eta: self.eta,
+            normaliser: self.normaliser.clone(),
+            fitted_at: self.fitted_at,
+            steps: self.steps,
+            updates: self.updates,
+            episode: self.episode,
+            rng: self.rng.clone(),
+        };
+        let path = dir.join(STATE_FILE);
+        let text = serde_json::to_string_pretty(&state).expect("state serialises");
+        std::fs::write(&path, text).map_err(|e| Error::io(&path, e))
+    }
+
+    /// Rebuilds an agent from a checkpoint directory written by [`Agent::save`].
+    pub fn load(dir: &Path) -> Result<Self> {
+        let path = dir.join(STATE_FILE);
+        let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+        let state: AgentState =
+            serde_json::from_str(&text).map_err(|e| Error::Model(format!("{}: not an agent state: {e}", path.display())))?;
+        let mut agent = Agent::new(state.config.clone(), 0)?;
+        let weights = dir.join(WEIGHTS_FILE);
+        let tensors = candle_core::safetensors::load(&weights, &agent.dev).map_err(|e| Error::Model(format!("{}: {e}", weights.display())))?;
+        for p in agent.all_params() {
+            for (name, v) in &p.named {
+                let t = tensors
+                    .get(name)
+                    .ok_or_else(|| Error::Model(format!("{}: no tensor '{name}' (a checkpoint of another config?)", weights.display())))?;
+                v.set(t).map_err(|e| Error::Model(format!("{}: '{name}': {e}", weights.display())))?;
+            }
+        }
+        agent.lambda = state.lambda;
+        agent.eta = state.eta;
+        agent.normaliser = state.normaliser;
+        agent.fitted_at = state.fitted_at;
+        agent.steps = state.steps;
+        agent.updates = state.updates;
+        agent.episode = state.episode;
+        agent.rng = state.rng;
+        agent.refresh_gate()?;
+        Ok(agent)
+    }
+}
