@@ -101,6 +101,8 @@ pub struct RolloutArgs {
 pub enum BenchCommand {
     /// Environment steps per second on scene C, against the Python TraCI client and SUMO alone.
     Env(crate::bench_env::BenchEnvArgs),
+    /// One online step and one offline update of the agent at default sizes on one thread.
+    Agent(crate::bench_agent::BenchAgentArgs),
 }
 
 /// Parses `--action "s,a"`.
@@ -151,6 +153,7 @@ pub fn run(cli: Cli) -> Result<()> {
         }
         Command::Scene(SceneCommand::Rollout(args)) => rollout(sumo_flag, args),
         Command::Bench(BenchCommand::Env(args)) => crate::bench_env::run(sumo_flag, &args),
+        Command::Bench(BenchCommand::Agent(args)) => crate::bench_agent::run(&args),
     }
 }
 

@@ -1,0 +1,169 @@
+//! `brainsad bench agent`: the time of one online step (candidates, imagination, critics,
+//! posterior, M-step) and of one offline update (eq 20) at the default sizes, on one thread,
+//! with a breakdown and the achieved GFLOP/s next to a plain 1024^3 matmul's measured in the
+//! same run; and PyTorch's times for the same shapes when scripts/bench/torch_agent.py has
+//! been run (it installs torch itself and writes its figures to the cache).
+
+use std::time::Instant;
+
+use candle_core::{Device, Tensor};
+use clap::Args;
+
+use crate::agent::{Agent, ACTION_DIM};
+use crate::agent_config::AgentConfig;
+use crate::buffer::{Row, NO_BOUND};
+use crate::env::Observation;
+use crate::error::Result;
+use crate::observation::{Neighbour, OBS_DIM};
+use crate::posterior::{advantages, fear_cost, fit_eta, posterior_weights};
+use crate::rng::Rng;
+
+#[derive(Args, Debug)]
+pub struct BenchAgentArgs {
+    /// Repetitions of each measured operation.
+    #[arg(long, default_value_t = 30)]
+    pub reps: usize,
+    /// Threads for candle's matmuls (the targets are for one).
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
+}
+
+/// Median seconds of `reps` runs of `f` (after one warm-up run).
+fn time<F: FnMut() -> Result<()>>(reps: usize, mut f: F) -> Result<f64> {
+    f()?;
+    let mut t = Vec::with_capacity(reps);
+    for _ in 0..reps {
+        let s = Instant::now();
+        f()?;
+        t.push(s.elapsed().as_secs_f64());
+    }
+    t.sort_by(f64::total_cmp);
+    Ok(t[t.len() / 2])
+}
+
+/// FLOPs of an MLP forward on `rows` inputs: 2 * rows * sum(in * out).
+fn mlp_flops(rows: usize, sizes: &[usize]) -> f64 {
+    2.0 * rows as f64 * sizes.windows(2).map(|w| (w[0] * w[1]) as f64).sum::<f64>()
+}
+
+fn random_observation(rng: &mut Rng) -> Observation {
+    let mut state = [0f32; OBS_DIM];
+    for v in state.iter_mut() {
+        *v = rng.symmetric();
+    }
+    Observation {
+        state,
+        neighbours: std::array::from_fn(|i| Neighbour::empty(i, 50.0)),
+        ego_speed: 8.0,
+        speed_limit: 13.89,
+        to_junction: 50.0,
+        in_junction: false,
+    }
+}
+
+pub fn run(args: &BenchAgentArgs) -> Result<()> {
+    // candle's CPU matmuls run on rayon's pool; this must be set before the pool starts.
+    std::env::set_var("RAYON_NUM_THREADS", args.threads.to_string());
+    let dev = Device::Cpu;
+    let cfg = AgentConfig::default();
+    let (k, n, l, h) = (cfg.ensemble_size, cfg.candidates, cfg.horizon, cfg.hidden);
+    println!("bench agent: K = {k}, hidden = {h}, L = {l}, N_c = {n}, N_q = {}, batch = {}, threads = {}", cfg.critics, cfg.batch_size, args.threads);
+
+    // The plain matmul, for the machine's attainable GFLOP/s.
+    let a = Tensor::randn(0f32, 1.0, (1024, 1024), &dev)?;
+    let b = Tensor::randn(0f32, 1.0, (1024, 1024), &dev)?;
+    let mm = time(args.reps.min(10), || {
+        a.matmul(&b)?.sum_all()?.to_scalar::<f32>()?;
+        Ok(())
+    })?;
+    let peak = 2.0 * 1024f64.powi(3) / mm / 1e9;
+    println!("  plain 1024^3 matmul:           {:8.2} ms   {:6.1} GFLOP/s", mm * 1e3, peak);
+
+    let mut agent = Agent::new(cfg.clone(), 1)?;
+    let mut rng = Rng::new(2);
+    // A buffer of synthetic rows, for the KL states and the offline update.
+    for i in 0..2048u32 {
+        let o = random_observation(&mut rng);
+        let o2 = random_observation(&mut rng);
+        agent.buffer.push(Row {
+            s: o.state,
+            a: [rng.symmetric(), rng.symmetric()],
+            s_next: o2.state,
+            r: rng.uniform(),
+            c: rng.uniform(),
+            fear: rng.uniform(),
+            long: i % 2 == 0,
+            y: false,
+            col: i % 50 == 0,
+            done: i % 100 == 99,
+            episode: i / 100,
+            step: i % 100,
+            bound_next: NO_BOUND,
+        });
+    }
+    agent.steps = cfg.warmup_steps;
+    let obs = random_observation(&mut rng);
+    let s = obs.state;
+    let st = Tensor::from_slice(&s, (1, OBS_DIM), &dev)?;
+
+    // The online step's parts.
+    let sample = time(args.reps, || {
+        let (mu, ls) = agent.actor.dist(&st)?;
+        let eps = Tensor::randn(0f32, 1.0, (n, ACTION_DIM), &dev)?;
+        (mu.broadcast_add(&(ls.exp()?.broadcast_mul(&eps))?))?.tanh()?.sum_all()?.to_scalar::<f32>()?;
+        Ok(())
+    })?;
+    let cands = Tensor::rand(-0.9f32, 0.9, (n, ACTION_DIM), &dev)?;
+    let imagine = time(args.reps, || Ok(agent.imagine(&s, &cands).map(|_| ())?))?;
+    let im_flops = l as f64 * mlp_flops(k * n, &[OBS_DIM + ACTION_DIM, h, h, 2 * OBS_DIM + 1])
+        + (l - 1) as f64 * mlp_flops(k * n, &[OBS_DIM, h, h, 2 * ACTION_DIM]);
+    let s_rep = st.broadcast_as((n, OBS_DIM))?.contiguous()?;
+    let critics = time(args.reps, || {
+        agent.reward_critics.mean_q(&s_rep, &cands)?.sum_all()?.to_scalar::<f32>()?;
+        agent.cost_critics.mean_q(&s_rep, &cands)?.sum_all()?.to_scalar::<f32>()?;
+        Ok(())
+    })?;
+    let q: Vec<f64> = (0..n).map(|i| (i as f64 * 0.37).sin()).collect();
+    let fears: Vec<f64> = (0..n).map(|i| (i as f64 * 0.11).cos().abs()).collect();
+    let posterior = time(args.reps, || {
+        let psi: Vec<f64> = q.iter().zip(&fears).map(|(c, f)| fear_cost(*c, *f, 0.5, 0.99, true)).collect();
+        let adv = advantages(&q, &psi, 0.3);
+        let eta = fit_eta(&adv, 1.0, 0.1, cfg.eta_steps);
+        std::hint::black_box(posterior_weights(&adv, eta));
+        Ok(())
+    })?;
+    let w = posterior_weights(&q, 1.0);
+    let mstep = time(args.reps, || Ok(agent.m_step(&s, &cands, &w, cfg.kl_weight).map(|_| ())?))?;
+    let online = time(args.reps, || Ok(agent.act(&obs, 6.0).map(|_| ())?))?;
+    let gflops = im_flops / imagine / 1e9;
+    println!("  online step (act, long-term):  {:8.2} ms   (target < 12 ms)", online * 1e3);
+    println!("    candidates:                  {:8.2} ms", sample * 1e3);
+    println!(
+        "    imagination:                 {:8.2} ms   {:6.1} GFLOP/s = {:.0}% of the plain matmul (target >= 70%)",
+        imagine * 1e3,
+        gflops,
+        100.0 * gflops / peak
+    );
+    println!("    reward + cost critics:       {:8.2} ms", critics * 1e3);
+    println!("    posterior (psi, eta, w):     {:8.2} ms", posterior * 1e3);
+    println!("    M-step (eq 11, one step):    {:8.2} ms", mstep * 1e3);
+
+    // The offline update on fixed batches.
+    let batches = agent.sample_batches();
+    let offline = time(args.reps, || Ok(agent.update_on(&batches).map(|_| ())?))?;
+    println!("  offline update (eq 20):        {:8.2} ms   (target < 40 ms)", offline * 1e3);
+
+    // PyTorch's figures for the same shapes, if its script has run on this machine.
+    let torch = crate::sumo::cache_dir().join("bench-torch.json");
+    match std::fs::read_to_string(&torch) {
+        Ok(text) => {
+            let v: serde_json::Value = serde_json::from_str(&text).unwrap_or_default();
+            let f = |k: &str| v.get(k).and_then(|x| x.as_f64()).unwrap_or(f64::NAN);
+            println!("  PyTorch {} (from {}):", v.get("torch").and_then(|x| x.as_str()).unwrap_or("?"), torch.display());
+            println!("    1024^3 matmul {:.2} ms; imagination {:.2} ms (ours {:.2}); online step {:.2} ms (ours {:.2}); offline update {:.2} ms (ours {:.2})",
+                f("matmul_ms"), f("imagination_ms"), imagine * 1e3, f("online_ms"), online * 1e3, f("offline_ms"), offline * 1e3);
+        }
+        Err(_) => println!("  PyTorch: not measured here (run scripts/bench/torch_agent.py; it installs torch itself)"),
+    }
+    Ok(())
+}
