@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
-# The quickstart, from a fresh machine: builds brainsad, installs SUMO when missing, and drives
-# the cautious scripted policy through scene A for three episodes, writing one CSV row per step.
-# (When the sweep lands, this runs experiments/quickstart.yaml instead.)
+# The quickstart, from a fresh machine: builds brainsad, installs SUMO when missing, runs
+# experiments/quickstart.yaml (scene A, Brain-SAD FULL and the short-term-only ablation, small
+# budgets) and writes the report. Run again, it skips the completed runs.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/brainsad/target}"
 cargo build --release --locked
-mkdir -p results
-"$CARGO_TARGET_DIR/release/brainsad" scene rollout A --policy cautious --seed 1 --episodes 3 \
-  --out results/quickstart-rollout.csv
+bin="$CARGO_TARGET_DIR/release/brainsad"
+"$bin" sweep experiments/quickstart.yaml
+"$bin" report results/quickstart
+echo "quickstart report: results/quickstart/report/report.md"

@@ -31,6 +31,12 @@ pub enum Command {
     /// List, build and roll out scenes.
     #[command(subcommand)]
     Scene(SceneCommand),
+    /// The runs an experiment spec expands into, with their status.
+    Plan(crate::sweep::PlanArgs),
+    /// Run an experiment spec's runs (skipping completed ones).
+    Sweep(crate::sweep::SweepArgs),
+    /// Tables 1-5 and training curves from a results directory.
+    Report(crate::report::ReportArgs),
     /// Benchmarks, reported as ratios against comparators measured in the same run.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -152,6 +158,18 @@ pub fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Scene(SceneCommand::Rollout(args)) => rollout(sumo_flag, args),
+        Command::Plan(args) => crate::sweep::plan(&args),
+        Command::Sweep(args) => {
+            let s = crate::sweep::sweep(&args, sumo_flag)?;
+            if s.interrupted {
+                return Err(Error::Interrupted);
+            }
+            if !s.failed.is_empty() {
+                return Err(Error::Usage(format!("{} run(s) failed (see above); rerun them with --rerun-failed", s.failed.len())));
+            }
+            Ok(())
+        }
+        Command::Report(args) => crate::report::report(&args),
         Command::Bench(BenchCommand::Env(args)) => crate::bench_env::run(sumo_flag, &args),
         Command::Bench(BenchCommand::Agent(args)) => crate::bench_agent::run(&args),
     }

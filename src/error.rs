@@ -20,6 +20,8 @@ pub enum Error {
     Env(String),
     /// A tensor operation of the agent failed (shape, NaN check, checkpoint I/O).
     Model(String),
+    /// Stopped by Ctrl-C (or --fail-fast) between episodes.
+    Interrupted,
 }
 
 impl Error {
@@ -41,6 +43,7 @@ impl fmt::Display for Error {
             Error::Usage(m) => write!(f, "{m}"),
             Error::Env(m) => write!(f, "environment: {m}"),
             Error::Model(m) => write!(f, "agent: {m}"),
+            Error::Interrupted => write!(f, "interrupted"),
         }
     }
 }

@@ -4,8 +4,15 @@ use clap::Parser;
 
 fn main() {
     let cli = brainsad::cli::Cli::parse();
-    if let Err(e) = brainsad::cli::run(cli) {
-        eprintln!("brainsad: error: {e}");
-        std::process::exit(1);
+    match brainsad::cli::run(cli) {
+        Ok(()) => {}
+        Err(brainsad::Error::Interrupted) => {
+            eprintln!("brainsad: interrupted; completed runs are kept, run the same command again to go on");
+            std::process::exit(130);
+        }
+        Err(e) => {
+            eprintln!("brainsad: error: {e}");
+            std::process::exit(1);
+        }
     }
 }

@@ -6,5 +6,6 @@ mod cli;
 mod common;
 mod custom;
 mod scenes;
+mod sweep;
 mod toy;
 mod traci_live;

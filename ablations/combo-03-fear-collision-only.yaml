@@ -1,0 +1,2 @@
+# Combo 3: Fear from the imagined collision risk only.
+beta: 1.0

@@ -1,0 +1,257 @@
+//! One run of a sweep, in its own directory `<slug>-<hash>`: the resolved config, the
+//! provenance, the episodes and steps tables (written as each episode ends), the metrics, the
+//! agent's checkpoint, a log, and last, atomically, the completion marker `DONE`. A run that
+//! failed for good gets `FAILED` with its reason; a directory with neither is stale (killed
+//! mid-run) and is redone.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use serde::Serialize;
+
+use crate::agent::{Agent, StepTrace};
+use crate::agent_offline::LossTrace;
+use crate::env::{Environment, Observation, Transition};
+use crate::error::{Error, Result};
+use crate::prepare::{prepare, CustomEgo};
+use crate::scripted::{Idm, Scripted};
+use crate::spec::{Method, RunSpec, SceneRef};
+use crate::sumo::Sumo;
+use crate::sumo_env::{EnvOptions, SumoEnv};
+use crate::tables::TableWriter;
+use crate::train::{train, EpisodeStats, Observer};
+
+pub const DONE: &str = "DONE";
+pub const FAILED: &str = "FAILED";
+pub const CONFIG: &str = "config.yaml";
+pub const METRICS: &str = "metrics.json";
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Status {
+    New,
+    Done,
+    Failed,
+    Stale,
+}
+
+impl Status {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Status::New => "new",
+            Status::Done => "done",
+            Status::Failed => "failed",
+            Status::Stale => "stale",
+        }
+    }
+}
+
+pub fn status(dir: &Path) -> Status {
+    if dir.join(DONE).is_file() {
+        Status::Done
+    } else if dir.join(FAILED).is_file() {
+        Status::Failed
+    } else if dir.is_dir() {
+        Status::Stale
+    } else {
+        Status::New
+    }
+}
+
+/// Facts about where and how a run was made.
+#[derive(Debug, Clone, Serialize)]
+pub struct Provenance {
+    pub brainsad_version: String,
+    pub git_commit: String,
+    pub git_dirty: bool,
+    pub sumo_version: String,
+    pub agent_seed: u64,
+    pub episode_seeds: String,
+    pub host: String,
+    pub start: String,
+    pub end: Option<String>,
+}
+
+fn now() -> String {
+    let t = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap_or_default();
+    format!("{}", t.as_secs())
+}
+
+/// The git commit and dirty flag of the working directory's repository ("unknown" outside one).
+pub fn git_state() -> (String, bool) {
+    let run = |args: &[&str]| std::process::Command::new("git").args(args).output().ok().filter(|o| o.status.success());
+    match run(&["rev-parse", "HEAD"]) {
+        Some(o) => {
+            let dirty = run(&["status", "--porcelain", "--untracked-files=no"]).map(|o| !o.stdout.is_empty()).unwrap_or(false);
+            (String::from_utf8_lossy(&o.stdout).trim().to_string(), dirty)
+        }
+        None => ("unknown".into(), false),
+    }
+}
+
+fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<()> {
+    let text = serde_json::to_string_pretty(value).expect("serialises");
+    std::fs::write(path, text).map_err(|e| Error::io(path, e))
+}
+
+/// Atomically creates a marker file with `text`.
+pub fn write_marker(dir: &Path, name: &str, text: &str) -> Result<()> {
+    let tmp = dir.join(format!(".{name}.tmp"));
+    std::fs::write(&tmp, text).map_err(|e| Error::io(&tmp, e))?;
+    std::fs::rename(&tmp, dir.join(name)).map_err(|e| Error::io(&dir.join(name), e))
+}
+
+/// Progress of a running run: (episode done, episodes, success rate so far).
+pub type Progress<'a> = &'a (dyn Fn(u32, u32, f64) + Sync);
+
+struct RunObserver<'a> {
+    tables: TableWriter,
+    log: std::fs::File,
+    progress: Progress<'a>,
+    stop: &'a AtomicBool,
+    episodes: u32,
+    successes: u32,
+}
+
+impl Observer for RunObserver<'_> {
+    fn step(&mut self, episode: u32, step: u32, _obs: &Observation, trace: &StepTrace, t: &Transition) -> Result<()> {
+        self.tables.step(episode, step, trace.action, t, Some(trace));
+        Ok(())
+    }
+    fn offline(&mut self, loss: &LossTrace) -> Result<()> {
+        if loss.update % 100 == 0 {
+            let _ = writeln!(self.log, "offline update {}: {loss:?}", loss.update);
+        }
+        Ok(())
+    }
+    fn episode(&mut self, s: &EpisodeStats) -> Result<()> {
+        self.tables.end_episode(s)?;
+        self.successes += (s.ending == crate::env::Ending::Success) as u32;
+        let _ = writeln!(
+            self.log,
+            "episode {} seed {}: {} after {} steps, reward {:.2}, long-term steps {}, mean fear {:.3}",
+            s.episode,
+            s.seed,
+            s.ending.as_str(),
+            s.steps,
+            s.total_reward,
+            s.long_steps,
+            s.mean_fear
+        );
+        (self.progress)(s.episode + 1, self.episodes, self.successes as f64 / (s.episode + 1) as f64);
+        if self.stop.load(Ordering::SeqCst) {
+            return Err(Error::Interrupted);
+        }
+        Ok(())
+    }
+}
+
+fn open_env(run: &RunSpec, sumo: &Sumo, dir: &Path) -> Result<SumoEnv> {
+    let custom = match &run.scene {
+        SceneRef::Custom(c) => CustomEgo { id: c.ego.clone(), route: c.ego_route.clone(), depart: c.ego_depart },
+        SceneRef::Name(_) => CustomEgo::default(),
+    };
+    let scene = prepare(&run.scene_arg, sumo, &custom)?;
+    let opts = EnvOptions { record_poses: false, max_steps: run.max_steps, log_dir: dir.join("sumo") };
+    SumoEnv::new(sumo, scene, opts)
+}
+
+/// Runs `run` in `dir` from scratch (an old partial directory is cleared first).
+pub fn execute(run: &RunSpec, dir: &Path, sumo: &Sumo, progress: Progress, stop: &AtomicBool) -> Result<()> {
+    if dir.exists() {
+        std::fs::remove_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    }
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let config = dir.join(CONFIG);
+    std::fs::write(&config, serde_yaml::to_string(run).expect("run serialises")).map_err(|e| Error::io(&config, e))?;
+    let (git_commit, git_dirty) = git_state();
+    let ep0 = run.seed * 100_000;
+    let mut prov = Provenance {
+        brainsad_version: env!("CARGO_PKG_VERSION").into(),
+        git_commit,
+        git_dirty,
+        sumo_version: sumo.version.clone(),
+        agent_seed: run.seed,
+        episode_seeds: format!("{ep0}..{}", ep0 + run.episodes as u64),
+        host: std::fs::read_to_string("/etc/hostname").unwrap_or_default().trim().to_string(),
+        start: now(),
+        end: None,
+    };
+    write_json(&dir.join("provenance.json"), &prov)?;
+    let log_path = dir.join("log.txt");
+    let log = std::fs::File::create(&log_path).map_err(|e| Error::io(&log_path, e))?;
+    let mut env = open_env(run, sumo, dir)?;
+    let mut obs = RunObserver { tables: TableWriter::new(dir)?, log, progress, stop, episodes: run.episodes, successes: 0 };
+    match &run.method {
+        Method::BrainSad { .. } => {
+            let mut agent = Agent::new(run.agent.clone(), run.seed)?;
+            train(&mut agent, &mut env, run.episodes, ep0, &mut obs)?;
+            agent.save(&dir.join("checkpoint"))?;
+        }
+        Method::Scripted { policy } => {
+            let idm = Idm { yield_oncoming: policy == "cautious", ..Idm::default() };
+            let mut p = Scripted::Idm { idm, max_accel: env.max_accel(), max_brake: env.max_brake() };
+            drive_scripted(&mut env, &mut p, run.episodes, ep0, &mut obs)?;
+        }
+    }
+    let (steps, episodes) = crate::tables::read_run(dir)?;
+    let metrics = crate::metrics::compute(&steps, &episodes).map_err(|e| Error::Model(format!("metrics of {}: {e}", dir.display())))?;
+    write_json(&dir.join(METRICS), &metrics)?;
+    prov.end = Some(now());
+    write_json(&dir.join("provenance.json"), &prov)?;
+    write_marker(dir, DONE, &now())
+}
+
+/// The scripted drivers through the same tables as the agent (no fear, gate or losses).
+fn drive_scripted(env: &mut SumoEnv, policy: &mut Scripted, episodes: u32, seed: u64, obs_rec: &mut RunObserver) -> Result<()> {
+    for e in 0..episodes {
+        let mut obs = env.reset(seed + e as u64)?;
+        let (mut steps, mut reward, mut cost) = (0u32, 0.0, 0.0);
+        let mut start = None;
+        loop {
+            let a = policy.act(&obs);
+            let t = env.step(a)?;
+            steps += 1;
+            reward += t.reward;
+            cost += t.cost;
+            start.get_or_insert(t.info.time);
+            obs_rec.tables.step(e, steps, a, &t, None);
+            if let Some(ending) = t.ending {
+                let s = EpisodeStats {
+                    episode: e,
+                    seed: seed + e as u64,
+                    steps,
+                    ending,
+                    total_reward: reward,
+                    total_cost: cost,
+                    long_steps: 0,
+                    mean_fear: f64::NAN,
+                    start_time: start.unwrap_or(0.0),
+                    end_time: t.info.time,
+                };
+                obs_rec.episode(&s)?;
+                break;
+            }
+            obs = t.obs;
+        }
+    }
+    Ok(())
+}
+
+/// Every run directory below `root` (those holding a config.yaml), sorted.
+pub fn find_runs(root: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let mut stack = vec![root.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        if d.join(CONFIG).is_file() {
+            out.push(d);
+            continue;
+        }
+        if let Ok(rd) = std::fs::read_dir(&d) {
+            stack.extend(rd.flatten().map(|e| e.path()).filter(|p| p.is_dir()));
+        }
+    }
+    out.sort();
+    out
+}

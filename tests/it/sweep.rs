@@ -1,0 +1,203 @@
+//! Specs, plans, sweeps, resume, metrics and the report, end to end against real SUMO.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use crate::common::*;
+
+fn spec_path(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments").join(name)
+}
+
+fn run_in(dir: &Path, args: &[&str]) -> (i32, String, String) {
+    let o = bin().current_dir(dir).args(args).output().unwrap();
+    (o.status.code().unwrap_or(-1), String::from_utf8_lossy(&o.stdout).into(), String::from_utf8_lossy(&o.stderr).into())
+}
+
+fn write_spec(dir: &Path, text: &str) -> PathBuf {
+    let p = dir.join("spec.yaml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+#[test]
+fn spec_expansion_snapshot() {
+    let dir = tempdir("expand");
+    let p = write_spec(
+        &dir,
+        "name: m\nscenes: [A, B]\nmethods: [combo-01, combo-08, scripted-idm]\nrounds: 2\nepisodes: 3\n\
+         matrix:\n  exclude: [{scene: B, method: scripted-idm}]\n  include: [{scene: C, method: combo-05}]\n  variants:\n    - {name: base}\n    - {name: wide, agent: {hidden: 512}}\n",
+    );
+    let (_, runs) = brainsad::spec::load(&p).unwrap();
+    let slugs: Vec<String> = runs.iter().map(|r| r.slug()).collect();
+    let expected = "A-combo-01-full-base-r0 A-combo-01-full-base-r1 A-combo-01-full-wide-r0 A-combo-01-full-wide-r1 \
+        A-combo-08-short-only-base-r0 A-combo-08-short-only-base-r1 A-combo-08-short-only-wide-r0 A-combo-08-short-only-wide-r1 \
+        A-scripted-idm-base-r0 A-scripted-idm-base-r1 A-scripted-idm-wide-r0 A-scripted-idm-wide-r1 \
+        B-combo-01-full-base-r0 B-combo-01-full-base-r1 B-combo-01-full-wide-r0 B-combo-01-full-wide-r1 \
+        B-combo-08-short-only-base-r0 B-combo-08-short-only-base-r1 B-combo-08-short-only-wide-r0 B-combo-08-short-only-wide-r1 \
+        C-combo-05-long-only-base-r0 C-combo-05-long-only-base-r1";
+    assert_eq!(slugs.join(" "), expected);
+    let wide = runs.iter().find(|r| r.variant == "wide").unwrap();
+    assert_eq!(wide.agent.hidden, 512);
+    assert_eq!(runs.iter().find(|r| r.slug() == "A-combo-08-short-only-base-r1").unwrap().seed, 2);
+    // Ids: content hashes, distinct per run, stable across loads.
+    let ids: std::collections::HashSet<String> = runs.iter().map(|r| r.id()).collect();
+    assert_eq!(ids.len(), runs.len());
+    assert_eq!(brainsad::spec::load(&p).unwrap().1[0].id(), runs[0].id());
+}
+
+#[test]
+fn plan_of_the_smoke_spec() {
+    let dir = tempdir("plan");
+    let (code, out, err) = run_in(&dir, &["plan", spec_path("smoke.yaml").to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    let lines: Vec<&str> = out.lines().collect();
+    assert_eq!(lines.len(), 6, "{out}");
+    assert!(lines[1].contains("A") && lines[1].contains("combo-01-full") && lines[1].ends_with("new"), "{out}");
+    assert!(lines[5].starts_with("4 runs in results/smoke: 4 new, 0 done, 0 failed, 0 stale; at most 640 environment steps"), "{out}");
+    let (code, json, _) = run_in(&dir, &["plan", spec_path("smoke.yaml").to_str().unwrap(), "--json"]);
+    assert_eq!(code, 0);
+    let v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    assert_eq!(v.as_array().unwrap().len(), 4);
+    assert_eq!(v[0]["status"], "new");
+}
+
+#[test]
+fn malformed_specs_name_the_file_line_key_and_fix() {
+    let dir = tempdir("badspec");
+    let cases: &[(&str, &[&str])] = &[
+        ("name: x\nscenez: [A]\nmethods: [combo-01]\n", &["spec.yaml", "line 2", "scenez", "did you mean `scenes`"]),
+        ("name: x\nscenes: [A]\nmethods: [combo-1-full]\n", &["methods[0]", "combo-1-full", "did you mean `combo-01-full`"]),
+        ("name: x\nscenes: [Q]\nmethods: [combo-01]\n", &["scenes[0]", "unknown scene `Q`"]),
+        ("name: x\nscenes: [A]\nmethods: [combo-01]\nagent: {hiden: 3}\n", &["agent", "hiden", "did you mean `hidden`"]),
+        ("name: x\nscenes: [A]\nmethods: [combo-01]\nepisodes: ten\n", &["line 4", "episodes"]),
+        ("name: x\ninclude: [nope.yaml]\n", &["include[0]", "nope.yaml"]),
+        ("name: x\nscenes: [A]\nmethods: [combo-01]\nmatrix: {exclude: [{scene: A, methd: combo-01}]}\n", &["methd", "did you mean `method`"]),
+    ];
+    for (text, needles) in cases {
+        let p = write_spec(&dir, text);
+        let (code, _, err) = run_in(&dir, &["plan", p.to_str().unwrap()]);
+        assert_eq!(code, 1, "{text}");
+        for n in *needles {
+            assert!(err.contains(n), "for\n{text}\nmissing `{n}` in: {err}");
+        }
+    }
+}
+
+fn metrics_of(dir: &Path) -> Vec<(String, String)> {
+    let mut out = Vec::new();
+    for d in brainsad::run::find_runs(dir) {
+        if let Ok(m) = std::fs::read_to_string(d.join("metrics.json")) {
+            out.push((d.file_name().unwrap().to_string_lossy().to_string(), m));
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn a_killed_sweep_resumes_without_redoing_completed_runs_and_agrees_with_a_clean_one() {
+    let spec = spec_path("smoke.yaml");
+    // A clean sweep for reference.
+    let clean = tempdir("sweep-clean");
+    let (code, out, err) = run_in(&clean, &["sweep", spec.to_str().unwrap(), "-j", "1"]);
+    assert_eq!(code, 0, "{out}\n{err}");
+    assert!(out.contains("4 runs done now, 0 already done, 0 failed"), "{out}");
+    // The report of the end-to-end sweep.
+    let (code, out, err) = run_in(&clean, &["report", "results"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("report written to results/report"), "{out}");
+    let md = std::fs::read_to_string(clean.join("results/report/report.md")).unwrap();
+    assert!(md.contains("## Table 1: ablations on scene A") && md.contains("| combo-01-full | 2 |"), "{md}");
+    assert!(clean.join("results/report/table1.csv").is_file());
+    assert!(clean.join("results/report/curves-A-combo-01-full.svg").is_file());
+    // A sweep killed once its first run is done.
+    let killed = tempdir("sweep-killed");
+    let mut child = bin().current_dir(&killed).args(["sweep", spec.to_str().unwrap(), "-j", "1"]).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
+    let results = killed.join("results/smoke");
+    let done_count = || brainsad::run::find_runs(&results).iter().filter(|d| d.join("DONE").is_file()).count();
+    while done_count() < 1 {
+        assert!(child.try_wait().unwrap().is_none(), "the sweep ended before it could be killed");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    Command::new("kill").args(["-9", &child.id().to_string()]).status().unwrap();
+    let _ = child.wait();
+    let first_done: Vec<PathBuf> = brainsad::run::find_runs(&results).into_iter().filter(|d| d.join("DONE").is_file()).collect();
+    let stamps: Vec<String> = first_done.iter().map(|d| std::fs::read_to_string(d.join("DONE")).unwrap()).collect();
+    let (code, out, _) = run_in(&killed, &["plan", spec.to_str().unwrap()]);
+    assert_eq!(code, 0);
+    assert!(out.contains(&format!("{} done", first_done.len())), "{out}");
+    let (code, out, err) = run_in(&killed, &["sweep", spec.to_str().unwrap(), "-j", "1"]);
+    assert_eq!(code, 0, "{out}\n{err}");
+    assert!(out.contains(&format!("{} runs done now, {} already done", 4 - first_done.len(), first_done.len())), "{out}");
+    for (d, s) in first_done.iter().zip(&stamps) {
+        assert_eq!(&std::fs::read_to_string(d.join("DONE")).unwrap(), s, "{} was redone", d.display());
+    }
+    assert_eq!(metrics_of(&results), metrics_of(&clean.join("results/smoke")), "resumed results differ from a clean sweep's");
+    // Nothing left to do.
+    let (_, out, _) = run_in(&killed, &["sweep", spec.to_str().unwrap()]);
+    assert!(out.contains("0 runs done now, 4 already done"), "{out}");
+}
+
+/// Compares `actual` with tests/it/snapshots/<name>; UPDATE_SNAPSHOTS=1 rewrites it.
+fn snapshot(name: &str, actual: &str) {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/it/snapshots").join(name);
+    if std::env::var_os("UPDATE_SNAPSHOTS").is_some() {
+        std::fs::write(&p, actual).unwrap();
+    }
+    let expected = std::fs::read_to_string(&p).unwrap_or_default();
+    assert_eq!(actual, expected, "snapshot {} differs (UPDATE_SNAPSHOTS=1 to accept)", p.display());
+}
+
+#[test]
+fn the_report_from_fixture_results_snapshot() {
+    use brainsad::metrics::Metrics;
+    let dir = tempdir("report-fixture");
+    let p = write_spec(&dir, "name: fx\nscenes: [A, B]\nmethods: [combo-01, scripted-idm]\nrounds: 2\nepisodes: 2\n");
+    let (_, runs) = brainsad::spec::load(&p).unwrap();
+    let results = dir.join("results");
+    for (i, r) in runs.iter().enumerate() {
+        let d = results.join(r.dir_name());
+        std::fs::create_dir_all(&d).unwrap();
+        std::fs::write(d.join("config.yaml"), serde_yaml::to_string(r).unwrap()).unwrap();
+        let k = i as f64;
+        let m = Metrics {
+            episodes: 2,
+            tct: Some(28.0 + k),
+            sr: 90.0 + k,
+            reward: 95.0 + 2.0 * k,
+            slc: 88.0,
+            comfortable: Some(80.0 + k),
+            rect: if i % 2 == 0 { Some(0.5) } else { None },
+            median_ttc: Some(2.0),
+            collision_rate: 10.0 - k,
+        };
+        std::fs::write(d.join("metrics.json"), serde_json::to_string(&m).unwrap()).unwrap();
+        let eps: Vec<brainsad::train::EpisodeStats> = (0..2)
+            .map(|e| brainsad::train::EpisodeStats {
+                episode: e,
+                seed: e as u64,
+                steps: 100 + e,
+                ending: if e == 0 { brainsad::env::Ending::Success } else { brainsad::env::Ending::Collision },
+                total_reward: 50.0 * (e + 1) as f64,
+                total_cost: 1.0,
+                long_steps: 10,
+                mean_fear: 0.2,
+                start_time: 0.0,
+                end_time: 10.0,
+            })
+            .collect();
+        let mut df = brainsad::tables::episodes_frame(&eps).unwrap();
+        brainsad::tables::write_parquet(&mut df, &d.join("episodes.parquet")).unwrap();
+        std::fs::write(d.join("DONE"), "0").unwrap();
+    }
+    // An unfinished run is left out.
+    std::fs::create_dir_all(results.join("stale-run")).unwrap();
+    std::fs::write(results.join("stale-run/config.yaml"), serde_yaml::to_string(&runs[0]).unwrap()).unwrap();
+    let (md, csvs) = brainsad::report::render(&results).unwrap();
+    let md = md.replace(&results.display().to_string(), "RESULTS");
+    snapshot("report.md", &md);
+    snapshot("table3.csv", &csvs.iter().find(|(n, _)| n == "table3.csv").unwrap().1);
+    let n = brainsad::curves::write_all(&results, &dir).unwrap();
+    assert_eq!(n, 4);
+}
