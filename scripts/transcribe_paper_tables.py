@@ -14,6 +14,7 @@ LABELS = {"tab:ablation_scene_a": (1, "A"), "tab:ablation_scene_b": (2, "B"), "t
 
 
 def clean(cell):
+    cell = cell.replace("\\tau", "tau")
     cell = re.sub(r"\\cellcolor\{[^}]*\}", "", cell)
     cell = re.sub(r"\\multirow\{[^}]*\}\{[^}]*\}\{(.*)\}", r"\1", cell)
     cell = re.sub(r"\\(textbf|textit|shortstack)\{", "{", cell)

@@ -134,8 +134,17 @@ const TABLES: &[TableDef] = &[
     TableDef { number: 5, scene: "stress", title: "Table 5: stress test, 6 intersections", metrics: &METRIC_NAMES },
 ];
 
-fn fmt(v: Option<(f64, f64)>) -> String {
-    v.map(|(m, s)| format!("{m:.2} ± {s:.2}")).unwrap_or_else(|| "–".into())
+/// Decimals a metric is shown with (the paper's: 4 for RECT and Median-TTC, else 2).
+fn decimals(metric: &str) -> usize {
+    if metric == "RECT" || metric == "Median-TTC" {
+        4
+    } else {
+        2
+    }
+}
+
+fn fmt(v: Option<(f64, f64)>, d: usize) -> String {
+    v.map(|(m, s)| format!("{m:.d$} ± {s:.d$}")).unwrap_or_else(|| "–".into())
 }
 
 /// Renders the report; returns (markdown, csv files (name, text)).
@@ -181,9 +190,9 @@ pub fn render(root: &Path) -> Result<(String, Vec<(String, String)>)> {
                 let _ = write!(
                     md,
                     " {} \\| {} \\| {} |",
-                    fmt(ours),
-                    fmt(pub_),
-                    diff.map(|d| format!("{d:+.2}")).unwrap_or_else(|| "–".into())
+                    fmt(ours, decimals(m)),
+                    fmt(pub_, decimals(m)),
+                    diff.map(|x| format!("{x:+.p$}", p = decimals(m))).unwrap_or_else(|| "–".into())
                 );
                 let o = ours.map(|x| (x.0.to_string(), x.1.to_string())).unwrap_or_default();
                 let p = pub_.map(|x| (x.0.to_string(), x.1.to_string())).unwrap_or_default();
@@ -206,11 +215,14 @@ pub fn render(root: &Path) -> Result<(String, Vec<(String, String)>)> {
             md.push('\n');
         }
         // The paper's rows we have no run for, with their published values.
-        for ((tn, no), name) in paper.rows.iter().filter(|((tn, no), _)| *tn == t.number && !shown_paper_rows.contains(no)) {
+        let mut missing: Vec<(&(u32, String), &String)> =
+            paper.rows.iter().filter(|((tn, no), _)| *tn == t.number && !shown_paper_rows.contains(no)).collect();
+        missing.sort_by_key(|((_, no), _)| no.parse::<u32>().unwrap_or(u32::MAX));
+        for ((tn, no), name) in missing {
             let _ = write!(md, "| *{name}* (paper) | 0 |");
             for m in t.metrics {
                 let p = paper.cells.get(&(*tn, no.clone(), m.to_string())).copied();
-                let _ = write!(md, " – \\| {} \\| – |", fmt(p));
+                let _ = write!(md, " – \\| {} \\| – |", fmt(p, decimals(m)));
             }
             md.push('\n');
         }

@@ -96,9 +96,9 @@ pub fn plan(args: &PlanArgs) -> Result<()> {
         println!("{}", serde_json::to_string_pretty(&runs).expect("plan serialises"));
         return Ok(());
     }
-    println!("{:<12} {:<8} {:<30} {:<10} {:>5} {:>6} {:<7}", "id", "scene", "method", "variant", "round", "seed", "status");
+    println!("{:<12} {:<8} {:<30} {:<10} {:>5} {:>6} status", "id", "scene", "method", "variant", "round", "seed");
     for r in &runs {
-        println!("{:<12} {:<8} {:<30} {:<10} {:>5} {:>6} {:<7}", r.id, r.scene, r.method, r.variant, r.round, r.seed, r.status.as_str());
+        println!("{:<12} {:<8} {:<30} {:<10} {:>5} {:>6} {}", r.id, r.scene, r.method, r.variant, r.round, r.seed, r.status.as_str());
     }
     let count = |s: Status| runs.iter().filter(|r| r.status == s).count();
     let todo: u64 = runs.iter().filter(|r| r.status != Status::Done).map(|r| r.max_env_steps).sum();
