@@ -24,6 +24,9 @@ pub const DT: f64 = 0.1;
 /// model never moves a vehicle past its edge's outer lane border, so the check is on the
 /// *commanded* lateral target: a steer that would put the body past the edge ends the episode.
 pub const OFF_ROAD_MARGIN: f64 = 0.0;
+/// Steps in a row a steer may push past the road's edge before the ego counts as off the road
+/// (1 s): a brief push is held at the edge, a sustained one leaves the drivable area.
+pub const OFF_ROAD_PUSH_STEPS: u32 = 10;
 /// Speed mode of the ego: every SUMO check off (bit 5 only), so the agent, not SUMO, must avoid
 /// collisions; the action's own scaling keeps the physical limits.
 pub const EGO_SPEED_MODE: i32 = 32;
@@ -103,6 +106,8 @@ pub struct SumoEnv {
     /// scene when poses are recorded, else those within the sensing radius.
     nearby: Vec<(String, Pose)>,
     done: bool,
+    /// Consecutive steps the steer has pushed past the road's edge.
+    edge_push: u32,
 }
 
 impl SumoEnv {
@@ -125,6 +130,7 @@ impl SumoEnv {
             time: 0.0,
             nearby: Vec::new(),
             done: true,
+            edge_push: 0,
         })
     }
 
@@ -293,6 +299,7 @@ impl Environment for SumoEnv {
         }
         self.start_odometer = self.ego.odometer;
         self.steps = 0;
+        self.edge_push = 0;
         self.done = false;
         let obs = self.observe();
         self.last_obs = Some(obs.clone());
@@ -310,13 +317,15 @@ impl Environment for SumoEnv {
         // Steer > 0 = right; SUMO's lateral distance > 0 = left.
         let lat_dist = -steer * self.scene.ego_lat_speed * DT;
         let (offset, half_width) = self.lateral_offset();
-        let off_road = (offset + lat_dist).abs() + 0.5 * self.ego.state.width > half_width + OFF_ROAD_MARGIN;
+        let past_edge = (offset + lat_dist).abs() + 0.5 * self.ego.state.width > half_width + OFF_ROAD_MARGIN;
+        self.edge_push = if past_edge { self.edge_push + 1 } else { 0 };
+        let off_road = self.edge_push >= OFF_ROAD_PUSH_STEPS;
         let prev_odometer = self.ego.odometer;
 
         self.batch.clear();
         let ego = self.ego_id.clone();
         self.batch.vehicle_set_speed(&ego, speed);
-        if lat_dist.abs() > 1e-4 && !off_road {
+        if lat_dist.abs() > 1e-4 && !past_edge {
             self.batch.vehicle_change_sublane(&ego, lat_dist);
         }
         self.batch.step(0.0);
