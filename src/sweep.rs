@@ -136,7 +136,9 @@ pub fn sweep(args: &SweepArgs, sumo_flag: Option<&Path>) -> Result<SweepSummary>
             Status::New | Status::Stale => true,
         })
         .collect();
-    let mut summary = SweepSummary { skipped: planned.len() - todo.len(), ..SweepSummary::default() };
+    let already_done = planned.iter().filter(|r| r.status == Status::Done).count();
+    let skipped_failed = planned.len() - todo.len() - already_done;
+    let mut summary = SweepSummary { skipped: already_done, ..SweepSummary::default() };
     let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2);
     let jobs = args.jobs.unwrap_or(cores).max(1);
     // Candle's matmuls share the sweep's pool; each run may split them over cores / jobs.
@@ -216,11 +218,12 @@ pub fn sweep(args: &SweepArgs, sumo_flag: Option<&Path>) -> Result<SweepSummary>
     summary.failed = failed.into_inner().unwrap();
     summary.interrupted = stop.load(Ordering::SeqCst) && summary.done + summary.failed.len() < todo.len();
     println!(
-        "sweep {}: {} runs done now, {} already done, {} failed{} -> {}",
+        "sweep {}: {} runs done now, {} already done, {} failed{}{} -> {}",
         args.spec.display(),
         summary.done,
         summary.skipped,
         summary.failed.len(),
+        if skipped_failed > 0 { format!(", {skipped_failed} failed earlier and skipped (--rerun-failed redoes them)") } else { String::new() },
         if summary.interrupted { ", interrupted" } else { "" },
         out.display()
     );

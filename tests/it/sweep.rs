@@ -201,3 +201,28 @@ fn the_report_from_fixture_results_snapshot() {
     let n = brainsad::curves::write_all(&results, &dir).unwrap();
     assert_eq!(n, 4);
 }
+
+#[test]
+fn a_failing_run_is_retried_recorded_and_the_sweep_goes_on() {
+    let dir = tempdir("sweep-fail");
+    std::fs::write(dir.join("broken.net.xml"), "this is not a network").unwrap();
+    std::fs::write(dir.join("broken.sumocfg"), r#"<configuration><input><net-file value="broken.net.xml"/></input></configuration>"#).unwrap();
+    let p = write_spec(
+        &dir,
+        "name: f\nscenes: [A, {sumocfg: broken.sumocfg, ego: me}]\nmethods: [scripted-idm]\nepisodes: 1\nmax_steps: 20\noutput: out\n",
+    );
+    let (code, out, err) = run_in(&dir, &["sweep", p.to_str().unwrap(), "--retries", "1", "-j", "1"]);
+    assert_eq!(code, 1, "{out}\n{err}");
+    assert!(out.contains("1 runs done now, 0 already done, 1 failed"), "{out}");
+    assert!(out.contains("FAILED broken-scripted-idm-r0") && out.contains("not a SUMO network"), "{out}");
+    assert!(err.contains("--rerun-failed"), "{err}");
+    let failed: Vec<_> = brainsad::run::find_runs(&dir.join("out")).into_iter().filter(|d| d.join("FAILED").is_file()).collect();
+    assert_eq!(failed.len(), 1);
+    // Failed runs are skipped unless asked for.
+    let (code, out, _) = run_in(&dir, &["sweep", p.to_str().unwrap()]);
+    assert_eq!(code, 0, "{out}");
+    assert!(out.contains("0 runs done now, 1 already done, 0 failed, 1 failed earlier and skipped"), "{out}");
+    let (code, out, _) = run_in(&dir, &["sweep", p.to_str().unwrap(), "--rerun-failed", "--retries", "0"]);
+    assert_eq!(code, 1);
+    assert!(out.contains("0 runs done now, 1 already done, 1 failed"), "{out}");
+}
