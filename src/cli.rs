@@ -37,6 +37,8 @@ pub enum Command {
     Sweep(crate::sweep::SweepArgs),
     /// Tables 1-5 and training curves from a results directory.
     Report(crate::report::ReportArgs),
+    /// Open a run's Rerun recording in the viewer (or --print its contents).
+    View(crate::view::ViewArgs),
     /// Benchmarks, reported as ratios against comparators measured in the same run.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -170,6 +172,7 @@ pub fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Report(args) => crate::report::report(&args),
+        Command::View(args) => crate::view::view(&args),
         Command::Bench(BenchCommand::Env(args)) => crate::bench_env::run(sumo_flag, &args),
         Command::Bench(BenchCommand::Agent(args)) => crate::bench_agent::run(&args),
     }

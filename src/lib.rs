@@ -40,6 +40,8 @@ pub mod sumo;
 pub mod sumo_env;
 pub mod sweep;
 pub mod tables;
+pub mod trace;
 pub mod train;
+pub mod view;
 
 pub use error::{Error, Result};

@@ -20,6 +20,7 @@ use crate::spec::{Method, RunSpec, SceneRef};
 use crate::sumo::Sumo;
 use crate::sumo_env::{EnvOptions, SumoEnv};
 use crate::tables::TableWriter;
+use crate::trace::{TraceWriter, TRACE_FILE};
 use crate::train::{train, EpisodeStats, Observer};
 
 pub const DONE: &str = "DONE";
@@ -107,6 +108,7 @@ pub type Progress<'a> = &'a (dyn Fn(u32, u32, f64) + Sync);
 
 struct RunObserver<'a> {
     tables: TableWriter,
+    trace: Option<TraceWriter>,
     log: std::fs::File,
     progress: Progress<'a>,
     stop: &'a AtomicBool,
@@ -117,9 +119,15 @@ struct RunObserver<'a> {
 impl Observer for RunObserver<'_> {
     fn step(&mut self, episode: u32, step: u32, _obs: &Observation, trace: &StepTrace, t: &Transition) -> Result<()> {
         self.tables.step(episode, step, trace.action, t, Some(trace));
+        if let Some(w) = self.trace.as_mut() {
+            w.step(step, trace.action, t, Some(trace));
+        }
         Ok(())
     }
     fn offline(&mut self, loss: &LossTrace) -> Result<()> {
+        if let Some(w) = self.trace.as_mut() {
+            w.loss(loss);
+        }
         if loss.update % 100 == 0 {
             let _ = writeln!(self.log, "offline update {}: {loss:?}", loss.update);
         }
@@ -127,6 +135,9 @@ impl Observer for RunObserver<'_> {
     }
     fn episode(&mut self, s: &EpisodeStats) -> Result<()> {
         self.tables.end_episode(s)?;
+        if let Some(w) = self.trace.as_mut() {
+            w.end_episode(s.episode, s.ending)?;
+        }
         self.successes += (s.ending == crate::env::Ending::Success) as u32;
         let _ = writeln!(
             self.log,
@@ -153,7 +164,8 @@ fn open_env(run: &RunSpec, sumo: &Sumo, dir: &Path) -> Result<SumoEnv> {
         SceneRef::Name(_) => CustomEgo::default(),
     };
     let scene = prepare(&run.scene_arg, sumo, &custom)?;
-    let opts = EnvOptions { record_poses: false, max_steps: run.max_steps, log_dir: dir.join("sumo") };
+    // The traces draw the neighbours, so the environment reports every vehicle's pose.
+    let opts = EnvOptions { record_poses: run.trace.enabled, max_steps: run.max_steps, log_dir: dir.join("sumo") };
     SumoEnv::new(sumo, scene, opts)
 }
 
@@ -182,7 +194,13 @@ pub fn execute(run: &RunSpec, dir: &Path, sumo: &Sumo, progress: Progress, stop:
     let log_path = dir.join("log.txt");
     let log = std::fs::File::create(&log_path).map_err(|e| Error::io(&log_path, e))?;
     let mut env = open_env(run, sumo, dir)?;
-    let mut obs = RunObserver { tables: TableWriter::new(dir)?, log, progress, stop, episodes: run.episodes, successes: 0 };
+    let trace = if run.trace.enabled {
+        let risk = (run.agent.dist_risk, run.agent.ttc_risk);
+        Some(TraceWriter::create(&dir.join(TRACE_FILE), run.trace.clone(), run.episodes, env.network(), risk, env.scene().sensing_radius)?)
+    } else {
+        None
+    };
+    let mut obs = RunObserver { tables: TableWriter::new(dir)?, trace, log, progress, stop, episodes: run.episodes, successes: 0 };
     match &run.method {
         Method::BrainSad { .. } => {
             let mut agent = Agent::new(run.agent.clone(), run.seed)?;
@@ -194,6 +212,9 @@ pub fn execute(run: &RunSpec, dir: &Path, sumo: &Sumo, progress: Progress, stop:
             let mut p = Scripted::Idm { idm, max_accel: env.max_accel(), max_brake: env.max_brake() };
             drive_scripted(&mut env, &mut p, run.episodes, ep0, &mut obs)?;
         }
+    }
+    if let Some(w) = obs.trace.take() {
+        w.finish()?;
     }
     let (steps, episodes) = crate::tables::read_run(dir)?;
     let metrics = crate::metrics::compute(&steps, &episodes).map_err(|e| Error::Model(format!("metrics of {}: {e}", dir.display())))?;
@@ -217,6 +238,9 @@ fn drive_scripted(env: &mut SumoEnv, policy: &mut Scripted, episodes: u32, seed:
             cost += t.cost;
             start.get_or_insert(t.info.time);
             obs_rec.tables.step(e, steps, a, &t, None);
+            if let Some(w) = obs_rec.trace.as_mut() {
+                w.step(steps, a, &t, None);
+            }
             if let Some(ending) = t.ending {
                 let s = EpisodeStats {
                     episode: e,

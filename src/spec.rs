@@ -48,6 +48,9 @@ pub struct Spec {
     /// Output directory (relative to the current directory). Default results/<name>.
     #[serde(default)]
     pub output: Option<PathBuf>,
+    /// Which episodes each run's Rerun recording holds.
+    #[serde(default)]
+    pub trace: crate::trace::TraceConfig,
 }
 
 fn one() -> u32 {
@@ -156,6 +159,7 @@ pub struct RunSpec {
     pub episodes: u32,
     pub max_steps: Option<u32>,
     pub agent: AgentConfig,
+    pub trace: crate::trace::TraceConfig,
 }
 
 /// The ablation overlays of ablations/, embedded.
@@ -376,6 +380,7 @@ fn expand(spec: &Spec, path: &Path) -> Result<Vec<RunSpec>> {
                 episodes: spec.episodes,
                 max_steps: spec.max_steps,
                 agent: agent.clone(),
+                trace: spec.trace.clone(),
             });
         }
     }

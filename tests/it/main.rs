@@ -8,4 +8,5 @@ mod custom;
 mod scenes;
 mod sweep;
 mod toy;
+mod trace;
 mod traci_live;
