@@ -250,7 +250,10 @@ impl TraceWriter {
                 colors.push(if *risky { Color::from_rgb(255, 150, 0) } else { Color::from_rgb(60, 120, 220) });
             }
             rec.log("scene/vehicles", &LineStrips2D::new(strips).with_colors(colors)).map_err(rr)?;
-            rec.log("scene/ego_path", &LineStrips2D::new([path.clone()]).with_colors([Color::from_rgb(220, 30, 30)])).map_err(rr)?;
+            // The path so far, every 10th step and at the end (each log holds the whole path).
+            if s.step % 10 == 0 || s.ending.is_some() {
+                rec.log("scene/ego_path", &LineStrips2D::new([path.clone()]).with_colors([Color::from_rgb(220, 30, 30)])).map_err(rr)?;
+            }
             if let Some(e) = s.ending {
                 rec.log("events", &TextLog::new(format!("episode {episode}: {}", e.as_str()))).map_err(rr)?;
             }

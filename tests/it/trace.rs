@@ -45,7 +45,6 @@ fn a_run_writes_a_recording_that_reads_back() {
         "/actions/executed/steer",
         "/actions/executed/accel",
         "/scene/vehicles",
-        "/scene/ego_path",
     ] {
         let e = s.get(entity).unwrap_or_else(|| panic!("no {entity} in {:?}", s.keys().collect::<Vec<_>>()));
         assert_eq!(e.rows, recorded_steps, "{entity}");
@@ -53,6 +52,8 @@ fn a_run_writes_a_recording_that_reads_back() {
             assert!(e.timelines.contains(t), "{entity} lacks timeline {t}: {:?}", e.timelines);
         }
     }
+    let path_rows = per_episode[0] / 10 + 1 + per_episode[2] / 10 + 1;
+    assert!(s["/scene/ego_path"].rows as u32 >= path_rows - 2 && s["/scene/ego_path"].rows as u32 <= path_rows, "{:?}", s["/scene/ego_path"]);
     assert!(s["/scene/road"].is_static && s["/scene/road"].static_rows >= 1 && s["/scene/road"].rows == 0);
     assert!(s.get("/events").is_some_and(|e| e.rows >= 2), "episode endings are events");
     assert!(s.keys().any(|k| k.starts_with("/losses/")), "offline losses are logged");
