@@ -4,24 +4,11 @@
 
 use std::io::Write;
 
-use crate::env::{Action, Ending, Environment, Transition};
+use crate::env::{Action, Environment, Transition};
 use crate::error::{Error, Result};
 use crate::observation::{OBS_DIM, SECTORS};
 use crate::scripted::Scripted;
-
-/// One finished episode.
-#[derive(Debug, Clone, PartialEq)]
-pub struct EpisodeSummary {
-    pub episode: u32,
-    pub seed: u64,
-    pub steps: u32,
-    pub ending: Ending,
-    pub total_reward: f64,
-    pub total_cost: f64,
-    /// Sim time at the ego's departure and at the end, s.
-    pub start_time: f64,
-    pub end_time: f64,
-}
+use crate::train::EpisodeStats;
 
 pub fn csv_header() -> String {
     let mut h: Vec<String> = vec!["episode".into(), "step".into()];
@@ -64,8 +51,8 @@ pub fn rollout(
     seed: u64,
     episodes: u32,
     mut out: Option<&mut dyn Write>,
-    mut on_episode: impl FnMut(&EpisodeSummary),
-) -> Result<Vec<EpisodeSummary>> {
+    mut on_episode: impl FnMut(&EpisodeStats),
+) -> Result<Vec<EpisodeStats>> {
     let io = |e| Error::Io { path: "rollout output".into(), source: e };
     if let Some(w) = out.as_deref_mut() {
         writeln!(w, "{}", csv_header()).map_err(io)?;
@@ -88,13 +75,15 @@ pub fn rollout(
                 writeln!(w, "{}", csv_row(episode, step, &action, &t)).map_err(io)?;
             }
             if let Some(ending) = t.ending {
-                let s = EpisodeSummary {
+                let s = EpisodeStats {
                     episode,
                     seed: ep_seed,
                     steps: step,
                     ending,
                     total_reward,
                     total_cost,
+                    long_steps: 0,
+                    mean_fear: f64::NAN,
                     start_time: start,
                     end_time: t.info.time,
                 };

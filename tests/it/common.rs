@@ -4,7 +4,8 @@ use std::sync::OnceLock;
 
 use brainsad::env::{Ending, Environment};
 use brainsad::prepare::{self, CustomEgo};
-use brainsad::rollout::{rollout, EpisodeSummary};
+use brainsad::rollout::rollout;
+use brainsad::train::EpisodeStats;
 use brainsad::scripted::{Idm, Scripted};
 use brainsad::sumo::{self, Sumo};
 use brainsad::sumo_env::{EnvOptions, SumoEnv};
@@ -29,13 +30,13 @@ pub fn idm(env: &SumoEnv, cautious: bool) -> Scripted {
 }
 
 /// Runs episodes and returns the summaries and the CSV text.
-pub fn run(env: &mut SumoEnv, policy: &mut Scripted, seed: u64, episodes: u32) -> (Vec<EpisodeSummary>, String) {
+pub fn run(env: &mut SumoEnv, policy: &mut Scripted, seed: u64, episodes: u32) -> (Vec<EpisodeStats>, String) {
     let mut csv = Vec::new();
     let s = rollout(env, policy, seed, episodes, Some(&mut csv), |_| {}).expect("rollout runs");
     (s, String::from_utf8(csv).unwrap())
 }
 
-pub fn count(s: &[EpisodeSummary], e: Ending) -> usize {
+pub fn count(s: &[EpisodeStats], e: Ending) -> usize {
     s.iter().filter(|x| x.ending == e).count()
 }
 
