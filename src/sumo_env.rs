@@ -30,7 +30,11 @@ pub const OFF_ROAD_PUSH_STEPS: u32 = 10;
 /// Speed mode of the ego: every SUMO check off (bit 5 only), so the agent, not SUMO, must avoid
 /// collisions; the action's own scaling keeps the physical limits.
 pub const EGO_SPEED_MODE: i32 = 32;
-const VAR_EDGES: u8 = 0x54;
+/// The ego's lateral limits in SUMO (maxSpeedLat, lcMaxSpeedLatStanding) are set to this
+/// multiple of the action's lateral speed, and its lateral acceleration (lcAccelLat) so that
+/// the lateral speed can reverse within one step: SUMO then realises each step's sideways
+/// command, `-steer * lat_speed * DT`, exactly within that step.
+pub const LAT_LIMIT_FACTOR: f64 = 2.0;
 const EGO_VARS: &[u8] = &[
     VAR_POSITION,
     VAR_ANGLE,
@@ -277,9 +281,19 @@ impl Environment for SumoEnv {
         self.batch.clear();
         let ego = self.ego_id.clone();
         let range = self.context_range();
+        // SUMO's sublane model realises a changeSublane over several steps, limited by the
+        // vType's lateral speed and acceleration (a 0.15 m command moved 0.01-0.05 m a step).
+        // The ego's own limits are raised above the largest command so that every step's
+        // command is realised within that step; the action keeps its documented scale.
+        let lat_cap = LAT_LIMIT_FACTOR * self.scene.ego_lat_speed;
+        let lat_accel = 2.0 * lat_cap / DT;
         self.batch
             .vehicle_set_speed_mode(&ego, EGO_SPEED_MODE)
             .vehicle_set_lane_change_mode(&ego, 0)
+            .vehicle_set_max_speed_lat(&ego, lat_cap)
+            .vehicle_set_parameter(&ego, "laneChangeModel.lcMaxSpeedLatStanding", &lat_cap.to_string())
+            .vehicle_set_parameter(&ego, "laneChangeModel.lcAccelLat", &lat_accel.to_string())
+            .vehicle_set_parameter(&ego, "laneChangeModel.lcSigma", "0")
             .vehicle_set_color(&ego, [255, 0, 0, 255])
             .subscribe(DOM_VEHICLE, &ego, 0.0, 1e9, EGO_VARS)
             .subscribe_context(DOM_VEHICLE, &ego, 0.0, 1e9, DOM_VEHICLE, range, traci::VEHICLE_STATE_VARS)

@@ -85,3 +85,31 @@ fn the_stress_test_crosses_six_intersections_past_the_600_step_cap() {
     assert_eq!(s[0].ending, Ending::Success, "{:?}", s[0]);
     assert!(s[0].steps > 600, "{:?}", s[0]);
 }
+
+/// Steering: every step's realised sideways move (the change of the ego's lateral offset)
+/// is the documented `-steer * maxSpeedLat * 0.1 s`, for small, medium and full steers in
+/// both directions (SUMO's own lateral dynamics used to realise a third to two thirds of it).
+#[test]
+fn the_realised_lateral_move_per_step_is_the_commanded_one() {
+    for name in ["B", "C"] {
+        let mut env = env(name);
+        env.reset(1).unwrap();
+        let lat_speed = env.scene().ego_lat_speed;
+        let mut prev = env.step([0.0, 0.0]).unwrap().info.lateral_offset;
+        for (steer, steps) in [(0.1f32, 5), (-0.1, 5), (0.5, 3), (-0.5, 3), (1.0, 4), (-1.0, 4)] {
+            let commanded = -(steer as f64) * lat_speed * brainsad::sumo_env::DT;
+            let mut moves = Vec::new();
+            for _ in 0..steps {
+                let t = env.step([steer, 0.0]).unwrap();
+                assert!(t.ending.is_none() && !t.info.refused.iter().any(|r| r.contains("0x15")), "{name}: {t:?}");
+                assert!(!t.obs.in_junction, "{name}: the measurement stays on the approach lane");
+                moves.push(t.info.lateral_offset - prev);
+                prev = t.info.lateral_offset;
+            }
+            eprintln!("scene {name} steer {steer:+.1}: commanded {commanded:+.4} m/step, realised {moves:.4?}");
+            for m in &moves {
+                assert!((m - commanded).abs() < 2e-4, "{name} steer {steer}: realised {m:.4} m, commanded {commanded:.4} m");
+            }
+        }
+    }
+}

@@ -187,6 +187,15 @@ impl Batch {
         ]);
         self.set(DOM_VEHICLE, MOVE_TO_XY, veh, &v)
     }
+    /// The vehicle's own lateral speed limit of the sublane model, m/s.
+    pub fn vehicle_set_max_speed_lat(&mut self, veh: &str, speed: f64) -> &mut Self {
+        self.set(DOM_VEHICLE, VAR_MAXSPEED_LAT, veh, &Value::Double(speed))
+    }
+    /// A generic parameter, e.g. `laneChangeModel.lcAccelLat` (the lane-change model's own).
+    pub fn vehicle_set_parameter(&mut self, veh: &str, key: &str, value: &str) -> &mut Self {
+        let v = Value::Compound(vec![Value::String(key.into()), Value::String(value.into())]);
+        self.set(DOM_VEHICLE, VAR_PARAMETER, veh, &v)
+    }
     pub fn vehicle_set_color(&mut self, veh: &str, rgba: [u8; 4]) -> &mut Self {
         self.set(DOM_VEHICLE, VAR_COLOR, veh, &Value::Color(rgba))
     }
@@ -318,6 +327,17 @@ mod tests {
         // len = 1 + 1 + 1 (var) + 4 + 3 (id) + 1 + 8 (tagged double) = 19
         let mut expect = vec![19, 0xc4, 0x40, 0, 0, 0, 3, b'e', b'g', b'o', 0x0B];
         expect.extend_from_slice(&2.0f64.to_be_bytes());
+        assert_eq!(b.bytes(), &expect[..]);
+    }
+
+    #[test]
+    fn set_parameter_is_a_compound_of_two_strings() {
+        let mut b = Batch::new();
+        b.vehicle_set_parameter("e", "k", "v");
+        // 1 len + 1 id + 1 var + (4+1) id + 1 tag + 4 count + 2 x (1 tag + 4 + 1) = 25
+        let expect = vec![
+            25, 0xc4, 0x7e, 0, 0, 0, 1, b'e', 0x0F, 0, 0, 0, 2, 0x0C, 0, 0, 0, 1, b'k', 0x0C, 0, 0, 0, 1, b'v',
+        ];
         assert_eq!(b.bytes(), &expect[..]);
     }
 
