@@ -102,6 +102,7 @@ pub struct SumoEnv {
     batch: Batch,
     ego: EgoVars,
     last_obs: Option<Observation>,
+    /// Metres from the ego's departure to the end of its route.
     route_length: f64,
     start_odometer: f64,
     steps: u32,
@@ -312,6 +313,9 @@ impl Environment for SumoEnv {
             }
         }
         self.start_odometer = self.ego.odometer;
+        // The odometer starts where the ego departs (its front at its depart position), so the
+        // distance to drive is the route's length less that position.
+        self.route_length = (self.route_length - self.ego.lane_pos).max(1.0);
         self.steps = 0;
         self.edge_push = 0;
         self.done = false;
@@ -388,7 +392,10 @@ impl Environment for SumoEnv {
             None
         };
         let done_before = prev_odometer - self.start_odometer;
-        let progress = if arrived { (self.route_length - done_before).max(0.0) } else { self.ego.odometer - prev_odometer };
+        // Progress is capped at what remains of the route, so a whole route earns exactly its
+        // 80 however the ego drove it; the arrival step adds whatever remains.
+        let remaining = (self.route_length - done_before).max(0.0);
+        let progress = if arrived { remaining } else { (self.ego.odometer - prev_odometer).clamp(0.0, remaining) };
         let obs = if ego_seen { self.observe() } else { self.last_obs.clone().expect("reset first") };
         // Over every vehicle in the sensing radius, not only the six sector neighbours.
         let radius = self.scene.sensing_radius;
