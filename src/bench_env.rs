@@ -1,6 +1,7 @@
 //! `brainsad bench env`: environment steps per second on scene C with full observations, next
 //! to (1) the official Python TraCI client making the same per-step queries on the same scene
-//! and seeds (scripts/bench/python_traci_env.py, which installs traci with pip itself) and (2)
+//! and seeds (scripts/bench/python_traci_env.py, shipped inside the binary and written to the
+//! cache when run, so it works from any directory; it installs traci with pip itself) and (2)
 //! SUMO stepping the same scene alone over the same simulated time (the limit). All three are
 //! measured in the same run; the output is their ratios.
 
@@ -57,10 +58,31 @@ fn time_sumo_alone(sumo: &Sumo, scene: &PreparedScene, seed: u64, end: f64) -> R
     Ok(t.elapsed().as_secs_f64())
 }
 
+/// The Python comparator, compiled into the binary (a moved or deleted checkout cannot break it).
+pub const PYTHON_COMPARATOR: &str = include_str!("../scripts/bench/python_traci_env.py");
+
+/// Writes the shipped comparator into the cache (when missing or different) and returns its path.
+pub fn python_comparator_script() -> Result<std::path::PathBuf> {
+    let dir = sumo::cache_dir().join("bench");
+    std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+    let script = dir.join("python_traci_env.py");
+    if std::fs::read_to_string(&script).ok().as_deref() != Some(PYTHON_COMPARATOR) {
+        // Written beside and renamed, so a parallel run never sees half a script.
+        let partial = dir.join(format!("python_traci_env.py.partial-{}", std::process::id()));
+        std::fs::write(&partial, PYTHON_COMPARATOR).map_err(|e| Error::io(&partial, e))?;
+        std::fs::rename(&partial, &script).map_err(|e| Error::io(&script, e))?;
+    }
+    Ok(script)
+}
+
 fn python_comparator(sumo: &Sumo, scene: &PreparedScene, episodes: &[Episode], depart: f64) -> Result<(u64, f64)> {
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/bench/python_traci_env.py");
+    let script = python_comparator_script()?;
     let plan: Vec<String> = episodes.iter().map(|e| format!("{}:{}", e.seed, e.steps)).collect();
-    let out = Command::new("python3")
+    let mut cmd = Command::new("python3");
+    if let Some(h) = &sumo.home {
+        cmd.env("SUMO_HOME", h);
+    }
+    let out = cmd
         .arg(&script)
         .arg("--sumo")
         .arg(&sumo.sumo)

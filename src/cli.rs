@@ -62,10 +62,11 @@ pub struct ScenarioArgs {
     /// A built-in scene (A, B, C, stress), a scene .yaml, or a custom .sumocfg / .net.xml.
     pub scene: String,
     /// Custom scenario: the id of the ego vehicle in its routes.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub ego: Option<String>,
-    /// Custom scenario: insert the ego on these edges (comma-separated) instead.
-    #[arg(long, value_delimiter = ',')]
+    /// Custom scenario: insert the ego on these edges (comma-separated; ids may start with '-',
+    /// as netedit's reverse edges do: --ego-route -E1,E3) instead.
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub ego_route: Option<Vec<String>>,
     /// Custom scenario: the inserted ego's depart time, s.
     #[arg(long, default_value_t = 0.0)]
@@ -201,7 +202,8 @@ fn rollout(sumo_flag: Option<&std::path::Path>, args: RolloutArgs) -> Result<()>
         return Err(Error::Usage("--episodes must be at least 1".into()));
     }
     let sumo = sumo::locate(sumo_flag)?;
-    let mut env = args.scenario.open_env(&sumo, false)?;
+    // With every vehicle's pose, so the CSV's `vehicles` column counts the whole scene.
+    let mut env = args.scenario.open_env(&sumo, true)?;
     let mut policy = match args.policy {
         PolicyKind::Constant => Scripted::Constant(action),
         PolicyKind::Random => Scripted::Random(SplitMix64::new(args.seed)),

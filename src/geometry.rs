@@ -1,6 +1,7 @@
 //! Plane geometry of vehicles: poses in the math convention (x east, y north, heading in
 //! radians counter-clockwise from east), oriented boxes, their overlap (our geometric
-//! collision check, beside SUMO's) and the gap between them (the relative distance of eq 1).
+//! collision check, beside SUMO's), the gap between them (the relative distance of eq 1), and
+//! polylines walked by arc length (the paths the predicted TTC moves vehicles along).
 
 use std::f64::consts::PI;
 
@@ -101,6 +102,66 @@ impl OrientedBox {
     }
 }
 
+impl OrientedBox {
+    /// The box of a vehicle whose front bumper's centre is at `front` and rear bumper's at
+    /// `rear` (so its length is their distance), `width` wide. No trigonometry.
+    pub fn from_ends(front: (f64, f64), rear: (f64, f64), width: f64, fallback_heading: f64) -> Self {
+        let (dx, dy) = (front.0 - rear.0, front.1 - rear.1);
+        let len = dx.hypot(dy);
+        let (c, s) = if len > 1e-9 { (dx / len, dy / len) } else { (fallback_heading.cos(), fallback_heading.sin()) };
+        let hw = 0.5 * width;
+        let (nx, ny) = (-s * hw, c * hw);
+        OrientedBox {
+            corners: [(front.0 + nx, front.1 + ny), (rear.0 + nx, rear.1 + ny), (rear.0 - nx, rear.1 - ny), (front.0 - nx, front.1 - ny)],
+            axes: [(c, s), (-s, c)],
+        }
+    }
+}
+
+/// A polyline with its cumulative arc lengths, walked by arc length; beyond either end it goes
+/// on straight along its first or last segment.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Polyline {
+    pts: Vec<(f64, f64)>,
+    cum: Vec<f64>,
+}
+
+impl Polyline {
+    /// From points; consecutive duplicates are dropped. Needs two distinct points.
+    pub fn new(points: impl IntoIterator<Item = (f64, f64)>) -> Option<Self> {
+        let mut pts: Vec<(f64, f64)> = Vec::new();
+        let mut cum = Vec::new();
+        for p in points {
+            match pts.last() {
+                None => cum.push(0.0),
+                Some(&q) => {
+                    let d = (p.0 - q.0).hypot(p.1 - q.1);
+                    if d < 1e-6 {
+                        continue;
+                    }
+                    cum.push(cum.last().unwrap() + d);
+                }
+            }
+            pts.push(p);
+        }
+        (pts.len() >= 2).then_some(Polyline { pts, cum })
+    }
+    pub fn length(&self) -> f64 {
+        *self.cum.last().unwrap()
+    }
+    pub fn points(&self) -> &[(f64, f64)] {
+        &self.pts
+    }
+    /// The point at arc length `s`.
+    pub fn at(&self, s: f64) -> (f64, f64) {
+        // The segment holding s: i such that cum[i] <= s < cum[i + 1], clamped to the ends.
+        let i = self.cum.partition_point(|&c| c <= s).saturating_sub(1).min(self.pts.len() - 2);
+        let (a, b) = (self.pts[i], self.pts[i + 1]);
+        let f = (s - self.cum[i]) / (self.cum[i + 1] - self.cum[i]);
+        (a.0 + f * (b.0 - a.0), a.1 + f * (b.1 - a.1))
+    }
+}
+
 fn project(corners: &[(f64, f64); 4], axis: (f64, f64)) -> (f64, f64) {
     let mut lo = f64::MAX;
     let mut hi = f64::MIN;
@@ -183,6 +244,29 @@ mod tests {
         // At 3.5 m ahead its near side is at 2.5: gap 0.5 to the nose at 2.
         let g = box_gap(&car(0.0, 0.0, 0.0), &car(3.5, 0.0, PI / 2.0));
         assert!((g - 0.5).abs() < 1e-12, "{g}");
+    }
+
+    #[test]
+    fn polylines_walk_by_arc_length_and_extrapolate() {
+        let p = Polyline::new([(0.0, 0.0), (10.0, 0.0), (10.0, 0.0), (10.0, 5.0)]).unwrap();
+        assert_eq!(p.points().len(), 3);
+        assert!((p.length() - 15.0).abs() < 1e-12);
+        assert_eq!(p.at(4.0), (4.0, 0.0));
+        assert_eq!(p.at(12.0), (10.0, 2.0));
+        assert_eq!(p.at(20.0), (10.0, 10.0)); // on along the last segment
+        assert_eq!(p.at(-2.0), (-2.0, 0.0)); // back along the first
+        assert!(Polyline::new([(1.0, 1.0), (1.0, 1.0)]).is_none());
+    }
+
+    #[test]
+    fn a_box_from_its_ends_is_the_box_of_its_pose() {
+        let p = Pose { x: 1.0, y: 2.0, heading: 0.7, length: 4.0, width: 2.0, speed: 0.0 };
+        let (c, s) = (0.7f64.cos(), 0.7f64.sin());
+        let b = OrientedBox::from_ends((1.0 + 2.0 * c, 2.0 + 2.0 * s), (1.0 - 2.0 * c, 2.0 - 2.0 * s), 2.0, 0.0);
+        let a = OrientedBox::of(&p);
+        for (x, y) in a.corners.iter().zip(b.corners.iter()) {
+            assert!((x.0 - y.0).abs() < 1e-12 && (x.1 - y.1).abs() < 1e-12, "{a:?} {b:?}");
+        }
     }
 
     #[test]

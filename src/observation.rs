@@ -8,10 +8,13 @@
 //! heading (world, 0 = east, counter-clockwise) / pi. An empty sector reads distance 1 (the
 //! sensing radius), bearing = the sector's centre / pi, closing speed 0, relative heading 0,
 //! so it is never a risk neighbour of eq (12).
+//!
+//! It also owns the predicted TTC: vehicles moved on at their current speed along their
+//! [`Track`]s (their lanes ahead, through the junction, when known; straight on otherwise).
 
 use std::f64::consts::PI;
 
-use crate::geometry::{box_gap, wrap_angle, OrientedBox, Pose};
+use crate::geometry::{box_gap, wrap_angle, OrientedBox, Polyline, Pose};
 
 pub const OBS_DIM: usize = 26;
 pub const N_SECTORS: usize = 6;
@@ -61,41 +64,138 @@ impl Neighbour {
 pub const TTC_HORIZON: f64 = 8.0;
 const TTC_STEP: f64 = 0.1;
 
-/// Constant-velocity TTC: the first time (searched in 0.1 s steps, then halved twice) at which
-/// the two oriented boxes, each moving on at its current velocity, overlap; 0 when they
-/// overlap now; infinite when they do not within [`TTC_HORIZON`].
-pub fn predicted_ttc(ego: &Pose, other: &Pose) -> f64 {
-    let (be, bo) = (OrientedBox::of(ego), OrientedBox::of(other));
-    if be.overlaps(&bo) {
-        return 0.0;
+/// A vehicle's predicted motion over the TTC horizon: its front bumper moves on at its
+/// current speed along a path (from one length behind the front, so the box at t = 0 is the
+/// vehicle's), the box's axis from its rear to its front.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Track {
+    pub pose: Pose,
+    path: Polyline,
+    /// Arc length of the front bumper on `path` at t = 0.
+    front_s: f64,
+}
+
+impl Track {
+    /// Straight on along the current heading: the constant-velocity prediction, for a vehicle
+    /// whose lanes ahead are unknown.
+    pub fn straight(pose: &Pose) -> Self {
+        let (c, s) = (pose.heading.cos(), pose.heading.sin());
+        let half = 0.5 * pose.length;
+        let behind = half + 1.0;
+        let path = Polyline::new([(pose.x - behind * c, pose.y - behind * s), (pose.x + half * c, pose.y + half * s)])
+            .expect("two distinct points");
+        Track { pose: *pose, path, front_s: pose.length + 1.0 }
     }
-    // Only the relative motion matters: move the other box by (v_o - v_e) t.
-    let (ve, vo) = (ego.velocity(), other.velocity());
-    let (rvx, rvy) = (vo.0 - ve.0, vo.1 - ve.1);
-    // Out of reach within the horizon: the centres cannot come within the two radii.
-    let centre = (other.x - ego.x).hypot(other.y - ego.y);
-    if centre - ego.radius() - other.radius() > rvx.hypot(rvy) * TTC_HORIZON {
-        return f64::INFINITY;
-    }
-    let hits = |t: f64| be.overlaps(&bo.shifted(rvx * t, rvy * t));
-    let mut t = TTC_STEP;
-    while t <= TTC_HORIZON + 1e-9 {
-        if hits(t) {
-            // Refine inside (t - step, t].
-            let (mut lo, mut hi) = (t - TTC_STEP, t);
-            for _ in 0..4 {
-                let mid = 0.5 * (lo + hi);
-                if hits(mid) {
-                    hi = mid;
-                } else {
-                    lo = mid;
+
+    /// Along `ahead`, the centre line ahead of the vehicle's front from the point of its lane
+    /// at its lane position ([`crate::network::Network::path_ahead`]), keeping the front's
+    /// current lateral offset from that line; straight on beyond its end. Straight when
+    /// `ahead` has fewer than two distinct points.
+    pub fn along(pose: &Pose, ahead: &[(f64, f64)]) -> Self {
+        let (c, s) = (pose.heading.cos(), pose.heading.sin());
+        let half = 0.5 * pose.length;
+        let front = (pose.x + half * c, pose.y + half * s);
+        let behind = (front.0 - (pose.length + 1.0) * c, front.1 - (pose.length + 1.0) * s);
+        let Some(line) = Polyline::new(ahead.iter().copied()) else { return Self::straight(pose) };
+        let pts = line.points();
+        let normal = |a: (f64, f64), b: (f64, f64)| {
+            let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+            let n = dx.hypot(dy);
+            (-dy / n, dx / n)
+        };
+        // Signed offset of the front from the line (left positive), from its first segment.
+        let n0 = normal(pts[0], pts[1]);
+        let offset = (front.0 - pts[0].0) * n0.0 + (front.1 - pts[0].1) * n0.1;
+        // Each later point moved by the offset along its mitred normal (the bisector of the two
+        // segments' normals, lengthened so both segments stay `offset` from the line).
+        let shifted = (1..pts.len()).map(|i| {
+            let n_in = normal(pts[i - 1], pts[i]);
+            let n = match pts.get(i + 1) {
+                Some(&next) => {
+                    let n_out = normal(pts[i], next);
+                    let (bx, by) = (n_in.0 + n_out.0, n_in.1 + n_out.1);
+                    let b = bx.hypot(by);
+                    if b < 1e-9 {
+                        n_in
+                    } else {
+                        let cos = ((bx * n_in.0 + by * n_in.1) / b).max(0.2);
+                        (bx / b / cos, by / b / cos)
+                    }
                 }
-            }
-            return hi;
+                None => n_in,
+            };
+            (pts[i].0 + offset * n.0, pts[i].1 + offset * n.1)
+        });
+        match Polyline::new([behind, front].into_iter().chain(shifted)) {
+            Some(path) => Track { pose: *pose, path, front_s: pose.length + 1.0 },
+            None => Self::straight(pose),
         }
-        t += TTC_STEP;
     }
-    f64::INFINITY
+
+    /// The vehicle's box `t` seconds ahead.
+    pub fn box_at(&self, t: f64) -> OrientedBox {
+        if t == 0.0 {
+            return OrientedBox::of(&self.pose);
+        }
+        let s = self.front_s + self.pose.speed * t;
+        let front = self.path.at(s);
+        let rear = self.path.at(s - self.pose.length);
+        OrientedBox::from_ends(front, rear, self.pose.width, self.pose.heading)
+    }
+}
+
+/// The ego's forecast boxes on the search grid, computed once per step and tested against
+/// every other vehicle's track.
+#[derive(Debug, Clone)]
+pub struct TtcPredictor {
+    ego: Track,
+    grid: Vec<OrientedBox>,
+}
+
+impl TtcPredictor {
+    pub fn new(ego: Track) -> Self {
+        let n = (TTC_HORIZON / TTC_STEP).round() as usize;
+        let grid = (0..=n).map(|k| ego.box_at(k as f64 * TTC_STEP)).collect();
+        TtcPredictor { ego, grid }
+    }
+
+    /// The first time within [`TTC_HORIZON`] at which the two boxes, each moving on along its
+    /// track, overlap (searched in 0.1 s steps, refined by bisection to 1/160 s); 0 when they
+    /// overlap now; infinite when they do not within the horizon.
+    pub fn ttc(&self, other: &Track) -> f64 {
+        if self.grid[0].overlaps(&other.box_at(0.0)) {
+            return 0.0;
+        }
+        let (e, o) = (&self.ego.pose, &other.pose);
+        // Out of reach: the centres cannot come within the two radii in the horizon.
+        let centre = (o.x - e.x).hypot(o.y - e.y);
+        if centre - e.radius() - o.radius() > (e.speed.abs() + o.speed.abs()) * TTC_HORIZON {
+            return f64::INFINITY;
+        }
+        let hits = |t: f64| self.ego.box_at(t).overlaps(&other.box_at(t));
+        for k in 1..self.grid.len() {
+            let t = k as f64 * TTC_STEP;
+            if self.grid[k].overlaps(&other.box_at(t)) {
+                let (mut lo, mut hi) = (t - TTC_STEP, t);
+                for _ in 0..4 {
+                    let mid = 0.5 * (lo + hi);
+                    if hits(mid) {
+                        hi = mid;
+                    } else {
+                        lo = mid;
+                    }
+                }
+                return hi;
+            }
+        }
+        f64::INFINITY
+    }
+}
+
+/// Constant-velocity TTC: [`TtcPredictor::ttc`] with both vehicles moving straight on along
+/// their headings (the prediction for vehicles whose lanes are unknown).
+pub fn predicted_ttc(ego: &Pose, other: &Pose) -> f64 {
+    TtcPredictor::new(Track::straight(ego)).ttc(&Track::straight(other))
 }
 
 /// Eq (12)'s TTC = dist / closing speed for an approaching vehicle; infinite otherwise.
@@ -149,19 +249,20 @@ fn relate_without_ttc(ego: &Pose, id: &str, other: &Pose) -> Neighbour {
     }
 }
 
-/// The nearest vehicle per sector within `radius` (by gap).
-pub fn sectors<'a>(ego: &Pose, others: impl Iterator<Item = (&'a str, &'a Pose)>, radius: f64) -> [Neighbour; N_SECTORS] {
+/// The nearest vehicle per sector within `radius` (by gap); each winner's TTC from `ttc`.
+pub fn sectors<'a>(
+    ego: &Pose,
+    others: impl Iterator<Item = (&'a str, &'a Pose)>,
+    radius: f64,
+    mut ttc: impl FnMut(&str, &Pose) -> f64,
+) -> [Neighbour; N_SECTORS] {
     let mut out: [Neighbour; N_SECTORS] = std::array::from_fn(|i| Neighbour::empty(i, radius));
     let mut winners: [Option<&Pose>; N_SECTORS] = [None; N_SECTORS];
     for (id, p) in others {
-        // Cheap rejection before the box gap: centres farther apart than radius + both radii.
-        if (p.x - ego.x).hypot(p.y - ego.y) > radius + ego.radius() + p.radius() {
+        if !within_radius(ego, p, radius) {
             continue;
         }
         let n = relate_without_ttc(ego, id, p);
-        if n.dist > radius {
-            continue;
-        }
         let s = sector_of(n.bearing);
         if out[s].id.is_none() || n.dist < out[s].dist {
             out[s] = n;
@@ -169,11 +270,18 @@ pub fn sectors<'a>(ego: &Pose, others: impl Iterator<Item = (&'a str, &'a Pose)>
         }
     }
     for (n, p) in out.iter_mut().zip(winners) {
-        if let Some(p) = p {
-            n.ttc = predicted_ttc(ego, p);
+        if let (Some(p), Some(id)) = (p, n.id.as_deref()) {
+            n.ttc = ttc(id, p);
         }
     }
     out
+}
+
+/// Is `other` within the sensing radius of `ego`, by box-to-box gap (as the sectors and the
+/// step's minimum TTC count them)?
+pub fn within_radius(ego: &Pose, other: &Pose, radius: f64) -> bool {
+    // Cheap rejection before the box gap: centres farther apart than radius + both radii.
+    (other.x - ego.x).hypot(other.y - ego.y) <= radius + ego.radius() + other.radius() && box_gap(ego, other) <= radius
 }
 
 /// The normalised 26-number state of eq (1).
@@ -245,6 +353,49 @@ mod tests {
         assert!((t - 1.7).abs() < 0.02, "{t}");
     }
 
+    /// Scene B's junction as netconvert builds it: the ego goes north on x = 1.6 (S2C_0, then
+    /// :C_8_0); an oncoming straight-through car crosses on the diagonal internal lane :C_1_1,
+    /// from N2C_1 (x = -4.8) to C2S_1 (x = -1.6), pointing 21 degrees east of south.
+    #[test]
+    fn an_oncoming_car_on_a_diagonal_internal_lane_is_no_conflict_along_its_lane() {
+        let ego = pose(1.6, -16.0, PI / 2.0, 10.0); // front at y = -14
+        let ego_ahead = [(1.6, -14.0), (1.6, -7.2), (1.6, 7.2), (1.6, 150.0)];
+        // The oncoming car's front at (-3.2, 0.0) on :C_1_1, heading along its third segment.
+        let dir = (1.1f64, -2.88f64);
+        let heading = dir.1.atan2(dir.0);
+        let n = dir.0.hypot(dir.1);
+        let (cx, cy) = (-3.2 - 2.0 * dir.0 / n, 0.0 - 2.0 * dir.1 / n); // length 4: centre 2 m behind
+        let other = pose(cx, cy, heading, 10.0);
+        let other_ahead = [(-3.2, 0.0), (-2.1, -2.88), (-1.6, -7.2), (-1.6, -150.0)];
+        // Straight on, its heading carries it into the ego's lane: a false conflict.
+        let straight = predicted_ttc(&ego, &other);
+        assert!(straight < 2.0, "{straight}");
+        // Along the lanes it passes 1.2 m away (centres 3.2 m apart, widths 2): no conflict.
+        let predictor = TtcPredictor::new(Track::along(&ego, &ego_ahead));
+        let along = predictor.ttc(&Track::along(&other, &other_ahead));
+        assert!(along.is_infinite(), "{along}");
+        // A car crossing from the west along y = -1.6 is a real conflict, the same either way.
+        let crossing = pose(-12.0, -1.6, 0.0, 10.0);
+        let crossing_ahead = [(-10.0, -1.6), (150.0, -1.6)];
+        let t_along = predictor.ttc(&Track::along(&crossing, &crossing_ahead));
+        let t_straight = predicted_ttc(&ego, &crossing);
+        assert!(t_along.is_finite() && (t_along - t_straight).abs() < 0.01, "{t_along} {t_straight}");
+    }
+
+    #[test]
+    fn a_track_along_a_bend_turns_the_box_and_keeps_the_lateral_offset() {
+        // Front at (0.5, 0) heading east, 0.5 m left of a line that turns north at x = 10.
+        let p = pose(-1.5, 0.5, 0.0, 10.0);
+        let t = Track::along(&p, &[(0.0, 0.0), (10.0, 0.0), (10.0, 50.0)]);
+        let b0 = t.box_at(0.0);
+        assert_eq!(b0, OrientedBox::of(&p));
+        // 2 s later the front has driven 20 m: past the bend, heading north, on x = 10 - 0.5.
+        let b = t.box_at(2.0);
+        assert!(b.axes[0].0.abs() < 1e-9 && (b.axes[0].1 - 1.0).abs() < 1e-9, "{b:?}");
+        let front_x = 0.5 * (b.corners[0].0 + b.corners[3].0);
+        assert!((front_x - 9.5).abs() < 1e-9, "{b:?}");
+    }
+
     #[test]
     fn receding_car_has_infinite_ttc() {
         let ego = pose(0.0, 0.0, 0.0, 5.0);
@@ -258,7 +409,7 @@ mod tests {
     fn empty_sectors_and_normalisation() {
         let ego = pose(0.0, 0.0, 0.0, 10.0);
         let others = [("a".to_string(), pose(-30.0, 0.0, 0.0, 12.0)), ("far".to_string(), pose(0.0, 80.0, 0.0, 0.0))];
-        let ns = sectors(&ego, others.iter().map(|(i, p)| (i.as_str(), p)), 50.0);
+        let ns = sectors(&ego, others.iter().map(|(i, p)| (i.as_str(), p)), 50.0, |_, p| predicted_ttc(&ego, p));
         assert_eq!(ns[4].id.as_deref(), Some("a")); // rear
         assert!(ns[2].id.is_none()); // the car 80 m left is outside the radius
         let s = state_vector(&ns, &ego, 50.0);

@@ -3,7 +3,12 @@
 //! commands and the simulationStep travel in one message, and the reply carries the
 //! subscriptions (the simulation's arrivals and collisions, the ego's variables, every vehicle
 //! within the sensing radius of the ego, and optionally every vehicle of the scene).
+//!
+//! Each step it also predicts, for every vehicle within the sensing radius, the time to
+//! collision with the ego along both vehicles' lanes ahead (their routes, fetched once per
+//! vehicle inside the step's message) through the junction.
 
+use std::collections::HashMap;
 use std::path::Path;
 
 use traci::ids::*;
@@ -13,7 +18,7 @@ use crate::env::{Action, Ending, Environment, Observation, StepInfo, Transition}
 use crate::error::{Error, Result};
 use crate::geometry::{boxes_overlap, Pose};
 use crate::network::Network;
-use crate::observation::{predicted_ttc, sectors, state_vector};
+use crate::observation::{sectors, state_vector, within_radius, Track, TtcPredictor, TTC_HORIZON};
 use crate::prepare::{EgoSource, PreparedScene};
 use crate::reward;
 use crate::sumo::Sumo;
@@ -48,6 +53,16 @@ const EGO_VARS: &[u8] = &[
     VAR_DISTANCE,
     VAR_LANEPOSITION,
 ];
+/// Seconds after its depart time (or its flow's end) within which the ego must have departed:
+/// SUMO inserts a vehicle within `--max-depart-delay` (1 s) or drops it.
+pub const EGO_DEPART_GRACE: f64 = 5.0;
+/// How long to wait for an ego whose depart time is not known (e.g. `triggered`), s.
+const UNKNOWN_DEPART_DEADLINE: f64 = 3600.0;
+/// Every vehicle of the context subscription: its pose and motion, and where it is on its lane
+/// (for its predicted path).
+const CONTEXT_VARS: &[u8] = &[VAR_POSITION, VAR_ANGLE, VAR_SPEED, VAR_LENGTH, VAR_WIDTH, VAR_LANE_ID, VAR_LANEPOSITION];
+/// At most this many vehicles' routes are asked for in one step's message.
+const ROUTE_GETS_PER_STEP: usize = 8;
 const SIM_VARS: &[u8] = &[VAR_TIME, VAR_DEPARTED_VEHICLES_IDS, VAR_ARRIVED_VEHICLES_IDS, VAR_COLLIDING_VEHICLES_IDS];
 
 /// Options of the environment that are not part of the scene.
@@ -104,12 +119,20 @@ pub struct SumoEnv {
     last_obs: Option<Observation>,
     /// Metres from the ego's departure to the end of its route.
     route_length: f64,
+    /// The ego's route (edge ids), for its predicted path.
+    ego_route: Vec<String>,
     start_odometer: f64,
     steps: u32,
     time: f64,
     /// Every vehicle the ego's context subscription returned (the ego included): the whole
     /// scene when poses are recorded, else those within the sensing radius.
     nearby: Vec<(String, Pose)>,
+    /// Lane id and lane position of each of `nearby`, in the same order.
+    nearby_lanes: Vec<(String, f64)>,
+    /// Routes (edge ids) of the vehicles seen within the sensing radius, asked for once.
+    routes: HashMap<String, Vec<String>>,
+    /// Predicted TTC of every vehicle within the sensing radius at the last step or reset.
+    ttcs: Vec<(String, f64)>,
     done: bool,
     /// Consecutive steps the steer has pushed past the road's edge.
     edge_push: u32,
@@ -119,7 +142,10 @@ impl SumoEnv {
     /// Starts SUMO for `scene`. The first `reset` loads the first episode.
     pub fn new(sumo: &Sumo, scene: PreparedScene, opts: EnvOptions) -> Result<Self> {
         let net = Network::load(&scene.net_file)?;
-        let client = Client::launch(&sumo.sumo, &scene.sumo_args(0), &opts.log_dir)?;
+        // SUMO_HOME lets SUMO validate the scenario's XML against its schemas (without it SUMO
+        // disables validation and warns on every start).
+        let envs: Vec<(String, String)> = sumo.home.iter().map(|h| ("SUMO_HOME".to_string(), h.display().to_string())).collect();
+        let client = Client::launch_with_env(&sumo.sumo, &scene.sumo_args(0), &opts.log_dir, &envs)?;
         Ok(SumoEnv {
             client,
             ego_id: scene.ego.id().to_string(),
@@ -130,10 +156,14 @@ impl SumoEnv {
             ego: EgoVars::default(),
             last_obs: None,
             route_length: 1.0,
+            ego_route: Vec::new(),
             start_odometer: 0.0,
             steps: 0,
             time: 0.0,
             nearby: Vec::new(),
+            nearby_lanes: Vec::new(),
+            routes: HashMap::new(),
+            ttcs: Vec::new(),
             done: true,
             edge_push: 0,
         })
@@ -167,18 +197,34 @@ impl SumoEnv {
         &[]
     }
 
-    /// Steps until the ego has departed; returns the step's subscription results.
-    fn wait_for_ego(&mut self, max_steps: u32) -> Result<()> {
-        for _ in 0..max_steps {
+    /// Steps until the ego has departed, giving up once the simulation passes `deadline` (s)
+    /// with the ids of the vehicles that do exist then, nearest to the ego's id first.
+    fn wait_for_ego(&mut self, deadline: f64) -> Result<()> {
+        loop {
             let subs = self.client.step(0.0)?;
             if Self::sim_strings(&subs, VAR_DEPARTED_VEHICLES_IDS).iter().any(|v| v == &self.ego_id) {
                 return Ok(());
             }
+            let time = subs
+                .iter()
+                .find_map(|s| match s {
+                    SubscriptionResult::Variable(v) if v.response == 0xeb => v.f64(VAR_TIME),
+                    _ => None,
+                })
+                .unwrap_or(f64::INFINITY);
+            if time > deadline {
+                let mut ids: Vec<String> =
+                    self.client.get(DOM_VEHICLE, TRACI_ID_LIST, "")?.as_string_list().unwrap_or(&[]).to_vec();
+                ids.sort_by_key(|v| (crate::network::edit_distance(v, &self.ego_id), v.clone()));
+                let shown = if ids.is_empty() { "none".to_string() } else { ids.iter().take(10).cloned().collect::<Vec<_>>().join(", ") };
+                return Err(Error::Env(format!(
+                    "the ego '{}' had not departed by {time:.1} s in scene '{}' (SUMO drops a vehicle it cannot insert within --max-depart-delay 1 s, and one that is not in the scenario never departs); vehicles in the simulation then ({}, nearest ids first): {shown}",
+                    self.ego_id,
+                    self.scene.name,
+                    ids.len()
+                )));
+            }
         }
-        Err(Error::Env(format!(
-            "the ego '{}' did not depart within {max_steps} steps of its depart time in scene '{}' (insertion blocked, or no such vehicle)",
-            self.ego_id, self.scene.name
-        )))
     }
 
     fn absorb(&mut self, result: &SubscriptionResult) -> Result<()> {
@@ -191,19 +237,52 @@ impl SumoEnv {
                     self.time = t;
                 }
             }
-            SubscriptionResult::Context(c) if c.response == 0x94 => Self::poses_of(c, &mut self.nearby)?,
+            SubscriptionResult::Context(c) if c.response == 0x94 => Self::poses_of(c, &mut self.nearby, &mut self.nearby_lanes)?,
             _ => {}
         }
         Ok(())
     }
 
-    fn poses_of(c: &ContextResult, out: &mut Vec<(String, Pose)>) -> Result<()> {
+    fn poses_of(c: &ContextResult, out: &mut Vec<(String, Pose)>, lanes: &mut Vec<(String, f64)>) -> Result<()> {
         out.clear();
+        lanes.clear();
         for v in &c.objects {
             let s = VehicleState::from_result(v)?;
             out.push((s.id.clone(), Pose::from_sumo(&s)));
+            lanes.push((v.string(VAR_LANE_ID).unwrap_or_default().to_string(), v.f64(VAR_LANEPOSITION).unwrap_or(0.0)));
         }
         Ok(())
+    }
+
+    /// A vehicle's predicted motion: along its lanes ahead (by its route when known, else as far
+    /// as the network fixes them), far enough for the TTC horizon.
+    fn track(&self, pose: &Pose, lane: &str, lane_pos: f64, route: Option<&[String]>) -> Track {
+        let ahead_route = route.and_then(|r| self.net.route_ahead(lane, r));
+        let length = pose.speed.abs() * TTC_HORIZON + pose.length + 5.0;
+        Track::along(pose, &self.net.path_ahead(lane, lane_pos, ahead_route, length))
+    }
+
+    /// The predicted TTC of every vehicle within the sensing radius (by box gap), into `ttcs`.
+    fn predict_ttcs(&mut self) {
+        let ego_pose = Pose::from_sumo(&self.ego.state);
+        let predictor = TtcPredictor::new(self.track(&ego_pose, &self.ego.lane, self.ego.lane_pos, Some(&self.ego_route)));
+        let radius = self.scene.sensing_radius;
+        let mut ttcs = std::mem::take(&mut self.ttcs);
+        ttcs.clear();
+        for ((id, p), (lane, pos)) in self.nearby.iter().zip(&self.nearby_lanes) {
+            if id == &self.ego_id || !within_radius(&ego_pose, p, radius) {
+                continue;
+            }
+            let route = self.routes.get(id).map(Vec::as_slice);
+            ttcs.push((id.clone(), predictor.ttc(&self.track(p, lane, *pos, route))));
+        }
+        self.ttcs = ttcs;
+    }
+
+    /// The predicted TTC of every vehicle within the sensing radius at the last step (or
+    /// reset), by id.
+    pub fn vehicle_ttcs(&self) -> &[(String, f64)] {
+        &self.ttcs
     }
 
     /// One context subscription serves both the observation and the scene's poses: its range
@@ -232,7 +311,8 @@ impl SumoEnv {
     fn observe(&self) -> Observation {
         let ego = Pose::from_sumo(&self.ego.state);
         let others = self.nearby.iter().filter(|(id, _)| id != &self.ego_id).map(|(id, p)| (id.as_str(), p));
-        let neighbours = sectors(&ego, others, self.scene.sensing_radius);
+        let ttc_of = |id: &str, _: &Pose| self.ttcs.iter().find(|(v, _)| v == id).map(|(_, t)| *t).unwrap_or(f64::INFINITY);
+        let neighbours = sectors(&ego, others, self.scene.sensing_radius, ttc_of);
         let in_junction = self.ego.lane.starts_with(':');
         let lane_length = self
             .net
@@ -258,9 +338,9 @@ impl Environment for SumoEnv {
         self.batch.subscribe(DOM_SIMULATION, "", 0.0, 1e9, SIM_VARS);
         self.client.execute_ok(&self.batch)?;
         self.batch.clear();
-        let depart = match &self.scene.ego {
-            EgoSource::InRoutes { depart, .. } => *depart,
-            EgoSource::Insert { depart, .. } => Some(*depart),
+        let (depart, depart_by) = match &self.scene.ego {
+            EgoSource::InRoutes { depart, depart_by, .. } => (*depart, *depart_by),
+            EgoSource::Insert { depart, .. } => (Some(*depart), None),
         };
         if let Some(d) = depart.filter(|d| *d > DT) {
             self.batch.step(d - DT);
@@ -277,10 +357,28 @@ impl Environment for SumoEnv {
             );
             self.client.execute_ok(&self.batch)?;
         }
-        self.wait_for_ego(if depart.is_some() { 600 } else { 36_000 })?;
+        self.wait_for_ego(depart_by.or(depart).map_or(UNKNOWN_DEPART_DEADLINE, |d| d + EGO_DEPART_GRACE))?;
 
+        // The ego's own limits, from SUMO (its vType, SUMO's defaults filled in), and its route.
         self.batch.clear();
         let ego = self.ego_id.clone();
+        for var in [VAR_ACCEL, VAR_DECEL, VAR_MAXSPEED, VAR_MAXSPEED_LAT, VAR_EDGES] {
+            self.batch.get(DOM_VEHICLE, var, &ego);
+        }
+        let batch = std::mem::take(&mut self.batch);
+        let replies = self.client.execute_ok(&batch);
+        self.batch = batch;
+        let values: Vec<Option<traci::Value>> =
+            replies?.into_iter().map(|r| if let Response::Value(v) = r { Some(v) } else { None }).collect();
+        let number = |i: usize| values.get(i).and_then(|v| v.as_ref()).and_then(traci::Value::as_f64).filter(|x| *x > 0.0);
+        if let (Some(a), Some(d), Some(v), Some(l)) = (number(0), number(1), number(2), number(3)) {
+            (self.scene.ego_accel, self.scene.ego_decel, self.scene.ego_max_speed, self.scene.ego_lat_speed) = (a, d, v, l);
+        }
+        let edges = values.get(4).and_then(|v| v.as_ref()).and_then(|v| v.as_string_list()).unwrap_or(&[]).to_vec();
+        self.route_length = self.net.route_length(&edges).map_err(|m| Error::scene(&self.scene.net_file, m))?;
+        self.ego_route = edges;
+
+        self.batch.clear();
         let range = self.context_range();
         // SUMO's sublane model realises a changeSublane over several steps, limited by the
         // vType's lateral speed and acceleration (a 0.15 m command moved 0.01-0.05 m a step).
@@ -297,22 +395,19 @@ impl Environment for SumoEnv {
             .vehicle_set_parameter(&ego, "laneChangeModel.lcSigma", "0")
             .vehicle_set_color(&ego, [255, 0, 0, 255])
             .subscribe(DOM_VEHICLE, &ego, 0.0, 1e9, EGO_VARS)
-            .subscribe_context(DOM_VEHICLE, &ego, 0.0, 1e9, DOM_VEHICLE, range, traci::VEHICLE_STATE_VARS)
-            .get(DOM_VEHICLE, VAR_EDGES, &ego);
+            .subscribe_context(DOM_VEHICLE, &ego, 0.0, 1e9, DOM_VEHICLE, range, CONTEXT_VARS);
         let batch = std::mem::take(&mut self.batch);
         let replies = self.client.execute_ok(&batch);
         self.batch = batch;
         for r in replies? {
-            match r {
-                Response::Subscribed(s) => self.absorb(&s)?,
-                Response::Value(v) => {
-                    let edges = v.as_string_list().unwrap_or(&[]).to_vec();
-                    self.route_length = self.net.route_length(&edges).map_err(|m| Error::scene(&self.scene.net_file, m))?;
-                }
-                _ => {}
+            if let Response::Subscribed(s) = r {
+                self.absorb(&s)?;
             }
         }
         self.start_odometer = self.ego.odometer;
+        self.routes.clear();
+        self.routes.insert(self.ego_id.clone(), self.ego_route.clone());
+        self.predict_ttcs();
         // The odometer starts where the ego departs (its front at its depart position), so the
         // distance to drive is the route's length less that position.
         self.route_length = (self.route_length - self.ego.lane_pos).max(1.0);
@@ -346,16 +441,33 @@ impl Environment for SumoEnv {
         if lat_dist.abs() > 1e-4 && !past_edge {
             self.batch.vehicle_change_sublane(&ego, lat_dist);
         }
+        // The routes of vehicles newly within the sensing radius, asked for in this message
+        // (answered from the state before the step; a route does not change with it).
+        let first_get = self.batch.len();
+        let mut asked = Vec::new();
+        for (id, _) in &self.ttcs {
+            if asked.len() < ROUTE_GETS_PER_STEP && !self.routes.contains_key(id) {
+                self.batch.get(DOM_VEHICLE, VAR_EDGES, id);
+                asked.push(id.clone());
+            }
+        }
         self.batch.step(0.0);
         let batch = std::mem::take(&mut self.batch);
         let replies = self.client.execute(&batch);
         self.batch = batch;
         let mut refused = Vec::new();
         let mut subs = Vec::new();
-        for r in replies? {
-            match r {
-                Response::Failed { command, message, .. } => refused.push(format!("{command}: {message}")),
-                Response::Step(s) => subs = s,
+        for (i, r) in replies?.into_iter().enumerate() {
+            let route_of = i.checked_sub(first_get).and_then(|k| asked.get(k));
+            match (r, route_of) {
+                (Response::Value(v), Some(id)) => {
+                    self.routes.insert(id.clone(), v.as_string_list().unwrap_or(&[]).to_vec());
+                }
+                (Response::Failed { .. }, Some(id)) => {
+                    self.routes.insert(id.clone(), Vec::new());
+                }
+                (Response::Failed { command, message, .. }, None) => refused.push(format!("{command}: {message}")),
+                (Response::Step(s), _) => subs = s,
                 _ => {}
             }
         }
@@ -396,18 +508,15 @@ impl Environment for SumoEnv {
         // 80 however the ego drove it; the arrival step adds whatever remains.
         let remaining = (self.route_length - done_before).max(0.0);
         let progress = if arrived { remaining } else { (self.ego.odometer - prev_odometer).clamp(0.0, remaining) };
-        let obs = if ego_seen { self.observe() } else { self.last_obs.clone().expect("reset first") };
-        // Over every vehicle in the sensing radius, not only the six sector neighbours.
-        let radius = self.scene.sensing_radius;
-        let min_ttc = if ego_seen {
-            self.nearby
-                .iter()
-                .filter(|(id, p)| id != &ego && (p.x - ego_pose.x).hypot(p.y - ego_pose.y) <= radius + 0.5 * (p.length + ego_pose.length))
-                .map(|(_, p)| predicted_ttc(&ego_pose, p))
-                .fold(f64::INFINITY, f64::min)
+        if ego_seen {
+            self.predict_ttcs();
         } else {
-            f64::INFINITY
-        };
+            self.ttcs.clear();
+        }
+        let obs = if ego_seen { self.observe() } else { self.last_obs.clone().expect("reset first") };
+        // Over every vehicle within the sensing radius (by box gap), not only the six sector
+        // neighbours.
+        let min_ttc = self.ttcs.iter().map(|(_, t)| *t).fold(f64::INFINITY, f64::min);
         let crashed = ending.is_some_and(|e| e.is_crash());
         let reward = reward::reward(progress, self.route_length, self.ego.state.speed, self.ego.allowed_speed, ending);
         let cost = reward::cost(min_ttc, crashed);

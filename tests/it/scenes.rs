@@ -113,3 +113,75 @@ fn the_realised_lateral_move_per_step_is_the_commanded_one() {
         }
     }
 }
+
+/// Scene B's junction, as netconvert builds it: oncoming straight-through cars cross on the
+/// diagonal internal lanes `:C_1_0`/`:C_1_1`, pointing up to 21 degrees off south. Moved on
+/// along their lanes they pass the ego; moved on straight along their heading (the old
+/// prediction) they ran into its lane.
+#[test]
+fn the_predicted_ttc_follows_the_lanes_through_scene_b_junction() {
+    use brainsad::geometry::Pose;
+    use brainsad::observation::{predicted_ttc, Track, TtcPredictor};
+    let env = env("B");
+    let net = env.network();
+    // The ego: front 7 m before the junction on S2C_0 (x = 1.6, north) at 10 m/s.
+    let s2c = net.lane("S2C_0").unwrap();
+    let (ego_front, ego_len) = (s2c.length - 7.0, 5.0);
+    let ego = Pose { x: 1.6, y: s2c.shape[1].1 - 7.0 - 0.5 * ego_len, heading: std::f64::consts::FRAC_PI_2, length: ego_len, width: 1.8, speed: 10.0 };
+    let route = ["C2N".to_string()];
+    let predictor = TtcPredictor::new(Track::along(&ego, &net.path_ahead("S2C_0", ego_front, Some(&route), 100.0)));
+    // The oncoming car: front 6 m into :C_1_1 (its steepest part), heading along the lane.
+    let lane = net.lane(":C_1_1").unwrap();
+    let ahead = net.path_ahead(":C_1_1", 6.0, None, 100.0);
+    assert!(ahead.last().unwrap().0 == -1.6, "the lane leads onto C2S_1: {ahead:?}");
+    let (front, next) = (ahead[0], ahead[1]);
+    let heading = (next.1 - front.1).atan2(next.0 - front.0);
+    let off_south = (heading + std::f64::consts::FRAC_PI_2).to_degrees();
+    assert!(off_south > 10.0, "{} points {off_south:.1} deg off south", lane.id);
+    let other = Pose { x: front.0 - 2.5 * heading.cos(), y: front.1 - 2.5 * heading.sin(), heading, length: 5.0, width: 1.8, speed: 10.0 };
+    let straight = predicted_ttc(&ego, &other);
+    let along = predictor.ttc(&Track::along(&other, &ahead));
+    eprintln!("oncoming car on {}: straight-line TTC {straight:.2} s, along its lane {along}", lane.id);
+    assert!(straight < 3.0, "the straight-line prediction saw a conflict: {straight}");
+    assert!(along.is_infinite(), "along its lane it passes: {along}");
+}
+
+/// Live in scene B with the IDM driver: no oncoming straight-through car (on `:C_1_*`, or
+/// still on N2C bound for C2S) ever has a finite predicted TTC, while the old straight-line
+/// prediction gave many of them one.
+#[test]
+fn oncoming_straight_through_cars_are_no_conflict_in_scene_b() {
+    use brainsad::observation::predicted_ttc;
+    use traci::ids::{DOM_VEHICLE, VAR_LANE_ID};
+    let mut env = env("B");
+    let (mut seen_in_junction, mut straight_finite) = (0, 0);
+    for seed in [1, 2] {
+        let mut obs = env.reset(seed).unwrap();
+        let mut p = idm(&env, false);
+        loop {
+            let t = env.step(p.act(&obs)).unwrap();
+            if t.ending.is_some() {
+                break;
+            }
+            let ttcs = env.vehicle_ttcs().to_vec();
+            for (id, ttc) in ttcs {
+                if !id.starts_with("ahead_straight") {
+                    continue;
+                }
+                let lane = env.client_mut().get(DOM_VEHICLE, VAR_LANE_ID, &id).unwrap();
+                let lane = lane.as_str().unwrap_or_default().to_string();
+                let pose = t.info.poses.iter().find(|(v, _)| *v == id).unwrap().1;
+                if lane.starts_with(":C_1_") {
+                    seen_in_junction += 1;
+                    if predicted_ttc(&t.info.ego, &pose) < 3.0 {
+                        straight_finite += 1;
+                    }
+                }
+                assert!(ttc.is_infinite(), "seed {seed}, {:.1} s: oncoming {id} on {lane} has predicted TTC {ttc}", t.info.time);
+            }
+            obs = t.obs;
+        }
+    }
+    eprintln!("oncoming straight-through car-steps inside the junction: {seen_in_junction}, straight-line TTC < 3 s in {straight_finite}");
+    assert!(seen_in_junction > 10, "the test saw only {seen_in_junction} junction crossings");
+}

@@ -36,7 +36,12 @@ impl Client {
     /// Starts `sumo` with `args` (without --remote-port, which this adds), connects and checks
     /// the API version.
     pub fn launch(sumo: &Path, args: &[String], log_dir: &Path) -> Result<Self, TraciError> {
-        let (process, stream) = SumoProcess::spawn(sumo, args, log_dir)?;
+        Self::launch_with_env(sumo, args, log_dir, &[])
+    }
+
+    /// [`Client::launch`] with environment variables for SUMO (e.g. `SUMO_HOME`).
+    pub fn launch_with_env(sumo: &Path, args: &[String], log_dir: &Path, envs: &[(String, String)]) -> Result<Self, TraciError> {
+        let (process, stream) = SumoProcess::spawn_with_env(sumo, args, log_dir, envs)?;
         Self::from_stream(stream, Some(process))
     }
 

@@ -45,6 +45,17 @@ impl SumoProcess {
     /// A port taken between choosing it and SUMO binding it shows as SUMO exiting early; then
     /// it starts again on a new port, up to five times. `log_dir` receives the stderr file.
     pub fn spawn(program: &Path, args: &[String], log_dir: &Path) -> Result<(Self, TcpStream), TraciError> {
+        Self::spawn_with_env(program, args, log_dir, &[])
+    }
+
+    /// [`SumoProcess::spawn`] with environment variables for SUMO (e.g. `SUMO_HOME`, without
+    /// which SUMO disables XML validation and says so on every start).
+    pub fn spawn_with_env(
+        program: &Path,
+        args: &[String],
+        log_dir: &Path,
+        envs: &[(String, String)],
+    ) -> Result<(Self, TcpStream), TraciError> {
         let program_s = program.display().to_string();
         std::fs::create_dir_all(log_dir)
             .map_err(|source| TraciError::Io { context: format!("creating {}", log_dir.display()), source })?;
@@ -58,6 +69,7 @@ impl SumoProcess {
                 .args(args)
                 .arg("--remote-port")
                 .arg(port.to_string())
+                .envs(envs.iter().map(|(k, v)| (k.as_str(), v.as_str())))
                 .stdin(Stdio::null())
                 .stdout(Stdio::null())
                 .stderr(stderr)
