@@ -185,3 +185,16 @@ fn oncoming_straight_through_cars_are_no_conflict_in_scene_b() {
     eprintln!("oncoming straight-through car-steps inside the junction: {seen_in_junction}, straight-line TTC < 3 s in {straight_finite}");
     assert!(seen_in_junction > 10, "the test saw only {seen_in_junction} junction crossings");
 }
+
+/// Scene A's left turn runs two internal lanes (`:C_8_0` 3.71 m, `:C_13_0` 13.14 m): the route
+/// is 142.80 + 3.71 + 13.14 + 139.60 = 299.25 m, less the ego's 20 m depart position.
+#[test]
+fn scene_a_route_length_counts_both_internal_lanes_of_the_left_turn() {
+    let mut env = env("A");
+    let full = env.network().route_length(&["S2C".into(), "C2W".into()]).unwrap();
+    assert!((full - 299.25).abs() < 1e-6, "{full}");
+    env.reset(1).unwrap();
+    let t = env.step([0.0, 0.0]).unwrap();
+    eprintln!("scene A: route {full:.2} m, {:.2} m to drive from the ego's departure", t.info.route_length);
+    assert!((t.info.route_length - 279.25).abs() < 1e-6, "{}", t.info.route_length);
+}
