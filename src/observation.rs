@@ -38,8 +38,8 @@ pub struct Neighbour {
     pub closing_speed: f64,
     /// Neighbour heading minus ego heading, radians.
     pub rel_heading: f64,
-    /// Time until the two boxes would touch if both kept their velocity, s (infinite when
-    /// they would not within [`TTC_HORIZON`]). This is the TTC of the info record, the cost
+    /// Time until the two boxes would touch if both drove on at their speed along their lanes
+    /// ahead ([`Track`]), s (infinite when they would not within [`TTC_HORIZON`]). This is the TTC of the info record, the cost
     /// and the metrics; eq (12)'s own dist / closing-speed TTC is [`line_of_sight_ttc`].
     pub ttc: f64,
 }

@@ -352,7 +352,13 @@ pub fn prepare_custom(path: &Path, custom: &CustomEgo) -> Result<PreparedScene> 
                     let copy_dir = cache_dir().join("custom").join(format!("{}-{key}", name.trim_end_matches(".sumocfg")));
                     std::fs::create_dir_all(&copy_dir).map_err(|e| Error::io(&copy_dir, e))?;
                     let copy = copy_dir.join(format!("{i}-{}", f.file_name().unwrap_or_default().to_string_lossy()));
-                    write(&copy, &new_text)?;
+                    // Keyed by content, so an existing copy is the same; otherwise written beside
+                    // and renamed, so a parallel run's SUMO never reads half a file.
+                    if !copy.is_file() {
+                        let partial = copy_dir.join(format!("{i}.partial-{}", std::process::id()));
+                        write(&partial, &new_text)?;
+                        std::fs::rename(&partial, &copy).map_err(|e| Error::io(&copy, e))?;
+                    }
                     notices.push(format!(
                         "{}: laneChangeModel {} rewritten to SL2015 in the prepared copy {} (SUMO refuses {} under sublane simulation, which brainsad's steering needs)",
                         f.display(),
