@@ -17,10 +17,11 @@ use crate::agent_config::{AgentConfig, GateMode};
 use crate::buffer::ReplayBuffer;
 use crate::env::{Action, Observation};
 use crate::fear::{fear_signal, gate_step, GateParams, Signals};
+use crate::losses::GateTensors;
 use crate::nets::{gaussian_kl, mean_penalty, tanh_gaussian_log_prob, Actor, Critics, EnvModel, Normaliser, Params, ShortActor};
 use crate::observation::OBS_DIM;
 use crate::posterior::{advantages, fear_cost, fit_eta, posterior_weights, update_lambda, weight_entropy};
-use crate::projection::{brake_bound, project, risk_brake_demands};
+use crate::projection::{brake_bound, project, risk_brake_demands, RiskInput};
 use crate::rng::Rng;
 
 pub const ACTION_DIM: usize = 2;
@@ -83,9 +84,10 @@ pub struct Agent {
     pub short_target: Critics,
     pub short_params: Params,
     pub short_actor: ShortActor,
-    /// eq (4)'s raw parameters: eta = sigmoid(raw), gamma = sigmoid(raw).
+    /// eq (4)'s trainable parameters: raw eta_NE, gamma_NE, eta_5HT, gamma_5HT (each through a
+    /// sigmoid), then W_5HT, W_NE and bias as they are.
     pub gate_params: Params,
-    pub gate_raw: [Var; 4],
+    pub gate_raw: [Var; 7],
     pub gate: GateParams,
     pub opt_model: AdamW,
     pub opt_actor: AdamW,
@@ -103,6 +105,18 @@ pub struct Agent {
     pub updates: usize,
     pub episode: u32,
     pub episode_step: u32,
+    /// Learning on (training) or off (evaluation: the frozen policy's mean action, no M-step,
+    /// no dual updates, no short-term exploration noise). See [`Agent::freeze`].
+    pub learning: bool,
+}
+
+/// Which parts of the offline update (eq 20) and the online M-step are trained yet, in
+/// Section 3.4's order (`AgentConfig::gate_from_update` and after).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TrainingStage {
+    pub gate: bool,
+    pub critics: bool,
+    pub m_step: bool,
 }
 
 fn logit(p: f64) -> f32 {
@@ -137,13 +151,22 @@ impl Agent {
         let short_actor = ShortActor::new(&mut short_params, s, a, h, &mut rng, &dev)?;
         let mut gate_params = Params::default();
         let (e0, g0) = (logit(cfg.gate_eta_init), logit(cfg.gate_gamma_init));
+        let (w0, b0) = (cfg.gate_w_init as f32, cfg.gate_bias_init as f32);
         let mut raw = Vec::new();
-        for (name, v) in [("gate.eta_ne", e0), ("gate.gamma_ne", g0), ("gate.eta_5ht", e0), ("gate.gamma_5ht", g0)] {
+        for (name, v) in [
+            ("gate.eta_ne", e0),
+            ("gate.gamma_ne", g0),
+            ("gate.eta_5ht", e0),
+            ("gate.gamma_5ht", g0),
+            ("gate.w_5ht", w0),
+            ("gate.w_ne", w0),
+            ("gate.bias", b0),
+        ] {
             let var = Var::from_tensor(&Tensor::new(v, &dev)?)?;
             gate_params.named.push((name.into(), var.clone()));
             raw.push(var);
         }
-        let gate_raw: [Var; 4] = raw.try_into().map_err(|_| candle_core::Error::Msg("gate".into()))?;
+        let gate_raw: [Var; 7] = raw.try_into().map_err(|_| candle_core::Error::Msg("gate".into()))?;
         let opt_model = adamw(model_params.vars(), cfg.lr_model)?;
         let opt_actor = adamw(actor_params.vars(), cfg.lr_actor)?;
         let opt_critics = adamw(critic_params.vars(), cfg.lr_critic)?;
@@ -174,7 +197,7 @@ impl Agent {
             short_actor,
             gate_params,
             gate_raw,
-            gate: GateParams { eta_ne: 0.0, gamma_ne: 0.0, eta_5ht: 0.0, gamma_5ht: 0.0 },
+            gate: GateParams { eta_ne: 0.0, gamma_ne: 0.0, eta_5ht: 0.0, gamma_5ht: 0.0, w_5ht: 1.0, w_ne: 1.0, bias: 0.0 },
             opt_model,
             opt_actor,
             opt_critics,
@@ -187,6 +210,7 @@ impl Agent {
             updates: 0,
             episode: 0,
             episode_step: 0,
+            learning: true,
         };
         agent.refresh_gate()?;
         Ok(agent)
@@ -194,9 +218,35 @@ impl Agent {
 
     /// Reads eq (4)'s parameters out of their raw variables.
     pub fn refresh_gate(&mut self) -> Result<()> {
-        let v: Vec<f64> = self.gate_raw.iter().map(|r| r.as_tensor().to_scalar::<f32>().map(|x| crate::fear::sigmoid(x as f64))).collect::<Result<_>>()?;
-        self.gate = GateParams { eta_ne: v[0], gamma_ne: v[1], eta_5ht: v[2], gamma_5ht: v[3] };
+        let v: Vec<f64> = self.gate_raw.iter().map(|r| r.as_tensor().to_scalar::<f32>().map(|x| x as f64)).collect::<Result<_>>()?;
+        let sig = crate::fear::sigmoid;
+        self.gate = GateParams { eta_ne: sig(v[0]), gamma_ne: sig(v[1]), eta_5ht: sig(v[2]), gamma_5ht: sig(v[3]), w_5ht: v[4], w_ne: v[5], bias: v[6] };
         Ok(())
+    }
+
+    /// The gate's variables as eq (17)'s loss takes them.
+    pub fn gate_tensors(&self) -> GateTensors<'_> {
+        let r = &self.gate_raw;
+        GateTensors {
+            raw_eta_ne: r[0].as_tensor(),
+            raw_gamma_ne: r[1].as_tensor(),
+            raw_eta_5ht: r[2].as_tensor(),
+            raw_gamma_5ht: r[3].as_tensor(),
+            w_5ht: r[4].as_tensor(),
+            w_ne: r[5].as_tensor(),
+            bias: r[6].as_tensor(),
+        }
+    }
+
+    /// Section 3.4's training order: what trains at the current offline-update count.
+    pub fn training_stage(&self) -> TrainingStage {
+        let u = self.updates;
+        TrainingStage { gate: u >= self.cfg.gate_from_update, critics: u >= self.cfg.critics_from_update, m_step: u >= self.cfg.m_step_from_update }
+    }
+
+    /// Stops learning: from now on the agent acts with its frozen policy (evaluation episodes).
+    pub fn freeze(&mut self) {
+        self.learning = false;
     }
 
     /// Signals back to 0.5 at an episode's start.
@@ -214,10 +264,21 @@ impl Agent {
         Tensor::from_vec(self.rng.normals(n), shape, &self.dev)
     }
 
-    /// Samples tanh(mu + sigma eps): mu, log_std [B, A] -> [B, A].
+    /// Samples tanh(mu + sigma eps): mu, log_std [B, A] -> [B, A], detached: a sampled action
+    /// is data, not a function of the policy's parameters (eq 11 differentiates log pi(a_i | s)
+    /// in theta at fixed a_i; through a_i the loss would push |a| towards 1 and always shrink
+    /// the std).
     fn sample_actions(&mut self, mu: &Tensor, log_std: &Tensor) -> Result<Tensor> {
         let eps = self.normal_tensor(mu.dims())?;
-        (mu + (log_std.exp()? * eps)?)?.tanh()
+        Ok((mu + (log_std.exp()? * eps)?)?.tanh()?.detach())
+    }
+
+    /// Step 1 of the online step: N_c candidates from the old long-term policy at `s`
+    /// (candidate 0 is the prior action), [N_c, A], detached.
+    pub fn sample_candidates(&mut self, s: &[f32]) -> Result<Tensor> {
+        let (mu, ls) = self.actor.dist(&self.state_tensor(s)?)?;
+        let nc = self.cfg.candidates;
+        self.sample_actions(&mu.broadcast_as((nc, ACTION_DIM))?.contiguous()?, &ls.broadcast_as((nc, ACTION_DIM))?.contiguous()?)
     }
 
     /// Eq (2)-(3): L-step imagination from (s, a_i) for every candidate with all K members
@@ -293,20 +354,19 @@ impl Agent {
             self.eta = fit_eta(&adv, self.eta, self.cfg.eps_kl, self.cfg.eta_steps);
         }
         let w = posterior_weights(&adv, self.eta);
-        if multiplier {
+        if multiplier && self.learning {
             let expected: f64 = w.iter().zip(&psi).map(|(w, p)| w * p).sum();
             self.lambda = update_lambda(self.lambda, expected, self.cfg.eps_fear, self.cfg.lambda_lr);
         }
-        // The M-step waits for the warm-up: before it, the critics are untrained and their
-        // arbitrary ranking would drag the policy away.
-        if self.steps >= self.cfg.warmup_steps {
+        // The M-step waits for the critics it reads (Section 3.4's order, `training_stage`).
+        if self.learning && self.training_stage().m_step {
             trace.actor_loss = Some(self.m_step(s, candidates, &w, kl_weight)?);
         }
         trace.weight_entropy = weight_entropy(&w);
         trace.weights = w;
-        // The executed action: sampled from the updated policy theta_t.
+        // The executed action: sampled from the updated policy theta_t (its mean when frozen).
         let (mu, ls) = self.actor.dist(&st)?;
-        let a = vec_of(&self.sample_actions(&mu, &ls)?)?;
+        let a = if self.learning { vec_of(&self.sample_actions(&mu, &ls)?)? } else { vec_of(&mu.tanh()?)? };
         Ok([a[0], a[1]])
     }
 
@@ -318,7 +378,7 @@ impl Agent {
         let (mu, ls) = self.actor.dist(&st)?;
         let wt = Tensor::from_vec(w.iter().map(|x| *x as f32).collect::<Vec<_>>(), n, &self.dev)?;
         let logp = tanh_gaussian_log_prob(&mu.broadcast_as((n, ACTION_DIM))?, &ls.broadcast_as((n, ACTION_DIM))?, candidates)?;
-        let mut loss = ((logp * wt)?.sum_all()?.neg()? + mean_penalty(&mu)?)?;
+        let mut loss = ((logp * wt)?.sum_all()?.neg()? + (mean_penalty(&mu)? * self.cfg.actor_mean_penalty)?)?;
         if kl_weight > 0.0 {
             let mut states = s.to_vec();
             states.extend(self.buffer.recent_states(self.cfg.online_batch));
@@ -336,14 +396,15 @@ impl Agent {
 
     /// Eq (12)-(15)'s normalised braking bound for an observation.
     pub fn bound_of(&self, obs: &Observation, max_brake: f64) -> Option<f64> {
-        let n: Vec<(f64, f64)> = obs.neighbours.iter().filter(|n| n.id.is_some()).map(|n| (n.dist, n.closing_speed)).collect();
+        let n: Vec<RiskInput> =
+            obs.neighbours.iter().filter(|n| n.id.is_some()).map(|n| RiskInput { dist: n.dist, closing: n.closing_speed, bearing: n.bearing }).collect();
         brake_bound(&risk_brake_demands(&n, self.cfg.dist_risk, self.cfg.ttc_risk, self.cfg.dist_min), max_brake)
     }
 
     /// Eq (12)-(15): risk action + exploration noise, projected (per the projection ablation).
     fn short_term_step(&mut self, obs: &Observation, max_brake: f64, trace: &mut StepTrace) -> Result<Action> {
         let a = vec_of(&self.short_actor.forward(&self.state_tensor(&obs.state)?)?)?;
-        let noise = self.cfg.short_noise as f32;
+        let noise = if self.learning { self.cfg.short_noise as f32 } else { 0.0 };
         let risk = [a[0] + noise * self.rng.normal(), a[1] + noise * self.rng.normal()];
         let bound = self.bound_of(obs, max_brake);
         let safe = project(risk, bound, self.cfg.ablation.projection);
@@ -357,9 +418,8 @@ impl Agent {
     pub fn act(&mut self, obs: &Observation, max_brake: f64) -> Result<(Action, StepTrace)> {
         let s = obs.state;
         // 1. Candidates from the old long-term policy (candidate 0 is the prior action).
-        let (mu, ls) = self.actor.dist(&self.state_tensor(&s)?)?;
         let nc = self.cfg.candidates;
-        let candidates = self.sample_actions(&mu.broadcast_as((nc, ACTION_DIM))?.contiguous()?, &ls.broadcast_as((nc, ACTION_DIM))?.contiguous()?)?;
+        let candidates = self.sample_candidates(&s)?;
         // 2. Scene imagination: Fear per candidate.
         let imagined = if self.cfg.needs_imagination() { self.imagine(&s, &candidates)? } else { vec![(0.0, 0.0, 0.0); nc] };
         let fears: Vec<f64> = imagined.iter().map(|x| x.0).collect();

@@ -99,9 +99,13 @@ pub struct AgentConfig {
     /// beta_KL (eq 11): weight of KL(pi_theta || pi_old) in the M-step. Default 10 (with 1,
     /// Adam's per-step moves drag the policy into tanh saturation before the critics learn).
     pub kl_weight: f64,
-    /// Floor of the long-term actor's log std (keeps exploration alive: the weighted
-    /// maximum-likelihood M-step on finite candidate sets shrinks the std). Default -1.5.
+    /// Floor of the long-term actor's log std, a soft bound (`nets::soft_bound`; keeps
+    /// exploration alive: the weighted maximum-likelihood M-step on finite candidate sets
+    /// shrinks the std). Default -1.5.
     pub actor_log_std_min: f64,
+    /// Weight of the quadratic penalty on the actor's pre-tanh mean beyond +-2 in the M-step
+    /// (`nets::mean_penalty`); 0 turns it off. Default 1.0.
+    pub actor_mean_penalty: f64,
     /// eta's start (and its fixed value when the trust region is ablated). Default 1.0.
     pub eta_init: f64,
     /// lambda's start. Default 0.0.
@@ -128,6 +132,23 @@ pub struct AgentConfig {
     pub gate_segment: usize,
     /// Environment steps before offline updates start. Default 256.
     pub warmup_steps: usize,
+    /// Section 3.4's training order, in offline updates since the first: the ensemble model
+    /// trains from the first update; the gate (eq 17) once the model has had
+    /// `gate_from_update` updates ("after the model becomes reliable"); the long- and
+    /// short-term critics and the short-term actor (eq 18-19) from `critics_from_update`
+    /// ("when policy selection becomes reliable"); the online M-step (eq 11) from
+    /// `m_step_from_update`, once the critics it reads have trained (before that their
+    /// arbitrary ranking would drag the policy). Defaults 50, 100, 200. Read in
+    /// `Agent::training_stage`.
+    pub gate_from_update: usize,
+    pub critics_from_update: usize,
+    pub m_step_from_update: usize,
+    /// The world model's state normaliser is fitted once, at the first offline update, and then
+    /// frozen (refitting would silently move the model's coordinates); each dimension's std is
+    /// floored here (state units, where the observation is scaled to about [-1, 1]) so a
+    /// dimension that was nearly constant during the warm-up is not inflated in Fear's sigma.
+    /// Default 0.1.
+    pub normaliser_std_floor: f64,
     /// Replay capacity, rows. Default 1_000_000 (the paper).
     pub buffer_capacity: usize,
     /// lambda_1..4 of eq (20). Defaults 1.
@@ -146,10 +167,14 @@ pub struct AgentConfig {
     pub gate_w_reward: f64,
     pub gate_w_ne: f64,
     pub gate_w_5ht: f64,
-    /// Gate parameters' start: eta_NE = eta_5HT, gamma_NE = gamma_5HT. Defaults 0.9, 0.1
-    /// (a steady Fear f then gives g = sigmoid(1 - 2f): long-term below Fear 0.5).
+    /// Gate parameters' start: eta_NE = eta_5HT, gamma_NE = gamma_5HT, W_5HT = W_NE, bias.
+    /// Defaults 0.9, 0.1, 1, 0: the paper's literal gate, g = sigmoid(5HT - NE), so a steady
+    /// Fear f gives g = sigmoid(1 - 2f): long-term below Fear 0.5. All seven are trained by
+    /// eq (17) (`fear::GateParams`).
     pub gate_eta_init: f64,
     pub gate_gamma_init: f64,
+    pub gate_w_init: f64,
+    pub gate_bias_init: f64,
     /// Newton steps of the eta dual per online step. Default 5.
     pub eta_steps: usize,
     /// The ablation switches (combo 1 = FULL by default).
@@ -177,6 +202,7 @@ impl Default for AgentConfig {
             eps_kl: 0.1,
             kl_weight: 10.0,
             actor_log_std_min: -1.5,
+            actor_mean_penalty: 1.0,
             eta_init: 1.0,
             lambda_init: 0.0,
             lambda_lr: 0.01,
@@ -190,6 +216,10 @@ impl Default for AgentConfig {
             online_batch: 16,
             gate_segment: 32,
             warmup_steps: 256,
+            gate_from_update: 50,
+            critics_from_update: 100,
+            m_step_from_update: 200,
+            normaliser_std_floor: 0.1,
             buffer_capacity: 1_000_000,
             w_model: 1.0,
             w_gate: 1.0,
@@ -203,6 +233,8 @@ impl Default for AgentConfig {
             gate_w_5ht: 1.0,
             gate_eta_init: 0.9,
             gate_gamma_init: 0.1,
+            gate_w_init: 1.0,
+            gate_bias_init: 0.0,
             eta_steps: 5,
             ablation: Ablation::default(),
         }

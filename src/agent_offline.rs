@@ -2,7 +2,10 @@
 //! the offline update of eq (20) = w_model eq(16) + w_gate eq(17) + w_long eq(18) +
 //! w_short eq(19): one backward of the weighted sum for the model, the gate and all critics
 //! (each group with its own Adam learning rate), and a separate backward for the short-term
-//! actor's term (its critic-to-actor part must not move the critic).
+//! actor's term (its critic-to-actor part must not move the critic). Both gradient sets are
+//! taken before any optimiser steps, so the actor's gradient sees the critic it was computed
+//! against. The parts join in Section 3.4's order (`Agent::training_stage`): the model first,
+//! then the gate, then the critics and the short-term actor.
 
 use candle_core::{Result, Tensor};
 use candle_nn::Optimizer;
@@ -10,6 +13,7 @@ use candle_nn::Optimizer;
 use crate::agent::{Agent, StepTrace, ACTION_DIM};
 use crate::buffer::{Batch, Row, Rows, NO_BOUND};
 use crate::env::{Ending, Observation, Transition};
+use crate::fear::signals_after;
 use crate::losses::{bce_with_logits, ensemble_mse, gate_loss, gaussian_nll, mean_sq_dist, td_targets};
 use crate::nets::Normaliser;
 use crate::observation::OBS_DIM;
@@ -40,8 +44,10 @@ pub struct OfflineBatches {
     pub all: Batch,
     pub long: Batch,
     pub short: Batch,
-    /// An episode segment from its first row (eq 17).
+    /// A window of a stored episode (eq 17), and the Fear values of that episode's rows
+    /// before it (to replay the signals from 0.5 up to the window).
     pub segment: Vec<Row>,
+    pub segment_prefix: Vec<f32>,
 }
 
 fn value(t: &Tensor) -> Result<f64> {
@@ -70,7 +76,9 @@ impl Agent {
         self.steps += 1;
         self.episode_step += 1;
         if let Some(e) = t.ending {
-            self.buffer.end_episode(e == Ending::Collision, self.cfg.collision_horizon);
+            // Leaving the road is a crash for the labels too (y of eq 17, p_col of eq 16), as
+            // it is for the reward.
+            self.buffer.end_episode(e.is_crash(), self.cfg.collision_horizon);
             self.episode += 1;
         }
         if self.steps >= self.cfg.warmup_steps && self.steps % self.cfg.offline_every.max(1) == 0 {
@@ -85,10 +93,10 @@ impl Agent {
 
     /// Eq (20) once, on freshly sampled batches.
     pub fn offline_update(&mut self) -> Result<LossTrace> {
-        // The model's normaliser, refitted whenever the buffer has grown by a tenth.
-        if self.buffer.len() as f64 > 1.1 * self.fitted_at as f64 {
-            self.normaliser = Normaliser::fit(self.buffer.states(), OBS_DIM);
-            self.fitted_at = self.buffer.len();
+        // The model's normaliser: fitted once on the warm-up's rows, then frozen.
+        if self.fitted_at == 0 {
+            self.normaliser = Normaliser::fit(self.buffer.states(), OBS_DIM, self.cfg.normaliser_std_floor as f32);
+            self.fitted_at = self.buffer.len().max(1);
         }
         let batches = self.sample_batches();
         self.update_on(&batches)
@@ -97,8 +105,10 @@ impl Agent {
     /// The batches one offline update uses.
     pub fn sample_batches(&mut self) -> OfflineBatches {
         let n = self.cfg.batch_size;
-        let segment = self.buffer.episode_segment(self.cfg.gate_segment, &mut self.rng).into_iter().cloned().collect();
+        let (segment_prefix, window) = self.buffer.episode_window(self.cfg.gate_segment, &mut self.rng);
+        let segment = window.into_iter().cloned().collect();
         OfflineBatches {
+            segment_prefix,
             all: self.buffer.sample(n, Rows::All, &mut self.rng),
             long: self.buffer.sample(n, Rows::Long, &mut self.rng),
             short: self.buffer.sample(n, Rows::Short, &mut self.rng),
@@ -109,6 +119,7 @@ impl Agent {
     /// Eq (20) on given batches.
     pub fn update_on(&mut self, batches: &OfflineBatches) -> Result<LossTrace> {
         let cfg = self.cfg.clone();
+        let stage = self.training_stage();
         let mut trace = LossTrace {
             update: self.updates,
             model_nll: f64::NAN,
@@ -137,12 +148,13 @@ impl Agent {
         trace.model_bce = value(&bce)?;
         let mut total = ((nll + (bce * cfg.col_weight)?)? * cfg.w_model)?;
 
-        // Eq (17): the gate along a stored episode segment (only when the gate is learned).
-        if cfg.ablation.gate == crate::agent_config::GateMode::Learned {
+        // Eq (17): the gate along a window of a stored episode (only when the gate is learned),
+        // its signals replayed from 0.5 over the episode's rows before the window.
+        if stage.gate && cfg.ablation.gate == crate::agent_config::GateMode::Learned {
             let seg: Vec<&Row> = batches.segment.iter().collect();
             if !seg.is_empty() {
-                let raw = [self.gate_raw[0].as_tensor(), self.gate_raw[1].as_tensor(), self.gate_raw[2].as_tensor(), self.gate_raw[3].as_tensor()];
-                let g = gate_loss(raw, &seg, [cfg.gate_w_safe, cfg.gate_w_reward, cfg.gate_w_ne, cfg.gate_w_5ht])?;
+                let start = signals_after(&self.gate, batches.segment_prefix.iter().map(|f| *f as f64));
+                let g = gate_loss(&self.gate_tensors(), start, &seg, [cfg.gate_w_safe, cfg.gate_w_reward, cfg.gate_w_ne, cfg.gate_w_5ht])?;
                 trace.gate = value(&g)?;
                 total = (total + (g * cfg.w_gate)?)?;
             }
@@ -150,7 +162,7 @@ impl Agent {
 
         // Eq (18): reward and cost critics on long-term rows, next actions from the policy.
         let lb = &batches.long;
-        if lb.len > 0 {
+        if stage.critics && lb.len > 0 {
             let (s, a, s2) = (self.tensor(&lb.s, OBS_DIM)?, self.tensor(&lb.a, ACTION_DIM)?, self.tensor(&lb.s_next, OBS_DIM)?);
             let (mu, ls) = self.actor.dist(&s2)?;
             let eps = Tensor::from_vec(self.rng.normals(lb.len * ACTION_DIM), (lb.len, ACTION_DIM), &self.dev)?;
@@ -170,7 +182,7 @@ impl Agent {
         // short-term actor's, projected with s' 's stored bound.
         let sb = &batches.short;
         let mut actor_loss = None;
-        if sb.len > 0 {
+        if stage.critics && sb.len > 0 {
             let (s, a, s2) = (self.tensor(&sb.s, OBS_DIM)?, self.tensor(&sb.a, ACTION_DIM)?, self.tensor(&sb.s_next, OBS_DIM)?);
             let raw_next = self.short_actor.forward(&s2)?.flatten_all()?.to_vec1::<f32>()?;
             let mut safe_next = Vec::with_capacity(raw_next.len());
@@ -194,13 +206,15 @@ impl Agent {
         }
 
         trace.total = value(&total)?;
+        // Both gradient sets first, then the steps: the actor's critic-to-actor gradient is
+        // taken against the critic as it was when the loss was computed.
         let grads = total.backward()?;
+        let actor_grads = actor_loss.map(|la| la.backward()).transpose()?;
         self.opt_model.step(&grads)?;
         self.opt_critics.step(&grads)?;
         self.opt_gate.step(&grads)?;
-        if let Some(la) = actor_loss {
-            let grads = la.backward()?;
-            self.opt_short.step(&grads)?;
+        if let Some(g) = actor_grads {
+            self.opt_short.step(&g)?;
         }
         for (t, s) in [(&self.reward_target, &self.reward_critics), (&self.cost_target, &self.cost_critics), (&self.short_target, &self.short_critic)] {
             t.net.polyak(&s.net, cfg.tau)?;

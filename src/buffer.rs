@@ -172,15 +172,22 @@ impl ReplayBuffer {
         out
     }
 
-    /// Rows [start, start + len) of a random stored episode, from its first row (eq 17
-    /// recomputes the signals from 0.5 at the episode's start).
-    pub fn episode_segment(&self, max_len: usize, rng: &mut Rng) -> Vec<&Row> {
-        if self.episode_starts.is_empty() {
-            return Vec::new();
+    /// A window of up to `max_len` rows at a uniformly drawn position of a random stored
+    /// episode, with the Fear values of that episode's rows before the window (eq 17 replays
+    /// the signals from 0.5 at the episode's start up to the window, then trains on the window:
+    /// every part of an episode, the junction and the sudden vehicles included, reaches the
+    /// gate's loss).
+    pub fn episode_window(&self, max_len: usize, rng: &mut Rng) -> (Vec<f32>, Vec<&Row>) {
+        if self.episode_starts.is_empty() || max_len == 0 {
+            return (Vec::new(), Vec::new());
         }
-        let start = self.episode_starts[rng.below(self.episode_starts.len())];
-        let first = self.row(start).episode;
-        (start..self.written.min(start + max_len as u64)).map(|g| self.row(g)).take_while(|r| r.episode == first).collect()
+        let k = rng.below(self.episode_starts.len());
+        let start = self.episode_starts[k];
+        let end = self.episode_starts.get(k + 1).copied().unwrap_or(self.written);
+        let at = start + rng.below((end - start) as usize) as u64;
+        let prefix = (start..at).map(|g| self.row(g).fear).collect();
+        let window = (at..end.min(at + max_len as u64)).map(|g| self.row(g)).collect();
+        (prefix, window)
     }
 
     /// All stored states (for the normaliser).
@@ -230,6 +237,19 @@ mod tests {
     }
 
     #[test]
+    fn windows_reach_every_part_of_long_episodes() {
+        // One 200-step episode: windows of 32 rows start all over it, not only at step 0.
+        let mut b = ReplayBuffer::new(1000);
+        for t in 0..200 {
+            b.push(row(0, t, true));
+        }
+        let mut rng = Rng::new(3);
+        let starts: Vec<u32> = (0..200).map(|_| b.episode_window(32, &mut rng).1[0].step).collect();
+        assert!(starts.iter().any(|s| *s > 150), "{:?}", starts.iter().max());
+        assert!(starts.iter().any(|s| *s < 50));
+    }
+
+    #[test]
     fn the_ring_overwrites_the_oldest_and_segments_stay_inside_episodes() {
         let mut b = ReplayBuffer::new(5);
         for e in 0..3 {
@@ -242,8 +262,14 @@ mod tests {
         // Rows 4..9 remain: episode 1 steps 1-2 and episode 2 steps 0-2; only episode 2's
         // start is still stored.
         let mut rng = Rng::new(1);
-        let seg = b.episode_segment(10, &mut rng);
-        assert_eq!(seg.iter().map(|r| (r.episode, r.step)).collect::<Vec<_>>(), vec![(2, 0), (2, 1), (2, 2)]);
+        for _ in 0..20 {
+            let (prefix, window) = b.episode_window(10, &mut rng);
+            // Only episode 2 (rows of steps 0-2) can be drawn; the prefix holds the Fear of
+            // the rows before the window, the window runs to the episode's end.
+            let first = window[0].step as usize;
+            assert_eq!(prefix.len(), first);
+            assert_eq!(window.iter().map(|r| (r.episode, r.step)).collect::<Vec<_>>(), (first as u32..3).map(|t| (2, t)).collect::<Vec<_>>());
+        }
         let long = b.sample(8, Rows::Long, &mut rng);
         assert_eq!(long.len, 8);
         assert_eq!(b.long_rows(), 3);

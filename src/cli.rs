@@ -112,6 +112,9 @@ pub enum BenchCommand {
     Env(crate::bench_env::BenchEnvArgs),
     /// One online step and one offline update of the agent at default sizes on one thread.
     Agent(crate::bench_agent::BenchAgentArgs),
+    /// Does Brain-SAD learn? Trains the learning spec (FULL, long-only, short-only and the
+    /// scripted drivers on scenes A and B, 3 seeds) and tabulates every run per window.
+    Learning(crate::bench_learning::BenchLearningArgs),
 }
 
 /// Parses `--action "s,a"`.
@@ -176,6 +179,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::View(args) => crate::view::view(&args),
         Command::Bench(BenchCommand::Env(args)) => crate::bench_env::run(sumo_flag, &args),
         Command::Bench(BenchCommand::Agent(args)) => crate::bench_agent::run(&args),
+        Command::Bench(BenchCommand::Learning(args)) => crate::bench_learning::run(&args, sumo_flag),
     }
 }
 

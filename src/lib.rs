@@ -12,6 +12,7 @@ pub mod agent_config;
 pub mod agent_offline;
 pub mod bench_agent;
 pub mod bench_env;
+pub mod bench_learning;
 pub mod checkpoint;
 pub mod buffer;
 pub mod cli;

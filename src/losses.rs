@@ -4,6 +4,7 @@
 use candle_core::{Result, Tensor, D};
 
 use crate::buffer::Row;
+use crate::fear::Signals;
 
 /// Eq (16)'s Gaussian term: mean over members, rows and dims of
 /// -log N(target; mu, sigma^2) = 0.5 ((target - mu) / sigma)^2 + log sigma + 0.5 log 2 pi.
@@ -38,29 +39,41 @@ pub fn gate_targets(row: &Row) -> [f32; 4] {
     [1.0 - row.y as u8 as f32, reward.clamp(0.0, 1.0), (1.5 * row.fear).min(1.0), (1.0 - 1.5 * row.fear).max(0.0)]
 }
 
-/// Eq (17) along one episode segment: the signals recomputed by eq (4) from 0.5 with the
-/// trainable parameters (each given as its raw value; eta = sigmoid(raw), gamma =
-/// sigmoid(raw)), against the four targets, weighted by `w` = (safe, reward, NE, 5-HT), mean
-/// over the segment's steps.
-pub fn gate_loss(raw: [&Tensor; 4], segment: &[&Row], w: [f64; 4]) -> Result<Tensor> {
+/// Eq (4)'s trainable parameters as tensors for eq (17): the raw decays and gains (eta =
+/// sigmoid(raw), gamma = sigmoid(raw)), and the gate's W_5HT, W_NE and bias as they are.
+pub struct GateTensors<'a> {
+    pub raw_eta_ne: &'a Tensor,
+    pub raw_gamma_ne: &'a Tensor,
+    pub raw_eta_5ht: &'a Tensor,
+    pub raw_gamma_5ht: &'a Tensor,
+    pub w_5ht: &'a Tensor,
+    pub w_ne: &'a Tensor,
+    pub bias: &'a Tensor,
+}
+
+/// Eq (17) along one window of a stored episode: the signals recomputed by eq (4) with the
+/// trainable parameters, starting from `start` (0.5 / 0.5 when the window opens the episode;
+/// otherwise the signals replayed over the episode's earlier rows, without gradient), against
+/// the four targets, weighted by `w` = (safe, reward, NE, 5-HT), mean over the window's steps.
+pub fn gate_loss(p: &GateTensors, start: Signals, window: &[&Row], w: [f64; 4]) -> Result<Tensor> {
     let sig = |t: &Tensor| candle_nn::ops::sigmoid(t);
-    let (eta_ne, gamma_ne, eta_5ht, gamma_5ht) = (sig(raw[0])?, sig(raw[1])?, sig(raw[2])?, sig(raw[3])?);
-    let dev = raw[0].device();
-    let mut ne = Tensor::new(0.5f32, dev)?;
-    let mut sh = Tensor::new(0.5f32, dev)?;
+    let (eta_ne, gamma_ne, eta_5ht, gamma_5ht) = (sig(p.raw_eta_ne)?, sig(p.raw_gamma_ne)?, sig(p.raw_eta_5ht)?, sig(p.raw_gamma_5ht)?);
+    let dev = p.raw_eta_ne.device();
+    let mut ne = Tensor::new(start.ne as f32, dev)?;
+    let mut sh = Tensor::new(start.serotonin as f32, dev)?;
     let mut total = Tensor::new(0f32, dev)?;
-    for row in segment {
+    for row in window {
         let f = row.fear as f64;
         ne = ((&eta_ne * &ne)? + (&gamma_ne * f)?)?;
         sh = ((&eta_5ht * &sh)? + (&gamma_5ht * (1.0 - f))?)?;
-        let g = sig(&(&sh - &ne)?)?;
+        let g = sig(&((p.w_5ht * &sh)? - (p.w_ne * &ne)? + p.bias)?)?;
         let [t_safe, t_reward, t_ne, t_5ht] = gate_targets(row);
         let term = ((((g.affine(1.0, -t_safe as f64)?.sqr()? * w[0])? + (g.affine(1.0, -t_reward as f64)?.sqr()? * w[1])?)?
             + (ne.affine(1.0, -t_ne as f64)?.sqr()? * w[2])?)?
             + (sh.affine(1.0, -t_5ht as f64)?.sqr()? * w[3])?)?;
         total = (total + term)?;
     }
-    total / segment.len().max(1) as f64
+    total / window.len().max(1) as f64
 }
 
 /// Mean over the last dimension's squared differences, then over rows.
@@ -135,8 +148,17 @@ mod tests {
         // loss = (0.524979 - 1)^2 + (0.024979)^2 + (0.45 - 0.6)^2 + (0.55 - 0.4)^2
         //      = 0.225645 + 0.000624 + 0.0225 + 0.0225 = 0.271269.
         let z = Tensor::new(0f32, &Device::Cpu).unwrap();
+        let one = Tensor::new(1f32, &Device::Cpu).unwrap();
+        let p = GateTensors { raw_eta_ne: &z, raw_gamma_ne: &z, raw_eta_5ht: &z, raw_gamma_5ht: &z, w_5ht: &one, w_ne: &one, bias: &z };
         let r = row(true, false, 0.0, 0.4);
-        let l = gate_loss([&z, &z, &z, &z], &[&r], [1.0; 4]).unwrap().to_scalar::<f32>().unwrap();
+        let l = gate_loss(&p, Signals::default(), &[&r], [1.0; 4]).unwrap().to_scalar::<f32>().unwrap();
         assert!((l - 0.271_269).abs() < 1e-5, "{l}");
+        // A window opening mid-episode at NE 0.8, 5HT 0.2 (a frightened start), same row:
+        // NE = 0.4 + 0.2 = 0.6, 5HT = 0.1 + 0.3 = 0.4, g = sigmoid(-0.2) = 0.450166.
+        // loss = (0.450166 - 1)^2 + (0.450166 - 0.5)^2 + (0.6 - 0.6)^2 + (0.4 - 0.4)^2
+        //      = 0.302317 + 0.002483 = 0.304800.
+        let start = Signals { ne: 0.8, serotonin: 0.2 };
+        let l = gate_loss(&p, start, &[&r], [1.0; 4]).unwrap().to_scalar::<f32>().unwrap();
+        assert!((l - 0.304_800).abs() < 1e-5, "{l}");
     }
 }

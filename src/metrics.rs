@@ -36,6 +36,24 @@ pub struct Metrics {
     pub median_ttc: Option<f64>,
     /// % of episodes ending in a collision.
     pub collision_rate: f64,
+    /// % of episodes ending off the road.
+    #[serde(default)]
+    pub off_road_rate: f64,
+    /// % of episodes reaching the step cap.
+    #[serde(default)]
+    pub timeout_rate: f64,
+    /// Mean over episodes of the share of steps the short-term policy acted, % (None for the
+    /// scripted drivers).
+    #[serde(default)]
+    pub short_share: Option<f64>,
+}
+
+/// A run's metrics file: the training round's metrics (the paper's), and the evaluation
+/// episodes' (the frozen policy) when the run had any.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct RunMetrics {
+    pub train: Metrics,
+    pub eval: Option<Metrics>,
 }
 
 fn scalar_f64(df: &DataFrame, name: &str) -> PolarsResult<Option<f64>> {
@@ -55,6 +73,8 @@ pub fn compute(steps: &DataFrame, episodes: &DataFrame) -> PolarsResult<Metrics>
         .select([
             (col("ending").eq(lit("success")).cast(DataType::Float64).mean() * lit(100.0)).alias("sr"),
             (col("ending").eq(lit("collision")).cast(DataType::Float64).mean() * lit(100.0)).alias("collision_rate"),
+            (col("ending").eq(lit("off_road")).cast(DataType::Float64).mean() * lit(100.0)).alias("off_road_rate"),
+            (col("ending").eq(lit("timeout")).cast(DataType::Float64).mean() * lit(100.0)).alias("timeout_rate"),
             col("total_reward").mean().alias("reward"),
             col("duration").filter(col("ending").eq(lit("success"))).mean().alias("tct"),
         ])
@@ -98,7 +118,19 @@ pub fn compute(steps: &DataFrame, episodes: &DataFrame) -> PolarsResult<Metrics>
         rect: scalar_f64(&spells, "rect")?,
         median_ttc: scalar_f64(&s, "median_ttc")?,
         collision_rate: scalar_f64(&e, "collision_rate")?.unwrap_or(0.0),
+        off_road_rate: scalar_f64(&e, "off_road_rate")?.unwrap_or(0.0),
+        timeout_rate: scalar_f64(&e, "timeout_rate")?.unwrap_or(0.0),
+        short_share: short_share(episodes)?,
     })
+}
+
+/// Mean of the episodes' `short_share` column, %, when it has values.
+fn short_share(episodes: &DataFrame) -> PolarsResult<Option<f64>> {
+    if episodes.column("short_share").is_err() {
+        return Ok(None);
+    }
+    let m = episodes.clone().lazy().select([(col("short_share").cast(DataType::Float64).mean() * lit(100.0)).alias("s")]).collect()?;
+    scalar_f64(&m, "s")
 }
 
 #[cfg(test)]
@@ -132,6 +164,7 @@ mod tests {
         assert_eq!(m.episodes, 2);
         assert_eq!(m.sr, 50.0);
         assert_eq!(m.collision_rate, 50.0);
+        assert_eq!((m.off_road_rate, m.timeout_rate, m.short_share), (0.0, 0.0, None));
         assert_eq!(m.reward, 55.0);
         assert_eq!(m.tct, Some(0.5)); // only the successful episode
         // SLC: 14.0 > 13.89 + 0.01 on one step of 8: 87.5 %.
@@ -154,5 +187,17 @@ mod tests {
         assert_eq!(m.tct, None);
         assert_eq!(m.rect, None);
         assert_eq!(m.sr, 0.0);
+        assert_eq!(m.timeout_rate, 100.0);
+    }
+
+    #[test]
+    fn short_share_is_the_mean_over_episodes() {
+        // Episode shares 0.25 and 0.75 (a long and a short episode weigh the same): 50 %;
+        // off-road one of two.
+        let steps = df!("episode" => [0u32, 1], "step" => [1u32, 1], "speed" => [1.0, 1.0], "speed_limit" => [10.0, 10.0], "min_ttc" => [9.0, 9.0]).unwrap();
+        let eps = df!("episode" => [0u32, 1], "ending" => ["off_road", "success"], "total_reward" => [3.0, 4.0], "duration" => [0.2, 60.0], "short_share" => [Some(0.25), Some(0.75)]).unwrap();
+        let m = compute(&steps, &eps).unwrap();
+        assert_eq!(m.short_share, Some(50.0));
+        assert_eq!(m.off_road_rate, 50.0);
     }
 }

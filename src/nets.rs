@@ -109,8 +109,8 @@ impl Normaliser {
     pub fn identity(dim: usize) -> Self {
         Normaliser { mean: vec![0.0; dim], std: vec![1.0; dim] }
     }
-    /// Mean and std (floored at 1e-2) over rows.
-    pub fn fit<'a>(rows: impl Iterator<Item = &'a [f32]>, dim: usize) -> Self {
+    /// Mean and std (floored at `floor`) over rows.
+    pub fn fit<'a>(rows: impl Iterator<Item = &'a [f32]>, dim: usize, floor: f32) -> Self {
         let (mut n, mut sum, mut sq) = (0f64, vec![0f64; dim], vec![0f64; dim]);
         for r in rows {
             n += 1.0;
@@ -123,7 +123,7 @@ impl Normaliser {
             return Self::identity(dim);
         }
         let mean: Vec<f32> = sum.iter().map(|s| (s / n) as f32).collect();
-        let std = sq.iter().zip(&mean).map(|(q, m)| ((q / n - (*m as f64).powi(2)).max(0.0).sqrt().max(1e-2)) as f32).collect();
+        let std = sq.iter().zip(&mean).map(|(q, m)| ((q / n - (*m as f64).powi(2)).max(0.0).sqrt()) as f32).map(|sd| sd.max(floor)).collect();
         Normaliser { mean, std }
     }
     pub fn tensors(&self, dev: &Device) -> Result<(Tensor, Tensor)> {
@@ -166,7 +166,9 @@ impl EnvModel {
     }
 }
 
-/// log std of the long-term actor is clamped to [log_std_min, ACTOR_LOG_STD_MAX].
+/// log std of the long-term actor lies in (log_std_min, ACTOR_LOG_STD_MAX), reached by a
+/// sigmoid of the network's raw output (a soft bound: unlike a clamp, its gradient never
+/// vanishes, so a std pushed to the floor can come back).
 pub const ACTOR_LOG_STD_MAX: f64 = 1.0;
 /// Beyond +-ACTOR_MEAN_MAX the pre-tanh mean pays a quadratic penalty in the M-step
 /// ([`mean_penalty`]), so the policy cannot saturate tanh so far that all candidates coincide
@@ -194,9 +196,14 @@ impl Actor {
         let x = if s.rank() == 2 { s.unsqueeze(0)? } else { s.clone() };
         let out = self.net.forward(&x)?.squeeze(0)?;
         let a = self.action_dim;
-        let log_std = out.narrow(D::Minus1, a, a)?.clamp(self.log_std_min, ACTOR_LOG_STD_MAX)?;
+        let log_std = soft_bound(&out.narrow(D::Minus1, a, a)?, self.log_std_min, ACTOR_LOG_STD_MAX)?;
         Ok((out.narrow(D::Minus1, 0, a)?, log_std))
     }
+}
+
+/// lo + (hi - lo) sigmoid(x): x mapped smoothly into (lo, hi).
+pub fn soft_bound(x: &Tensor, lo: f64, hi: f64) -> Result<Tensor> {
+    candle_nn::ops::sigmoid(x)?.affine(hi - lo, lo)
 }
 
 /// log N(u; mu, sigma) - log(1 - tanh(u)^2), summed over the action dims: [.., A] -> [..].
@@ -286,6 +293,21 @@ mod tests {
         let a = Tensor::new(&[[0.462_117f32]], &dev).unwrap();
         let lp = tanh_gaussian_log_prob(&mu, &ls, &a).unwrap().to_vec1::<f32>().unwrap();
         assert!((lp[0] + 0.803_71).abs() < 1e-3, "{lp:?}");
+    }
+
+    #[test]
+    fn the_log_std_bound_is_soft() {
+        // sigmoid(0) = 0.5: -1.5 + 2.5 * 0.5 = -0.25. Far below the floor (raw -20) the value
+        // sits at the floor but the gradient is still positive (a clamp would give 0 there).
+        let dev = Device::Cpu;
+        let x = Var::from_tensor(&Tensor::new(&[0f32, -20.0], &dev).unwrap()).unwrap();
+        let y = soft_bound(x.as_tensor(), -1.5, 1.0).unwrap();
+        let v = y.to_vec1::<f32>().unwrap();
+        assert!((v[0] + 0.25).abs() < 1e-6 && (v[1] + 1.5).abs() < 1e-6, "{v:?}");
+        let g = y.sum_all().unwrap().backward().unwrap();
+        let d = g.get(x.as_tensor()).unwrap().to_vec1::<f32>().unwrap();
+        // d/dx = 2.5 sigmoid'(x): 0.625 at 0, 2.5 e^-20 > 0 at -20.
+        assert!((d[0] - 0.625).abs() < 1e-6 && d[1] > 0.0, "{d:?}");
     }
 
     #[test]

@@ -1,5 +1,5 @@
-//! Eq (12)-(15): the short-term policy's dynamic fear boundary. Risk neighbours (distance
-//! below dist_r, approaching, TTC below TTC_r), their braking demand brake_req, the bound
+//! Eq (12)-(15): the short-term policy's dynamic fear boundary. Risk neighbours (ahead of the
+//! ego, distance below dist_r, approaching, TTC below TTC_r), their braking demand brake_req, the bound
 //! b_req (the most negative demand, normalised by the ego's maximum braking), and the
 //! minimum-shift projection of the risk action onto the box [-1, 1]^2 with the vertical
 //! component capped at b_req.
@@ -19,12 +19,28 @@ pub fn ttc(dist: f64, closing: f64) -> f64 {
     dist / closing.max(EPS)
 }
 
-/// The risk set's brake demands: neighbours with dist < dist_r, v_rel > 0, TTC < TTC_r.
-pub fn risk_brake_demands(neighbours: &[(f64, f64)], dist_r: f64, ttc_r: f64, dist_min: f64) -> Vec<f64> {
+/// A neighbour as eq (12) sees it: box-to-box distance (m), closing speed along the line of
+/// sight (m/s, > 0 approaching) and bearing in the ego's frame (rad, 0 = dead ahead).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RiskInput {
+    pub dist: f64,
+    pub closing: f64,
+    pub bearing: f64,
+}
+
+/// The direction rule of the risk set: only neighbours in the ego's front half-plane
+/// (|bearing| < 90 degrees). Braking cannot avoid a vehicle closing in from behind or from the
+/// rear sides (it makes those conflicts worse), so they never bound the vertical action.
+pub fn ahead(bearing: f64) -> bool {
+    bearing.cos() > 0.0
+}
+
+/// The risk set's brake demands: neighbours ahead with dist < dist_r, v_rel > 0, TTC < TTC_r.
+pub fn risk_brake_demands(neighbours: &[RiskInput], dist_r: f64, ttc_r: f64, dist_min: f64) -> Vec<f64> {
     neighbours
         .iter()
-        .filter(|(d, v)| *d < dist_r && *v > 0.0 && ttc(*d, *v) < ttc_r)
-        .map(|(d, v)| brake_req(*d, *v, dist_min))
+        .filter(|n| ahead(n.bearing) && n.dist < dist_r && n.closing > 0.0 && ttc(n.dist, n.closing) < ttc_r)
+        .map(|n| brake_req(n.dist, n.closing, dist_min))
         .collect()
 }
 
@@ -67,10 +83,15 @@ mod tests {
 
     #[test]
     fn risk_set_filters_distance_approach_and_ttc() {
-        let n = [(12.0, 10.0), (40.0, 20.0), (10.0, -1.0), (20.0, 2.0)];
-        // (40, 20): beyond dist_r 30; (10, -1): receding; (20, 2): TTC 10 > 3.
+        let r = |dist, closing, deg: f64| RiskInput { dist, closing, bearing: deg.to_radians() };
+        let n = [r(12.0, 10.0, 0.0), r(40.0, 20.0, 0.0), r(10.0, -1.0, 0.0), r(20.0, 2.0, 0.0), r(8.0, 6.0, 180.0), r(8.0, 6.0, -120.0)];
+        // (40, 20): beyond dist_r 30; (10, -1): receding; (20, 2): TTC 10 > 3; the two at 8 m
+        // closing at 6 m/s (TTC 1.33 s) are behind and rear-right: not in the risk set.
         let d = risk_brake_demands(&n, 30.0, 3.0, 2.0);
         assert_eq!(d.len(), 1);
+        // The same car closing from the front-left (60 degrees) is.
+        assert_eq!(risk_brake_demands(&[r(8.0, 6.0, 60.0)], 30.0, 3.0, 2.0).len(), 1);
+        assert!(ahead(0.0) && ahead(1.5) && !ahead(1.6) && !ahead(std::f64::consts::PI));
         assert!((brake_bound(&d, 6.0).unwrap() + 5.0 / 6.0).abs() < 1e-12);
     }
 

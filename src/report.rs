@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use clap::Args;
 
 use crate::error::{Error, Result};
-use crate::metrics::Metrics;
+use crate::metrics::{Metrics, RunMetrics};
 use crate::run::{find_runs, status, Status, CONFIG, METRICS};
 use crate::spec::RunSpec;
 
@@ -73,7 +73,10 @@ fn paper_row(table: u32, method: &str) -> Option<String> {
 /// One finished run's identity and metrics.
 struct Finished {
     run: RunSpec,
+    /// The training round's metrics (the paper's tables).
     metrics: Metrics,
+    /// The evaluation episodes' metrics, when the run had any.
+    eval: Option<Metrics>,
 }
 
 fn load_finished(root: &Path) -> Result<Vec<Finished>> {
@@ -87,8 +90,8 @@ fn load_finished(root: &Path) -> Result<Vec<Finished>> {
         let run: RunSpec = serde_yaml::from_str(&text).map_err(|e| Error::scene(&cfg, e.to_string()))?;
         let m = dir.join(METRICS);
         let text = std::fs::read_to_string(&m).map_err(|e| Error::io(&m, e))?;
-        let metrics: Metrics = serde_json::from_str(&text).map_err(|e| Error::scene(&m, e.to_string()))?;
-        out.push(Finished { run, metrics });
+        let both: RunMetrics = serde_json::from_str(&text).map_err(|e| Error::scene(&m, e.to_string()))?;
+        out.push(Finished { run, metrics: both.train, eval: both.eval });
     }
     Ok(out)
 }
@@ -228,7 +231,58 @@ pub fn render(root: &Path) -> Result<(String, Vec<(String, String)>)> {
         }
         csvs.push((format!("table{}.csv", t.number), csv));
     }
+    let (section, csv) = outcomes(&runs);
+    md.push_str(&section);
+    csvs.push(("outcomes.csv".into(), csv));
     Ok((md, csvs))
+}
+
+/// How the episodes ended, in training and in evaluation, and the short-term policy's share:
+/// every finished run's scene and method, mean ± std over rounds.
+fn outcomes(runs: &[Finished]) -> (String, String) {
+    const COLS: [(&str, usize); 7] = [("SR", 0), ("CR", 1), ("off-road", 2), ("timeout", 3), ("short-term share", 4), ("Reward", 5), ("TCT", 6)];
+    fn value(m: &Metrics, i: usize) -> Option<f64> {
+        match i {
+            0 => Some(m.sr),
+            1 => Some(m.collision_rate),
+            2 => Some(m.off_road_rate),
+            3 => Some(m.timeout_rate),
+            4 => m.short_share,
+            5 => Some(m.reward),
+            _ => m.tct,
+        }
+    }
+    let mut groups: BTreeMap<(String, String, String), Vec<&Finished>> = BTreeMap::new();
+    for f in runs {
+        groups.entry((f.run.scene.label(), f.run.method.label(), f.run.variant.clone())).or_default().push(f);
+    }
+    let mut md = String::from("\n## Outcomes: training round and evaluation\n\nTraining: all episodes of the round (the tables above). Evaluation: the frozen policy (mean action, no learning) on seeds disjoint from training, after the round. Rates in % of episodes; short-term share in % of steps, averaged over episodes.\n\n| scene | method | n | phase |");
+    for (c, _) in COLS {
+        let _ = write!(md, " {c} |");
+    }
+    md.push_str("\n|---|---|---|---|");
+    md.push_str(&"---|".repeat(COLS.len()));
+    md.push('\n');
+    let mut csv = String::from("scene,method,variant,rounds,phase,metric,mean,std\n");
+    for ((scene, method, variant), fs) in &groups {
+        let label = if variant == "default" { method.clone() } else { format!("{method} ({variant})") };
+        for (phase, ms) in [("train", fs.iter().map(|f| Some(&f.metrics)).collect::<Vec<_>>()), ("eval", fs.iter().map(|f| f.eval.as_ref()).collect())] {
+            let ms: Vec<&Metrics> = ms.into_iter().flatten().collect();
+            if ms.is_empty() {
+                continue;
+            }
+            let _ = write!(md, "| {scene} | {label} | {} | {phase} |", ms.len());
+            for (c, i) in COLS {
+                let v = mean_std(&ms.iter().filter_map(|m| value(m, i)).collect::<Vec<_>>());
+                let _ = write!(md, " {} |", fmt(v, 1));
+                if let Some((m, s)) = v {
+                    let _ = writeln!(csv, "{scene},{method},{variant},{},{phase},{c},{m},{s}", ms.len());
+                }
+            }
+            md.push('\n');
+        }
+    }
+    (md, csv)
 }
 
 pub fn report(args: &ReportArgs) -> Result<()> {

@@ -76,6 +76,7 @@ pub fn rollout(
             }
             if let Some(ending) = t.ending {
                 let s = EpisodeStats {
+                    short_share: None,
                     episode,
                     seed: ep_seed,
                     steps: step,

@@ -1,5 +1,6 @@
 //! One run of a sweep, in its own directory `<slug>-<hash>`: the resolved config, the
-//! provenance, the episodes and steps tables (written as each episode ends), the metrics, the
+//! provenance, the episodes and steps tables (written as each episode ends), the evaluation
+//! episodes' tables after training (`eval/`, same layout), the metrics of both, the
 //! agent's checkpoint, a log, and last, atomically, the completion marker `DONE`. A run that
 //! failed for good gets `FAILED` with its reason; a directory with neither is stale (killed
 //! mid-run) and is redone.
@@ -21,12 +22,17 @@ use crate::sumo::Sumo;
 use crate::sumo_env::{EnvOptions, SumoEnv};
 use crate::tables::TableWriter;
 use crate::trace::{TraceWriter, TRACE_FILE};
-use crate::train::{train, EpisodeStats, Observer};
+use crate::train::{evaluate, train, EpisodeStats, Observer};
 
 pub const DONE: &str = "DONE";
 pub const FAILED: &str = "FAILED";
 pub const CONFIG: &str = "config.yaml";
 pub const METRICS: &str = "metrics.json";
+/// The evaluation episodes' tables, inside a run directory.
+pub const EVAL_DIR: &str = "eval";
+/// Evaluation episode e of a run with base episode seed s uses seed s + EVAL_SEED_OFFSET + e,
+/// disjoint from the training seeds s .. s + episodes (episodes < 50_000).
+pub const EVAL_SEED_OFFSET: u64 = 50_000;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
@@ -169,6 +175,9 @@ fn open_env(run: &RunSpec, sumo: &Sumo, dir: &Path) -> Result<SumoEnv> {
     SumoEnv::new(sumo, scene, opts)
 }
 
+/// The evaluation episodes report no progress of their own.
+fn no_progress(_: u32, _: u32, _: f64) {}
+
 /// Runs `run` in `dir` from scratch (an old partial directory is cleared first).
 pub fn execute(run: &RunSpec, dir: &Path, sumo: &Sumo, progress: Progress, stop: &AtomicBool) -> Result<()> {
     if dir.exists() {
@@ -200,24 +209,39 @@ pub fn execute(run: &RunSpec, dir: &Path, sumo: &Sumo, progress: Progress, stop:
     } else {
         None
     };
+    let eval_log = log.try_clone().map_err(|e| Error::io(&log_path, e))?;
     let mut obs = RunObserver { tables: TableWriter::new(dir)?, trace, log, progress, stop, episodes: run.episodes, successes: 0 };
+    let eval_dir = dir.join(EVAL_DIR);
+    let quiet: Progress = &no_progress;
+    let eval_seed = ep0 + EVAL_SEED_OFFSET;
     match &run.method {
         Method::BrainSad { .. } => {
             let mut agent = Agent::new(run.agent.clone(), run.seed)?;
             train(&mut agent, &mut env, run.episodes, ep0, &mut obs)?;
             agent.save(&dir.join("checkpoint"))?;
+            if run.eval_episodes > 0 {
+                let mut eval = RunObserver { tables: TableWriter::new(&eval_dir)?, trace: None, log: eval_log, progress: quiet, stop, episodes: run.eval_episodes, successes: 0 };
+                evaluate(&mut agent, &mut env, run.eval_episodes, eval_seed, &mut eval)?;
+            }
         }
         Method::Scripted { policy } => {
             let idm = Idm { yield_oncoming: policy == "cautious", ..Idm::default() };
             let mut p = Scripted::Idm { idm, max_accel: env.max_accel(), max_brake: env.max_brake() };
             drive_scripted(&mut env, &mut p, run.episodes, ep0, &mut obs)?;
+            if run.eval_episodes > 0 {
+                let mut eval = RunObserver { tables: TableWriter::new(&eval_dir)?, trace: None, log: eval_log, progress: quiet, stop, episodes: run.eval_episodes, successes: 0 };
+                drive_scripted(&mut env, &mut p, run.eval_episodes, eval_seed, &mut eval)?;
+            }
         }
     }
     if let Some(w) = obs.trace.take() {
         w.finish()?;
     }
-    let (steps, episodes) = crate::tables::read_run(dir)?;
-    let metrics = crate::metrics::compute(&steps, &episodes).map_err(|e| Error::Model(format!("metrics of {}: {e}", dir.display())))?;
+    let metrics_of = |d: &Path| -> Result<crate::metrics::Metrics> {
+        let (steps, episodes) = crate::tables::read_run(d)?;
+        crate::metrics::compute(&steps, &episodes).map_err(|e| Error::Model(format!("metrics of {}: {e}", d.display())))
+    };
+    let metrics = crate::metrics::RunMetrics { train: metrics_of(dir)?, eval: if run.eval_episodes > 0 { Some(metrics_of(&eval_dir)?) } else { None } };
     write_json(&dir.join(METRICS), &metrics)?;
     prov.end = Some(now());
     write_json(&dir.join("provenance.json"), &prov)?;
@@ -243,6 +267,7 @@ fn drive_scripted(env: &mut SumoEnv, policy: &mut Scripted, episodes: u32, seed:
             }
             if let Some(ending) = t.ending {
                 let s = EpisodeStats {
+                    short_share: None,
                     episode: e,
                     seed: seed + e as u64,
                     steps,

@@ -37,6 +37,11 @@ pub struct Spec {
     /// Step cap per episode; default: the scene's (600, stress 3000).
     #[serde(default)]
     pub max_steps: Option<u32>,
+    /// Evaluation episodes after training: the frozen policy (mean action, no learning) on
+    /// seeds disjoint from the training seeds, recorded in their own tables (`eval/`).
+    /// Default 20; 0 = none.
+    #[serde(default = "default_eval_episodes")]
+    pub eval_episodes: u32,
     /// Base seed; round r uses seed + r.
     #[serde(default = "one_u64")]
     pub seed: u64,
@@ -61,6 +66,9 @@ fn one_u64() -> u64 {
 }
 fn default_episodes() -> u32 {
     150
+}
+fn default_eval_episodes() -> u32 {
+    20
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -157,6 +165,7 @@ pub struct RunSpec {
     pub round: u32,
     pub seed: u64,
     pub episodes: u32,
+    pub eval_episodes: u32,
     pub max_steps: Option<u32>,
     pub agent: AgentConfig,
     pub trace: crate::trace::TraceConfig,
@@ -378,6 +387,7 @@ fn expand(spec: &Spec, path: &Path) -> Result<Vec<RunSpec>> {
                 round,
                 seed: spec.seed + round as u64,
                 episodes: spec.episodes,
+                eval_episodes: spec.eval_episodes,
                 max_steps: spec.max_steps,
                 agent: agent.clone(),
                 trace: spec.trace.clone(),

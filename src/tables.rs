@@ -147,6 +147,7 @@ pub fn episodes_frame(eps: &[EpisodeStats]) -> PolarsResult<DataFrame> {
         Column::new("total_reward".into(), eps.iter().map(|e| e.total_reward).collect::<Vec<_>>()),
         Column::new("total_cost".into(), eps.iter().map(|e| e.total_cost).collect::<Vec<_>>()),
         Column::new("long_steps".into(), eps.iter().map(|e| e.long_steps).collect::<Vec<_>>()),
+        Column::new("short_share".into(), eps.iter().map(|e| e.short_share).collect::<Vec<_>>()),
         Column::new("mean_fear".into(), eps.iter().map(|e| e.mean_fear).collect::<Vec<_>>()),
         Column::new("duration".into(), eps.iter().map(|e| e.steps as f64 * crate::sumo_env::DT).collect::<Vec<_>>()),
     ])

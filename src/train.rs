@@ -1,6 +1,7 @@
 //! The training loop: Brain-SAD against any [`Environment`], episode by episode, read top to
 //! bottom. Every step: act (the online step), step the environment, store and maybe run the
-//! offline update; observers see every step, update and episode as it happens.
+//! offline update; observers see every step, update and episode as it happens. Evaluation
+//! episodes run the same loop with the agent frozen and nothing stored.
 
 use crate::agent::{Agent, StepTrace};
 use crate::agent_offline::LossTrace;
@@ -18,6 +19,8 @@ pub struct EpisodeStats {
     pub total_cost: f64,
     /// Steps on which the long-term policy acted.
     pub long_steps: u32,
+    /// Share of the steps on which the short-term policy acted (None for scripted drivers).
+    pub short_share: Option<f64>,
     pub mean_fear: f64,
     /// Sim time at the first and the last step, s.
     pub start_time: f64,
@@ -43,6 +46,19 @@ impl Observer for Quiet {}
 
 /// Trains `agent` for `episodes` episodes; episode e is reset with seed `seed + e`.
 pub fn train(agent: &mut Agent, env: &mut dyn Environment, episodes: u32, seed: u64, observer: &mut dyn Observer) -> Result<Vec<EpisodeStats>> {
+    run_episodes(agent, env, episodes, seed, observer, true)
+}
+
+/// Evaluates the frozen agent for `episodes` episodes from seed `seed`: the mean action of the
+/// long-term policy, the short-term policy without noise, the gate as trained; nothing is
+/// stored and nothing learns. The agent stays frozen afterwards.
+pub fn evaluate(agent: &mut Agent, env: &mut dyn Environment, episodes: u32, seed: u64, observer: &mut dyn Observer) -> Result<Vec<EpisodeStats>> {
+    agent.freeze();
+    run_episodes(agent, env, episodes, seed, observer, false)
+}
+
+/// The episode loop shared by training and evaluation; `learn` = store and update.
+fn run_episodes(agent: &mut Agent, env: &mut dyn Environment, episodes: u32, seed: u64, observer: &mut dyn Observer, learn: bool) -> Result<Vec<EpisodeStats>> {
     let max_brake = env.max_brake();
     let mut all = Vec::with_capacity(episodes as usize);
     for e in 0..episodes {
@@ -65,8 +81,9 @@ pub fn train(agent: &mut Agent, env: &mut dyn Environment, episodes: u32, seed: 
             fear_sum += trace.fear;
             start_time.get_or_insert(t.info.time);
             observer.step(e, steps, &obs, &trace, &t)?;
-            // --- store; offline update every `offline_every` steps (eq 16-20) ---
-            if let Some(loss) = agent.observe(&obs, &trace, &t, max_brake)? {
+            // --- store; offline update every `offline_every` steps (eq 16-20); not in evaluation ---
+            let loss = if learn { agent.observe(&obs, &trace, &t, max_brake)? } else { None };
+            if let Some(loss) = loss {
                 if !loss.total.is_finite() {
                     return Err(Error::Model(format!("offline update {} gave a non-finite loss: {loss:?}", loss.update)));
                 }
@@ -82,6 +99,7 @@ pub fn train(agent: &mut Agent, env: &mut dyn Environment, episodes: u32, seed: 
                     total_reward,
                     total_cost,
                     long_steps,
+                    short_share: Some(1.0 - long_steps as f64 / steps as f64),
                     mean_fear: fear_sum / steps as f64,
                     start_time: start_time.unwrap_or(0.0),
                     end_time: t.info.time,

@@ -4,7 +4,6 @@
 use brainsad::agent::Agent;
 use brainsad::agent_config::AgentConfig;
 use brainsad::env::{Ending, Environment};
-use brainsad::rng::Rng;
 use brainsad::train::{train, Observer, Quiet};
 
 use crate::toy::ToyEnv;
@@ -20,33 +19,266 @@ pub fn small(mut c: AgentConfig) -> AgentConfig {
     c
 }
 
-fn success_rate(stats: &[brainsad::train::EpisodeStats]) -> f64 {
-    stats.iter().filter(|s| s.ending == Ending::Success).count() as f64 / stats.len() as f64
+/// Per-episode outcome on the toy task: (obstacle?, ending, mean |steer|, short-term share).
+struct ToyLog {
+    episodes: Vec<(bool, Ending, f64, f64)>,
+    steer: f64,
+    steps: u32,
+    obstacle: bool,
+}
+
+impl Observer for ToyLog {
+    fn step(&mut self, _: u32, _: u32, obs: &brainsad::env::Observation, trace: &brainsad::agent::StepTrace, _: &brainsad::env::Transition) -> brainsad::Result<()> {
+        if self.steps == 0 {
+            // An obstacle episode shows the obstacle in the front sector from the first step.
+            self.obstacle = obs.neighbours[1].id.is_some();
+        }
+        self.steer += trace.action[0].abs() as f64;
+        self.steps += 1;
+        Ok(())
+    }
+    fn episode(&mut self, s: &brainsad::train::EpisodeStats) -> brainsad::Result<()> {
+        self.episodes.push((self.obstacle, s.ending, self.steer / self.steps as f64, s.short_share.unwrap_or(0.0)));
+        self.steer = 0.0;
+        self.steps = 0;
+        Ok(())
+    }
+}
+
+fn toy_log() -> ToyLog {
+    ToyLog { episodes: Vec::new(), steer: 0.0, steps: 0, obstacle: false }
 }
 
 #[test]
-fn the_full_agent_learns_the_toy_task_better_than_random() {
-    // Random policy over 60 episodes.
+fn the_full_agent_learns_the_toy_task_that_no_blind_policy_passes() {
+    // Any obstacle-blind policy succeeds in at most the obstacle-free half of the episodes (see
+    // toy.rs); always accelerating with a straight wheel is the best of them.
     let mut env = ToyEnv::new();
-    let mut rng = Rng::new(9);
-    let mut random_ok = 0;
+    let mut blind_ok = 0;
     for e in 0..60 {
         env.reset(1000 + e).unwrap();
         loop {
-            let t = env.step([rng.symmetric(), rng.symmetric()]).unwrap();
+            let t = env.step([0.0, 1.0]).unwrap();
             if let Some(end) = t.ending {
-                random_ok += (end == Ending::Success) as u32;
+                blind_ok += (end == Ending::Success) as u32;
                 break;
             }
         }
     }
-    let random_sr = random_ok as f64 / 60.0;
-    let mut agent = Agent::new(small(AgentConfig::default()), 3).unwrap();
-    let stats = train(&mut agent, &mut env, 60, 1000, &mut Quiet).unwrap();
-    let late = success_rate(&stats[40..]);
-    assert!(late >= random_sr + 0.25, "agent {late:.2} vs random {random_sr:.2}");
-    assert!(agent.updates > 100);
-    assert!(random_sr < 0.1, "the toy task is not trivial: random {random_sr}");
+    let blind_sr = blind_ok as f64 / 60.0;
+    assert!(blind_sr <= 0.6, "the toy task is not trivial: always-accelerate {blind_sr}");
+    let seed: u64 = std::env::var("TOY_SEED").ok().and_then(|v| v.parse().ok()).unwrap_or(3);
+    let mut agent = Agent::new(small(AgentConfig::default()), seed).unwrap();
+    let mut log = toy_log();
+    train(&mut agent, &mut env, TOY_EPISODES, 1000, &mut log).unwrap();
+    let late = &log.episodes[(TOY_EPISODES - 30) as usize..];
+    let sr = late.iter().filter(|e| e.1 == Ending::Success).count() as f64 / late.len() as f64;
+    let obstacle_ok = late.iter().filter(|e| e.0 && e.1 == Ending::Success).count();
+    let steer = late.iter().map(|e| e.2).sum::<f64>() / late.len() as f64;
+    let table: Vec<_> = log.episodes.chunks(10).map(|c| (c.iter().filter(|e| e.1 == Ending::Success).count(), c.iter().map(|e| e.2).sum::<f64>() / c.len() as f64)).collect();
+    let shares: Vec<f64> = log.episodes.chunks(10).map(|c| c.iter().map(|e| e.3).sum::<f64>() / c.len() as f64).collect();
+    eprintln!("TOY seed {seed}: sr {sr:.2} blind {blind_sr:.2} obstacle_ok {obstacle_ok} steer {steer:.2} table {table:?} short {shares:.2?}");
+    assert!(sr > blind_sr + 0.1, "late SR {sr:.2} vs always-accelerate {blind_sr:.2}; per 10 episodes (successes, mean |steer|): {table:?}");
+    assert!(obstacle_ok >= 3, "only {obstacle_ok} obstacle episodes solved late: {table:?}");
+    // The collapse (steer saturated at +1) would leave the road within 11 steps.
+    assert!(steer < 0.5, "mean |steer| {steer:.2}: {table:?}");
+}
+
+/// Episodes of the toy learning test.
+const TOY_EPISODES: u32 = 100;
+
+#[test]
+fn the_m_step_treats_sampled_candidates_as_data() {
+    // Two identical agents; one M-step on the candidates the online step samples, the other on
+    // their values copied into a fresh tensor. Equal weights afterwards: no gradient flowed
+    // into the candidates (through them the loss pushes |a| to 1 and shrinks the std).
+    let cfg = small(AgentConfig::default());
+    let (mut a, mut b) = (Agent::new(cfg.clone(), 21).unwrap(), Agent::new(cfg, 21).unwrap());
+    let s = ToyEnv::new().reset(5).unwrap().state;
+    let cands = a.sample_candidates(&s).unwrap();
+    let values = cands.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    let copy = candle_core::Tensor::from_vec(values, cands.dims(), &candle_core::Device::Cpu).unwrap();
+    let n = cands.dim(0).unwrap();
+    let w: Vec<f64> = (0..n).map(|i| (i as f64 + 1.0) / (n * (n + 1) / 2) as f64).collect();
+    a.m_step(&s, &cands, &w, 0.0).unwrap();
+    b.m_step(&s, &copy, &w, 0.0).unwrap();
+    assert_eq!(weights(&a), weights(&b));
+}
+
+/// 300 M-steps with uniform weights on fresh candidates at one state; returns the policy's
+/// (tanh(mean), log std) per action dimension before and after. `attached` builds the
+/// candidates with the graph attached (the pre-fix sampling), else as the online step does.
+fn uniform_m_steps(attached: bool) -> ([f32; 4], [f32; 4]) {
+    let mut cfg = small(AgentConfig::default());
+    cfg.lr_actor = 1e-3;
+    let mut agent = Agent::new(cfg, 22).unwrap();
+    let s = ToyEnv::new().reset(5).unwrap().state;
+    let dev = candle_core::Device::Cpu;
+    let st = candle_core::Tensor::from_slice(&s, (1, s.len()), &dev).unwrap();
+    let dist = |agent: &Agent| {
+        let (mu, ls) = agent.actor.dist(&st).unwrap();
+        let (m, l) = (mu.tanh().unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap(), ls.flatten_all().unwrap().to_vec1::<f32>().unwrap());
+        [m[0], m[1], l[0], l[1]]
+    };
+    let before = dist(&agent);
+    let n = agent.cfg.candidates;
+    let w = vec![1.0 / n as f64; n];
+    let mut rng = brainsad::rng::Rng::new(5);
+    for _ in 0..300 {
+        let c = if attached {
+            let (mu, ls) = agent.actor.dist(&st).unwrap();
+            let eps = candle_core::Tensor::from_vec(rng.normals(n * 2), (n, 2), &dev).unwrap();
+            (mu.broadcast_as((n, 2)).unwrap() + (ls.exp().unwrap().broadcast_as((n, 2)).unwrap() * eps).unwrap()).unwrap().tanh().unwrap()
+        } else {
+            agent.sample_candidates(&s).unwrap()
+        };
+        agent.m_step(&s, &c, &w, 0.0).unwrap();
+    }
+    (before, dist(&agent))
+}
+
+#[test]
+fn uniform_weights_leave_the_policy_where_it_is() {
+    // With uniform posterior weights the M-step fits the policy to its own samples: no
+    // systematic drift. Differentiating through the candidates (the pre-fix sampling) pushes
+    // |a| towards 1 and shrinks the std; the online step's candidates must not.
+    // Measured: attached, tanh(mean) 0.09 -> 0.995 on both dimensions and log std -0.2 -> -1.50
+    // (the floor); detached, tanh(mean) within 0.4 of its start and log std above -0.5.
+    let (before, after) = uniform_m_steps(false);
+    let (_, collapsed) = uniform_m_steps(true);
+    assert!(collapsed[..2].iter().all(|m| m.abs() > 0.95) && collapsed[2..].iter().all(|l| *l < -1.4), "the check can see the collapse: {collapsed:?}");
+    for d in 0..2 {
+        assert!(after[d].abs() < 0.6 && (after[d] - before[d]).abs() < 0.5, "tanh(mean) {d}: {} -> {}", before[d], after[d]);
+        assert!(after[2 + d] > -1.0, "log std {d}: {} -> {}", before[2 + d], after[2 + d]);
+    }
+}
+
+#[test]
+fn the_short_actor_gradient_is_taken_before_the_critic_moves() {
+    // Two agents with the same buffer and weights, one with a critic learning rate 1000 times
+    // the other's. One offline update on the same batches: the short-term actor's new weights
+    // must be equal, since its gradient is taken against the critic before either steps.
+    let make = |lr_critic| {
+        let mut cfg = small(AgentConfig::default());
+        cfg.warmup_steps = usize::MAX;
+        cfg.ablation.gate = brainsad::agent_config::GateMode::Random;
+        (cfg.gate_from_update, cfg.critics_from_update) = (0, 0);
+        cfg.lr_critic = lr_critic;
+        let mut agent = Agent::new(cfg, 31).unwrap();
+        train(&mut agent, &mut ToyEnv::new(), 3, 400, &mut Quiet).unwrap();
+        agent
+    };
+    let (mut a, mut b) = (make(1e-4), make(1e-1));
+    let batches = a.sample_batches();
+    assert!(batches.short.len > 0);
+    a.update_on(&batches).unwrap();
+    b.update_on(&batches).unwrap();
+    let short = |x: &Agent| x.short_params.named.iter().map(|(_, v)| v.as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap()).collect::<Vec<_>>();
+    assert_eq!(short(&a), short(&b));
+    let critic = |x: &Agent| x.critic_params.named[0].1.as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    assert_ne!(critic(&a), critic(&b), "the critics did move differently");
+}
+
+#[test]
+fn leaving_the_road_labels_the_episode_as_a_crash() {
+    // Steer hard left on the toy road: off the road after 11 steps. Every row gets y = 1 and the
+    // last collision_horizon rows the p_col label, as for a collision.
+    let mut cfg = small(AgentConfig::default());
+    cfg.warmup_steps = usize::MAX;
+    cfg.collision_horizon = 4;
+    let mut agent = Agent::new(cfg, 41).unwrap();
+    let mut env = ToyEnv::new();
+    let mut obs = env.reset(2).unwrap();
+    agent.start_episode();
+    let ending = loop {
+        let (_, mut trace) = agent.act(&obs, 6.0).unwrap();
+        trace.action = [-1.0, 0.2];
+        let t = env.step(trace.action).unwrap();
+        agent.observe(&obs, &trace, &t, 6.0).unwrap();
+        if let Some(e) = t.ending {
+            break e;
+        }
+        obs = t.obs;
+    };
+    assert_eq!(ending, Ending::OffRoad);
+    let n = agent.buffer.len() as u64;
+    assert_eq!(n, 11);
+    assert!((0..n).all(|g| agent.buffer.row(g).y));
+    assert_eq!((0..n).filter(|g| agent.buffer.row(*g).col).count(), 4);
+}
+
+#[test]
+fn the_normaliser_is_fitted_once_and_frozen() {
+    let mut cfg = small(AgentConfig::default());
+    cfg.warmup_steps = 50;
+    let mut agent = Agent::new(cfg, 51).unwrap();
+    let mut env = ToyEnv::new();
+    train(&mut agent, &mut env, 2, 600, &mut Quiet).unwrap();
+    let first = agent.normaliser.clone();
+    assert_ne!(first, brainsad::nets::Normaliser::identity(brainsad::observation::OBS_DIM), "fitted at the first update");
+    assert!(first.std.iter().all(|s| *s >= 0.1), "floored: {:?}", first.std);
+    train(&mut agent, &mut env, 4, 700, &mut Quiet).unwrap();
+    assert_eq!(agent.normaliser, first, "never refitted");
+}
+
+#[test]
+fn the_parts_train_in_section_3_4s_order() {
+    // Model first; the gate from update 2; the critics from 4; the M-step from 6.
+    let mut cfg = small(AgentConfig::default());
+    cfg.warmup_steps = 20;
+    (cfg.gate_from_update, cfg.critics_from_update, cfg.m_step_from_update) = (2, 4, 6);
+    cfg.ablation.gate = brainsad::agent_config::GateMode::Random;
+    let mut agent = Agent::new(cfg, 61).unwrap();
+    struct Losses(Vec<brainsad::agent_offline::LossTrace>, Vec<bool>);
+    impl Observer for Losses {
+        fn step(&mut self, _: u32, _: u32, _: &brainsad::env::Observation, t: &brainsad::agent::StepTrace, _: &brainsad::env::Transition) -> brainsad::Result<()> {
+            if t.long {
+                self.1.push(t.actor_loss.is_some());
+            }
+            Ok(())
+        }
+        fn offline(&mut self, l: &brainsad::agent_offline::LossTrace) -> brainsad::Result<()> {
+            self.0.push(l.clone());
+            Ok(())
+        }
+    }
+    agent.cfg.ablation.gate = brainsad::agent_config::GateMode::Learned;
+    let mut obs = Losses(Vec::new(), Vec::new());
+    train(&mut agent, &mut ToyEnv::new(), 2, 800, &mut obs).unwrap();
+    let l = &obs.0;
+    assert!(l.len() > 10);
+    assert!(l[0].model_nll.is_finite() && l[0].gate.is_nan() && l[0].reward_critic.is_nan());
+    assert!(l[2].gate.is_finite() && l[2].reward_critic.is_nan());
+    assert!(l[4].reward_critic.is_finite() && l[4].cost_critic.is_finite());
+    // The M-step only once 6 updates have run: the first long-term steps have none, later ones do.
+    assert!(!obs.1[0] && *obs.1.last().unwrap());
+}
+
+#[test]
+fn evaluation_is_frozen_and_acts_with_the_mean() {
+    use brainsad::train::evaluate;
+    struct Seen(Vec<([f32; brainsad::observation::OBS_DIM], [f32; 2], bool)>);
+    impl Observer for Seen {
+        fn step(&mut self, _: u32, _: u32, obs: &brainsad::env::Observation, t: &brainsad::agent::StepTrace, _: &brainsad::env::Transition) -> brainsad::Result<()> {
+            self.0.push((obs.state, t.action, t.long));
+            Ok(())
+        }
+    }
+    let mut agent = Agent::new(small(AgentConfig::default()), 71).unwrap();
+    let mut env = ToyEnv::new();
+    train(&mut agent, &mut env, 3, 900, &mut Quiet).unwrap();
+    let (w, steps, rows) = (weights(&agent), agent.steps, agent.buffer.len());
+    let mut seen = Seen(Vec::new());
+    evaluate(&mut agent, &mut env, 2, 50_000, &mut seen).unwrap();
+    assert_eq!((weights(&agent), agent.steps, agent.buffer.len()), (w, steps, rows), "nothing learns or is stored");
+    // Wherever the long-term policy acted, the action is tanh of its mean at that state.
+    let long: Vec<_> = seen.0.iter().filter(|x| x.2).collect();
+    assert!(!long.is_empty());
+    for (s, a, _) in long {
+        let st = candle_core::Tensor::from_slice(&s[..], (1, s.len()), &candle_core::Device::Cpu).unwrap();
+        let mu = agent.actor.dist(&st).unwrap().0.tanh().unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        assert!((mu[0] - a[0]).abs() < 1e-6 && (mu[1] - a[1]).abs() < 1e-6, "{mu:?} vs {a:?}");
+    }
 }
 
 struct BoundCheck {
@@ -124,10 +356,12 @@ fn every_network_loss_falls_on_a_fixed_batch() {
     let mut cfg = small(AgentConfig::default());
     cfg.warmup_steps = usize::MAX; // fill the buffer without training
     cfg.ablation.gate = brainsad::agent_config::GateMode::Random; // both policies' rows
+    (cfg.gate_from_update, cfg.critics_from_update) = (0, 0); // every part from the first update
     let mut agent = Agent::new(cfg, 8).unwrap();
     train(&mut agent, &mut env, 6, 3000, &mut Quiet).unwrap();
     agent.cfg.ablation.gate = brainsad::agent_config::GateMode::Learned;
-    agent.normaliser = brainsad::nets::Normaliser::fit(agent.buffer.states(), brainsad::observation::OBS_DIM);
+    agent.normaliser = brainsad::nets::Normaliser::fit(agent.buffer.states(), brainsad::observation::OBS_DIM, 0.1);
+    agent.fitted_at = agent.buffer.len();
     let batches = agent.sample_batches();
     assert!(batches.long.len > 0 && batches.short.len > 0 && !batches.segment.is_empty());
     let first = agent.update_on(&batches).unwrap();
@@ -159,14 +393,41 @@ fn every_network_loss_falls_on_a_fixed_batch() {
 }
 
 #[test]
-fn the_agent_drives_real_sumo() {
-    let mut env = crate::common::env("B");
+fn the_agent_drives_real_sumo_without_saturating() {
+    // FULL on scene A for 4 short episodes: every offline update's losses are finite, Fear is
+    // in [0, 1] before any clamp (p_col and the squashed deviation are), the gate's values are
+    // recorded, and the executed actions are not pinned at +-1 (the collapse: steer and
+    // accelerate saturated at +1).
+    let mut env = crate::common::env("A");
     let mut cfg = small(AgentConfig::default());
-    cfg.warmup_steps = 32;
+    cfg.warmup_steps = 64;
+    (cfg.gate_from_update, cfg.critics_from_update, cfg.m_step_from_update) = (5, 10, 20);
     let mut agent = Agent::new(cfg, 1).unwrap();
-    let stats = train(&mut agent, &mut env, 2, 1, &mut Quiet).unwrap();
-    assert_eq!(stats.len(), 2);
-    assert!(stats.iter().all(|s| s.steps > 0 && s.mean_fear >= 0.0 && s.mean_fear <= 1.0));
+    struct Check {
+        saturated: usize,
+        steps: usize,
+        fear_ok: bool,
+        losses: usize,
+    }
+    impl Observer for Check {
+        fn step(&mut self, _: u32, _: u32, _: &brainsad::env::Observation, t: &brainsad::agent::StepTrace, _: &brainsad::env::Transition) -> brainsad::Result<()> {
+            self.steps += 1;
+            self.saturated += (t.action[0].abs() > 0.97 && t.action[1] > 0.97) as usize;
+            self.fear_ok &= (0.0..=1.0).contains(&t.p_col) && t.deviation >= 0.0 && t.gate > 0.0 && t.gate < 1.0;
+            Ok(())
+        }
+        fn offline(&mut self, l: &brainsad::agent_offline::LossTrace) -> brainsad::Result<()> {
+            assert!(l.total.is_finite() && l.model_nll.is_finite(), "{l:?}");
+            self.losses += 1;
+            Ok(())
+        }
+    }
+    let mut check = Check { saturated: 0, steps: 0, fear_ok: true, losses: 0 };
+    let stats = train(&mut agent, &mut env, 4, 1, &mut check).unwrap();
+    assert_eq!(stats.len(), 4);
+    assert!(check.losses > 20 && check.fear_ok);
+    assert!(stats.iter().all(|s| s.short_share.is_some_and(|x| (0.0..=1.0).contains(&x))));
+    assert!((check.saturated as f64) < 0.2 * check.steps as f64, "{} of {} steps at (+-1, +1)", check.saturated, check.steps);
 }
 
 #[test]

@@ -111,6 +111,22 @@ fn a_killed_sweep_resumes_without_redoing_completed_runs_and_agrees_with_a_clean
     assert!(md.contains("## Table 1: ablations on scene A") && md.contains("| combo-01-full | 2 |"), "{md}");
     assert!(clean.join("results/report/table1.csv").is_file());
     assert!(clean.join("results/report/curves-A-combo-01-full.svg").is_file());
+    assert!(md.contains("## Outcomes: training round and evaluation") && md.contains("| A | combo-01-full | 2 | eval |"), "{md}");
+    // Every run played its evaluation episodes after training, on seeds of their own.
+    for d in brainsad::run::find_runs(&clean.join("results/smoke")) {
+        let m: brainsad::metrics::RunMetrics = serde_json::from_str(&std::fs::read_to_string(d.join("metrics.json")).unwrap()).unwrap();
+        assert_eq!((m.train.episodes, m.eval.as_ref().map(|e| e.episodes)), (2, Some(2)), "{}", d.display());
+        let (_, eval_eps) = brainsad::tables::read_run(&d.join("eval")).unwrap();
+        let (_, train_eps) = brainsad::tables::read_run(&d).unwrap();
+        let seeds = |df: &polars::prelude::DataFrame| df.column("seed").unwrap().u64().unwrap().into_no_null_iter().collect::<Vec<_>>();
+        assert!(seeds(&eval_eps).iter().all(|s| !seeds(&train_eps).contains(s)));
+    }
+    // The learning benchmark's tables over the finished runs.
+    let (code, out, err) = run_in(&clean, &["bench", "learning", "--spec", spec.to_str().unwrap(), "--no-run", "--window", "1"]);
+    assert_eq!(code, 0, "{out}\n{err}");
+    assert!(out.contains("4 of 4 runs finished") && out.contains("### A combo-01-full round 0 (seed 7)") && out.contains("| 1-1 |"), "{out}");
+    let csv = std::fs::read_to_string(clean.join("results/smoke/windows.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 4 * 2, "{csv}");
     // A sweep killed once its first run is done.
     let killed = tempdir("sweep-killed");
     let mut child = bin().current_dir(&killed).args(["sweep", spec.to_str().unwrap(), "-j", "1"]).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
@@ -171,10 +187,16 @@ fn the_report_from_fixture_results_snapshot() {
             rect: if i % 2 == 0 { Some(0.5) } else { None },
             median_ttc: Some(2.0),
             collision_rate: 10.0 - k,
+            off_road_rate: k,
+            timeout_rate: 0.0,
+            short_share: if i % 2 == 0 { Some(20.0 + k) } else { None },
         };
-        std::fs::write(d.join("metrics.json"), serde_json::to_string(&m).unwrap()).unwrap();
+        let eval = Metrics { sr: 100.0 - k, ..m.clone() };
+        let both = brainsad::metrics::RunMetrics { train: m, eval: Some(eval) };
+        std::fs::write(d.join("metrics.json"), serde_json::to_string(&both).unwrap()).unwrap();
         let eps: Vec<brainsad::train::EpisodeStats> = (0..2)
             .map(|e| brainsad::train::EpisodeStats {
+                short_share: None,
                 episode: e,
                 seed: e as u64,
                 steps: 100 + e,

@@ -1,8 +1,16 @@
 //! A tiny synthetic environment for the agent's learning tests (a test fixture only: results
-//! always come from SUMO). A 1-D car starts at 0 m at 5 m/s and must reach 80 m within 20 s;
-//! in half of the episodes (by seed) a stopped obstacle stands at 50 m for the first 12 s, and
-//! touching it is a collision. The observation has the real environment's layout: the obstacle
-//! in the front sector, the other sectors empty, ego speed and heading.
+//! always come from SUMO). A car on a straight road starts at 0 m at 5 m/s and must reach 80 m
+//! within 20 s; in half of the episodes (by seed) a stopped obstacle stands at 50 m for the first
+//! 12 s, and touching it is a collision. Steer moves the car sideways as in SUMO (-steer x 1.5
+//! m/s); more than 1.6 m off the centre line is off the road. The observation has the real
+//! environment's layout: the obstacle in the front sector, the other sectors empty, ego speed
+//! and heading (like eq (1), it has no lateral offset: staying on the road means not steering).
+//!
+//! No obstacle-blind policy succeeds in more than half of the episodes: any constant vertical
+//! action either reaches the obstacle before 12 s or the goal after 20 s (from 5 m/s, reaching
+//! 80 m by 20 s needs an acceleration above -0.1 m/s^2, which passes 46 m at 7.5 s), so an
+//! agent above 50% must brake for the obstacle and go again; and a saturated steer leaves the
+//! road within 11 steps.
 
 use brainsad::env::{Action, Ending, Environment, Observation, StepInfo, Transition};
 use brainsad::geometry::Pose;
@@ -14,10 +22,14 @@ pub const GOAL: f64 = 80.0;
 pub const OBSTACLE_AT: f64 = 50.0;
 pub const OBSTACLE_FOR: f64 = 12.0;
 pub const RADIUS: f64 = 50.0;
+/// Off the road beyond this lateral offset, m.
+pub const HALF_ROAD: f64 = 1.6;
 const CAR: f64 = 4.0;
 
 pub struct ToyEnv {
     x: f64,
+    /// Lateral offset from the centre line, m (positive = left).
+    y: f64,
     v: f64,
     t: f64,
     steps: u32,
@@ -26,7 +38,7 @@ pub struct ToyEnv {
 
 impl ToyEnv {
     pub fn new() -> Self {
-        ToyEnv { x: 0.0, v: 5.0, t: 0.0, steps: 0, obstacle: false }
+        ToyEnv { x: 0.0, y: 0.0, v: 5.0, t: 0.0, steps: 0, obstacle: false }
     }
     fn gap(&self) -> Option<f64> {
         (self.obstacle && self.t < OBSTACLE_FOR).then(|| OBSTACLE_AT - self.x - CAR)
@@ -43,7 +55,7 @@ impl ToyEnv {
                 ttc: brainsad::observation::line_of_sight_ttc(gap.max(0.0), self.v),
             };
         }
-        let ego = Pose { x: self.x, y: 0.0, heading: 0.0, length: CAR, width: 1.8, speed: self.v };
+        let ego = Pose { x: self.x, y: self.y, heading: 0.0, length: CAR, width: 1.8, speed: self.v };
         let state = brainsad::observation::state_vector(&neighbours, &ego, RADIUS);
         assert_eq!(state.len(), OBS_DIM);
         let _ = SPEED_SCALE;
@@ -59,6 +71,7 @@ impl Environment for ToyEnv {
     }
     fn step(&mut self, action: Action) -> brainsad::Result<Transition> {
         let a = action[1].clamp(-1.0, 1.0) as f64;
+        self.y -= action[0].clamp(-1.0, 1.0) as f64 * 1.5 * 0.1;
         let accel = if a >= 0.0 { 3.0 * a } else { 6.0 * a };
         let x0 = self.x;
         self.v = (self.v + accel * 0.1).clamp(0.0, 15.0);
@@ -68,6 +81,8 @@ impl Environment for ToyEnv {
         let collision = self.gap().is_some_and(|g| g <= 0.0);
         let ending = if collision {
             Some(Ending::Collision)
+        } else if self.y.abs() > HALF_ROAD {
+            Some(Ending::OffRoad)
         } else if self.x >= GOAL {
             Some(Ending::Success)
         } else if self.steps >= 200 {
@@ -80,10 +95,10 @@ impl Environment for ToyEnv {
         let progress = (self.x.min(GOAL) - x0).max(0.0);
         let info = StepInfo {
             time: self.t,
-            ego: Pose { x: self.x, y: 0.0, heading: 0.0, length: CAR, width: 1.8, speed: self.v },
+            ego: Pose { x: self.x, y: self.y, heading: 0.0, length: CAR, width: 1.8, speed: self.v },
             ego_accel: accel,
             speed_limit: 15.0,
-            lateral_offset: 0.0,
+            lateral_offset: self.y,
             neighbours: obs.neighbours.clone(),
             min_ttc,
             collision,
@@ -95,7 +110,7 @@ impl Environment for ToyEnv {
         };
         Ok(Transition {
             reward: reward::reward(progress, GOAL, self.v, 15.0, ending),
-            cost: reward::cost(min_ttc, collision),
+            cost: reward::cost(min_ttc, ending.is_some_and(|e| e.is_crash())),
             obs,
             ending,
             info,

@@ -1,0 +1,221 @@
+//! `brainsad bench learning`: does Brain-SAD learn to drive? Runs (or resumes) the learning
+//! spec (experiments/learning.yaml: combo-01, combo-05, combo-08 and the scripted drivers on
+//! scenes A and B, 150 episodes x 3 seeds, 20 evaluation episodes each), then tabulates every
+//! finished run per window of episodes (SR, collision, off-road and timeout rates, the
+//! short-term policy's share, mean |steer|, lambda, eta, the posterior weights' entropy),
+//! checks the issue's targets per seed, and writes the windows (CSV, Markdown), the targets and
+//! the report (Tables 1-2 layout, outcomes, curves) into the spec's output directory.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use clap::Args;
+use polars::prelude::*;
+
+use crate::error::{Error, Result};
+use crate::run::{Status, EVAL_DIR};
+use crate::sweep::{plan_runs, PlannedRun, SweepArgs};
+
+#[derive(Args, Debug)]
+pub struct BenchLearningArgs {
+    /// The learning spec.
+    #[arg(long, default_value = "experiments/learning.yaml")]
+    pub spec: PathBuf,
+    /// Runs in parallel (default: the number of cores).
+    #[arg(short = 'j', long)]
+    pub jobs: Option<usize>,
+    /// Episodes per window of the tables.
+    #[arg(long, default_value_t = 25)]
+    pub window: u32,
+    /// Only tabulate the runs already finished; run nothing.
+    #[arg(long)]
+    pub no_run: bool,
+}
+
+/// One window of one run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Window {
+    pub first: u32,
+    pub last: u32,
+    pub sr: f64,
+    pub collision: f64,
+    pub off_road: f64,
+    pub timeout: f64,
+    pub short_share: Option<f64>,
+    pub abs_steer: f64,
+    pub lambda: Option<f64>,
+    pub eta: Option<f64>,
+    pub weight_entropy: Option<f64>,
+}
+
+fn perr(dir: &Path, e: PolarsError) -> Error {
+    Error::Model(format!("{}: {e}", dir.display()))
+}
+
+fn get(df: &DataFrame, name: &str, i: usize) -> Option<f64> {
+    df.column(name).ok()?.cast(&DataType::Float64).ok()?.f64().ok()?.get(i).filter(|v| v.is_finite())
+}
+
+/// The run's episodes grouped into windows of `size` episodes.
+pub fn windows(dir: &Path, size: u32) -> Result<Vec<Window>> {
+    let (steps, episodes) = crate::tables::read_run(dir)?;
+    let w = lit(size.max(1));
+    let e = episodes
+        .lazy()
+        .with_columns([(col("episode") / w.clone()).alias("window")])
+        .group_by([col("window")])
+        .agg([
+            col("episode").min().alias("first"),
+            col("episode").max().alias("last"),
+            (col("ending").eq(lit("success")).cast(DataType::Float64).mean() * lit(100.0)).alias("sr"),
+            (col("ending").eq(lit("collision")).cast(DataType::Float64).mean() * lit(100.0)).alias("collision"),
+            (col("ending").eq(lit("off_road")).cast(DataType::Float64).mean() * lit(100.0)).alias("off_road"),
+            (col("ending").eq(lit("timeout")).cast(DataType::Float64).mean() * lit(100.0)).alias("timeout"),
+            (col("short_share").cast(DataType::Float64).mean() * lit(100.0)).alias("short_share"),
+        ])
+        .sort(["window"], SortMultipleOptions::default())
+        .collect()
+        .map_err(|e| perr(dir, e))?;
+    let s = steps
+        .lazy()
+        .with_columns([(col("episode") / w).alias("window")])
+        .group_by([col("window")])
+        .agg([
+            when(col("steer").lt(lit(0.0))).then(lit(0.0) - col("steer")).otherwise(col("steer")).mean().alias("abs_steer"),
+            col("lambda").cast(DataType::Float64).mean().alias("lambda"),
+            col("eta").cast(DataType::Float64).mean().alias("eta"),
+            col("weight_entropy").cast(DataType::Float64).mean().alias("weight_entropy"),
+        ])
+        .sort(["window"], SortMultipleOptions::default())
+        .collect()
+        .map_err(|e| perr(dir, e))?;
+    let mut out = Vec::with_capacity(e.height());
+    for i in 0..e.height() {
+        out.push(Window {
+            first: get(&e, "first", i).unwrap_or(0.0) as u32,
+            last: get(&e, "last", i).unwrap_or(0.0) as u32,
+            sr: get(&e, "sr", i).unwrap_or(0.0),
+            collision: get(&e, "collision", i).unwrap_or(0.0),
+            off_road: get(&e, "off_road", i).unwrap_or(0.0),
+            timeout: get(&e, "timeout", i).unwrap_or(0.0),
+            short_share: get(&e, "short_share", i),
+            abs_steer: get(&s, "abs_steer", i).unwrap_or(f64::NAN),
+            lambda: get(&s, "lambda", i),
+            eta: get(&s, "eta", i),
+            weight_entropy: get(&s, "weight_entropy", i),
+        });
+    }
+    Ok(out)
+}
+
+fn opt(v: Option<f64>, d: usize) -> String {
+    v.map(|x| format!("{x:.d$}")).unwrap_or_else(|| "–".into())
+}
+
+/// SR (%) of a run's last `n` training episodes, and of its evaluation episodes.
+fn late_and_eval_sr(dir: &Path, n: u32) -> Result<(f64, Option<f64>)> {
+    let sr = |eps: &DataFrame| -> f64 {
+        let c = eps.column("ending").ok().and_then(|c| c.str().ok().map(|s| s.iter().map(|x| (x == Some("success")) as u32 as f64).collect::<Vec<_>>()));
+        let v = c.unwrap_or_default();
+        if v.is_empty() {
+            0.0
+        } else {
+            100.0 * v.iter().sum::<f64>() / v.len() as f64
+        }
+    };
+    let (_, eps) = crate::tables::read_run(dir)?;
+    let late = eps.tail(Some(n as usize));
+    let eval_dir = dir.join(EVAL_DIR);
+    let eval = if eval_dir.join(crate::tables::EPISODES_FILE).is_file() { Some(sr(&crate::tables::read_run(&eval_dir)?.1)) } else { None };
+    Ok((sr(&late), eval))
+}
+
+/// Everything the benchmark prints and writes, from the finished runs of a plan.
+pub fn tabulate(planned: &[PlannedRun], size: u32) -> Result<(String, String)> {
+    let mut md = String::from("# Learning benchmark\n\n");
+    let mut csv = String::from("scene,method,round,seed,first,last,sr,collision,off_road,timeout,short_share,abs_steer,lambda,eta,weight_entropy\n");
+    let mut targets = String::from("\n## Targets per seed\n\n| scene | method | round | SR last 50 (%) | eval SR (%) | min window SR after ep 50 (%) |\n|---|---|---|---|---|---|\n");
+    let done: Vec<&PlannedRun> = planned.iter().filter(|r| r.status == Status::Done).collect();
+    let _ = writeln!(md, "{} of {} runs finished. Windows of {size} training episodes; rates in % of episodes, short-term share in % of steps (mean over episodes), |steer| over all steps, lambda / eta / weight entropy over the long-term steps.", done.len(), planned.len());
+    for r in &done {
+        let ws = windows(&r.dir, size)?;
+        let _ = write!(
+            md,
+            "\n### {} {} round {} (seed {})\n\n| episodes | SR | collision | off-road | timeout | short-term | mean abs steer | lambda | eta | weight entropy |\n|---|---|---|---|---|---|---|---|---|---|\n",
+            r.scene, r.method, r.round, r.seed
+        );
+        for w in &ws {
+            let _ = writeln!(
+                md,
+                "| {}-{} | {:.0} | {:.0} | {:.0} | {:.0} | {} | {:.2} | {} | {} | {} |",
+                w.first,
+                w.last,
+                w.sr,
+                w.collision,
+                w.off_road,
+                w.timeout,
+                opt(w.short_share, 0),
+                w.abs_steer,
+                opt(w.lambda, 3),
+                opt(w.eta, 3),
+                opt(w.weight_entropy, 2)
+            );
+            let o = |v: Option<f64>| v.map(|x| x.to_string()).unwrap_or_default();
+            let _ = writeln!(
+                csv,
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                r.scene,
+                r.method,
+                r.round,
+                r.seed,
+                w.first,
+                w.last,
+                w.sr,
+                w.collision,
+                w.off_road,
+                w.timeout,
+                o(w.short_share),
+                w.abs_steer,
+                o(w.lambda),
+                o(w.eta),
+                o(w.weight_entropy)
+            );
+        }
+        let (late, eval) = late_and_eval_sr(&r.dir, 50)?;
+        let min_after = ws.iter().filter(|w| w.first >= 50).map(|w| w.sr).fold(f64::INFINITY, f64::min);
+        let _ = writeln!(
+            targets,
+            "| {} | {} | {} | {late:.0} | {} | {} |",
+            r.scene,
+            r.method,
+            r.round,
+            opt(eval, 0),
+            if min_after.is_finite() { format!("{min_after:.0}") } else { "–".into() }
+        );
+    }
+    md.push_str(&targets);
+    md.push_str("\nTargets (issue 9): FULL on A, each seed: SR >= 90 over the last 50 training episodes, >= 95 in evaluation, no window after episode 50 below 70; FULL beats scripted-cautious on A and B on SR and TCT; FULL >= combo-05 and FULL >= combo-08 on SR and Reward on A and B (see the report's tables).\n");
+    Ok((md, csv))
+}
+
+pub fn run(args: &BenchLearningArgs, sumo_flag: Option<&Path>) -> Result<()> {
+    if !args.no_run {
+        let sweep = SweepArgs { spec: args.spec.clone(), jobs: args.jobs, rerun_failed: false, fail_fast: false, retries: 1 };
+        let s = crate::sweep::sweep(&sweep, sumo_flag)?;
+        if s.interrupted {
+            return Err(Error::Interrupted);
+        }
+    }
+    let (out, planned) = plan_runs(&args.spec)?;
+    let (md, csv) = tabulate(&planned, args.window)?;
+    std::fs::create_dir_all(&out).map_err(|e| Error::io(&out, e))?;
+    for (name, text) in [("windows.md", &md), ("windows.csv", &csv)] {
+        let p = out.join(name);
+        std::fs::write(&p, text).map_err(|e| Error::io(&p, e))?;
+    }
+    let report = crate::report::ReportArgs { results: out.clone(), format: vec!["md".into(), "csv".into()], out: Some(out.join("report")) };
+    crate::report::report(&report)?;
+    println!("{md}");
+    println!("windows written to {}", out.join("windows.md").display());
+    Ok(())
+}
