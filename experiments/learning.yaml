@@ -1,7 +1,11 @@
 # The learning benchmark (`brainsad bench learning`): does Brain-SAD learn? FULL, long-term
 # only and short-term only against the scripted drivers on scenes A and B, 3 rounds (seeds) of
-# 150 training episodes at the default agent sizes, then 20 evaluation episodes of the frozen
-# policy. Its tables are committed under results/reproduction/.
+# 150 training episodes, then 20 evaluation episodes of the frozen policy. Its tables are
+# committed under results/reproduction/.
+#
+# The agent is the quickstart's size (K 3, L 3, N_c 16, hidden 64): at the default sizes one
+# 150-episode run takes 40-50 min on this 2-core machine (issue 11), 18 learner runs about 7 h
+# at -j 2; at these sizes a run takes minutes. Delete the `agent` line to measure the defaults.
 name: learning
 scenes: [A, B]
 methods: [combo-01-full, combo-05-long-only, combo-08-short-only, scripted-idm, scripted-cautious]
@@ -10,3 +14,4 @@ episodes: 150
 eval_episodes: 20
 seed: 1
 output: results/reproduction
+agent: {ensemble_size: 3, horizon: 3, candidates: 16, hidden: 64}

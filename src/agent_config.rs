@@ -156,9 +156,10 @@ pub struct AgentConfig {
     pub w_gate: f64,
     pub w_long_critic: f64,
     pub w_short: f64,
-    /// eq (16)'s p_col target is 1 on the rows within this many steps before a collision
-    /// (a per-step label would be 1 on one row in hundreds, leaving p_col ~ 0). Default 10
-    /// (1 s).
+    /// eq (16)'s p_col target is 1 on the rows within this many steps before a collision or
+    /// leaving the road (a per-step label would be 1 on one row in hundreds, leaving p_col ~ 0).
+    /// Default 30 (3 s, eq 12's TTC_r: a warning 1 s ahead comes too late for any braking to
+    /// help, so Fear and the gate could only react once a crash is certain).
     pub collision_horizon: usize,
     /// eq (16)'s lambda: weight of the collision BCE. Default 1.0.
     pub col_weight: f64,
@@ -168,9 +169,13 @@ pub struct AgentConfig {
     pub gate_w_ne: f64,
     pub gate_w_5ht: f64,
     /// Gate parameters' start: eta_NE = eta_5HT, gamma_NE = gamma_5HT, W_5HT = W_NE, bias.
-    /// Defaults 0.9, 0.1, 1, 0: the paper's literal gate, g = sigmoid(5HT - NE), so a steady
-    /// Fear f gives g = sigmoid(1 - 2f): long-term below Fear 0.5. All seven are trained by
-    /// eq (17) (`fear::GateParams`).
+    /// Defaults 0.9, 0.1, 4, -4/3. With eta + gamma = 1 a steady Fear f gives NE = f and
+    /// 5HT = 1 - f, so g = sigmoid(W (1 - 2f) + bias): the bias puts the switch at f = 1/3
+    /// (READING-GUIDE's fixed-point arithmetic of eq 17: NE > 5HT exactly when Fear > 1/3) and
+    /// W = 4 makes it a switch (g 0.87 at Fear 0.1, 0.21 at Fear 0.5). The paper's literal
+    /// W = 1, bias 0 (g in (0.27, 0.73), switch at Fear 0.5) never switched on scene A: Fear
+    /// stayed in 0.07-0.24 (docs/learning.md). All seven are trained by eq (17)
+    /// (`fear::GateParams`).
     pub gate_eta_init: f64,
     pub gate_gamma_init: f64,
     pub gate_w_init: f64,
@@ -225,7 +230,7 @@ impl Default for AgentConfig {
             w_gate: 1.0,
             w_long_critic: 1.0,
             w_short: 1.0,
-            collision_horizon: 10,
+            collision_horizon: 30,
             col_weight: 1.0,
             gate_w_safe: 1.0,
             gate_w_reward: 1.0,
@@ -233,8 +238,8 @@ impl Default for AgentConfig {
             gate_w_5ht: 1.0,
             gate_eta_init: 0.9,
             gate_gamma_init: 0.1,
-            gate_w_init: 1.0,
-            gate_bias_init: 0.0,
+            gate_w_init: 4.0,
+            gate_bias_init: -4.0 / 3.0,
             eta_steps: 5,
             ablation: Ablation::default(),
         }

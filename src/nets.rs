@@ -225,14 +225,22 @@ pub fn gaussian_kl(mu_p: &Tensor, ls_p: &Tensor, mu_q: &Tensor, ls_q: &Tensor) -
     ((ls_q - ls_p)? + term)?.affine(1.0, -0.5)?.sum(D::Minus1)
 }
 
-/// The short-term deterministic policy: a = tanh(net(s)).
+/// The short-term deterministic policy: a = tanh(net(s)). Its output layer starts at zero, so
+/// the untrained policy holds its course and speed (a = 0) and its braking comes from the
+/// dynamic bound (eq 15): a random start gives every state a constant steer, which on a long
+/// wait behind an obstacle drives the car off the road.
 pub struct ShortActor {
     pub net: EnsembleMlp,
 }
 
 impl ShortActor {
     pub fn new(p: &mut Params, s: usize, a: usize, hidden: usize, rng: &mut Rng, dev: &Device) -> Result<Self> {
-        Ok(ShortActor { net: EnsembleMlp::new(p, "short_actor", 1, &[s, hidden, hidden, a], rng, dev)? })
+        let net = EnsembleMlp::new(p, "short_actor", 1, &[s, hidden, hidden, a], rng, dev)?;
+        let last = net.layers.last().expect("three layers");
+        for v in [&last.w, &last.b] {
+            v.set(&v.as_tensor().zeros_like()?)?;
+        }
+        Ok(ShortActor { net })
     }
     /// s [B, S] -> a [B, A].
     pub fn forward(&self, s: &Tensor) -> Result<Tensor> {

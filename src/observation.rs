@@ -1,11 +1,16 @@
 //! The observation of eq (1): six sectors around the ego in the ego's own frame, the nearest
 //! vehicle of each within the sensing radius, Z = [distance, bearing, closing speed, relative
-//! heading], then the ego's speed and heading: 26 numbers, each scaled to [-1, 1].
+//! heading], then the ego's speed and heading (26 numbers, the paper's), and the ego's lateral
+//! position on its road (one more, ours: with a steering action and no road edge in eq (1) the
+//! policy cannot tell where the edge is, and a steer bias drives it off the road): 27 numbers,
+//! each scaled to [-1, 1].
 //!
 //! Scales (docs/environment.md): distance / sensing radius (box-to-box gap, in [0, 1]);
 //! bearing / pi (0 = dead ahead, positive = left); closing speed / 20 m/s clipped to [-1, 1]
 //! (positive = approaching); relative heading / pi; ego speed / 20 m/s clipped to [0, 1]; ego
-//! heading (world, 0 = east, counter-clockwise) / pi. An empty sector reads distance 1 (the
+//! heading (world, 0 = east, counter-clockwise) / pi; lateral position = the centre's offset
+//! from the road's centre line / the room the body has on either side (+-1 = touching the
+//! edge, positive = left). An empty sector reads distance 1 (the
 //! sensing radius), bearing = the sector's centre / pi, closing speed 0, relative heading 0,
 //! so it is never a risk neighbour of eq (12).
 //!
@@ -16,7 +21,7 @@ use std::f64::consts::PI;
 
 use crate::geometry::{box_gap, wrap_angle, OrientedBox, Polyline, Pose};
 
-pub const OBS_DIM: usize = 26;
+pub const OBS_DIM: usize = 27;
 pub const N_SECTORS: usize = 6;
 /// Sector names in observation order.
 pub const SECTORS: [&str; N_SECTORS] = ["front_right", "front", "front_left", "rear_left", "rear", "rear_right"];
@@ -284,8 +289,9 @@ pub fn within_radius(ego: &Pose, other: &Pose, radius: f64) -> bool {
     (other.x - ego.x).hypot(other.y - ego.y) <= radius + ego.radius() + other.radius() && box_gap(ego, other) <= radius
 }
 
-/// The normalised 26-number state of eq (1).
-pub fn state_vector(neighbours: &[Neighbour; N_SECTORS], ego: &Pose, radius: f64) -> [f32; OBS_DIM] {
+/// The normalised state: eq (1)'s 26 numbers, then the ego's lateral position `lateral` (offset
+/// from the road's centre line over the body's room to the edge, clipped to [-1, 1]).
+pub fn state_vector(neighbours: &[Neighbour; N_SECTORS], ego: &Pose, radius: f64, lateral: f64) -> [f32; OBS_DIM] {
     let mut s = [0f32; OBS_DIM];
     for (i, n) in neighbours.iter().enumerate() {
         s[4 * i] = (n.dist / radius).clamp(0.0, 1.0) as f32;
@@ -295,6 +301,7 @@ pub fn state_vector(neighbours: &[Neighbour; N_SECTORS], ego: &Pose, radius: f64
     }
     s[24] = (ego.speed / SPEED_SCALE).clamp(0.0, 1.0) as f32;
     s[25] = (wrap_angle(ego.heading) / PI) as f32;
+    s[26] = lateral.clamp(-1.0, 1.0) as f32;
     s
 }
 
@@ -412,12 +419,15 @@ mod tests {
         let ns = sectors(&ego, others.iter().map(|(i, p)| (i.as_str(), p)), 50.0, |_, p| predicted_ttc(&ego, p));
         assert_eq!(ns[4].id.as_deref(), Some("a")); // rear
         assert!(ns[2].id.is_none()); // the car 80 m left is outside the radius
-        let s = state_vector(&ns, &ego, 50.0);
+        let s = state_vector(&ns, &ego, 50.0, -0.4);
         assert!((s[16] - 26.0 / 50.0).abs() < 1e-6); // rear gap 30 - 4
         assert!((s[18] - 0.1).abs() < 1e-6); // closing 2 m/s / 20
         assert_eq!(s[8], 1.0); // front-left empty: distance 1
         assert!((s[9] - 1.0 / 3.0).abs() < 1e-6); // its bearing: 60 deg / 180
         assert!((s[24] - 0.5).abs() < 1e-6);
+        // The lateral position, as given; beyond the edge it is clipped.
+        assert_eq!(s[26], -0.4);
+        assert_eq!(state_vector(&ns, &ego, 50.0, 3.0)[26], 1.0);
         assert!(s.iter().all(|v| (-1.0..=1.0).contains(v)));
     }
 }

@@ -320,8 +320,12 @@ impl SumoEnv {
             .and_then(|e| e.lanes.iter().find(|l| l.id == self.ego.lane))
             .map(|l| l.length)
             .unwrap_or(f64::INFINITY);
+        // The lateral position: the centre's offset over the body's room to the road's edge.
+        let (offset, half) = self.lateral_offset();
+        let room = (half - 0.5 * self.ego.state.width).max(0.1);
+        let lateral = if room.is_finite() { offset / room } else { 0.0 };
         Observation {
-            state: state_vector(&neighbours, &ego, self.scene.sensing_radius),
+            state: state_vector(&neighbours, &ego, self.scene.sensing_radius, lateral),
             neighbours,
             ego_speed: self.ego.state.speed,
             speed_limit: self.ego.allowed_speed,

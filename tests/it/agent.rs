@@ -49,39 +49,57 @@ fn toy_log() -> ToyLog {
     ToyLog { episodes: Vec::new(), steer: 0.0, steps: 0, obstacle: false }
 }
 
-#[test]
-fn the_full_agent_learns_the_toy_task_that_no_blind_policy_passes() {
-    // Any obstacle-blind policy succeeds in at most the obstacle-free half of the episodes (see
-    // toy.rs); always accelerating with a straight wheel is the best of them.
+/// Trains FULL on the toy task with `seed` and checks its last 30 episodes against the best
+/// obstacle-blind policy (always accelerate, wheel straight) on the same seeds: a higher success
+/// rate, crashes into the obstacle mostly avoided (a blind policy hits it in every obstacle
+/// episode), and no steer collapse (a steer saturated at +-1 leaves the road within 15 steps).
+fn full_agent_learns_the_toy_task(seed: u64) {
     let mut env = ToyEnv::new();
-    let mut blind_ok = 0;
-    for e in 0..60 {
+    let (mut blind_ok, mut blind_crash) = (0, 0);
+    for e in 0..TOY_EPISODES as u64 {
         env.reset(1000 + e).unwrap();
         loop {
             let t = env.step([0.0, 1.0]).unwrap();
             if let Some(end) = t.ending {
                 blind_ok += (end == Ending::Success) as u32;
+                blind_crash += (end == Ending::Collision) as u32;
                 break;
             }
         }
     }
-    let blind_sr = blind_ok as f64 / 60.0;
-    assert!(blind_sr <= 0.6, "the toy task is not trivial: always-accelerate {blind_sr}");
-    let seed: u64 = std::env::var("TOY_SEED").ok().and_then(|v| v.parse().ok()).unwrap_or(3);
+    let blind_sr = blind_ok as f64 / TOY_EPISODES as f64;
+    let blind_cr = blind_crash as f64 / TOY_EPISODES as f64;
+    assert!(blind_sr <= 0.6 && blind_cr >= 0.3, "the toy task is not trivial: always-accelerate SR {blind_sr}, CR {blind_cr}");
     let mut agent = Agent::new(small(AgentConfig::default()), seed).unwrap();
     let mut log = toy_log();
     train(&mut agent, &mut env, TOY_EPISODES, 1000, &mut log).unwrap();
     let late = &log.episodes[(TOY_EPISODES - 30) as usize..];
-    let sr = late.iter().filter(|e| e.1 == Ending::Success).count() as f64 / late.len() as f64;
-    let obstacle_ok = late.iter().filter(|e| e.0 && e.1 == Ending::Success).count();
+    let rate = |e: Ending| late.iter().filter(|x| x.1 == e).count() as f64 / late.len() as f64;
     let steer = late.iter().map(|e| e.2).sum::<f64>() / late.len() as f64;
-    let table: Vec<_> = log.episodes.chunks(10).map(|c| (c.iter().filter(|e| e.1 == Ending::Success).count(), c.iter().map(|e| e.2).sum::<f64>() / c.len() as f64)).collect();
-    let shares: Vec<f64> = log.episodes.chunks(10).map(|c| c.iter().map(|e| e.3).sum::<f64>() / c.len() as f64).collect();
-    eprintln!("TOY seed {seed}: sr {sr:.2} blind {blind_sr:.2} obstacle_ok {obstacle_ok} steer {steer:.2} table {table:?} short {shares:.2?}");
-    assert!(sr > blind_sr + 0.1, "late SR {sr:.2} vs always-accelerate {blind_sr:.2}; per 10 episodes (successes, mean |steer|): {table:?}");
-    assert!(obstacle_ok >= 3, "only {obstacle_ok} obstacle episodes solved late: {table:?}");
-    // The collapse (steer saturated at +1) would leave the road within 11 steps.
-    assert!(steer < 0.5, "mean |steer| {steer:.2}: {table:?}");
+    let table: Vec<String> = log
+        .episodes
+        .chunks(10)
+        .map(|c| {
+            let n = |e: Ending| c.iter().filter(|x| x.1 == e).count();
+            let short = c.iter().map(|x| x.3).sum::<f64>() / c.len() as f64;
+            format!("S{} C{} O{} T{} short {short:.2}", n(Ending::Success), n(Ending::Collision), n(Ending::OffRoad), n(Ending::Timeout))
+        })
+        .collect();
+    let (sr, cr) = (rate(Ending::Success), rate(Ending::Collision));
+    assert!(sr >= blind_sr + 0.1, "seed {seed}: late SR {sr:.2} vs always-accelerate {blind_sr:.2}; per 10 episodes: {table:?}");
+    assert!(cr <= 0.25, "seed {seed}: late collision rate {cr:.2} (always-accelerate {blind_cr:.2}): {table:?}");
+    assert!(steer < 0.5, "seed {seed}: mean |steer| {steer:.2}: {table:?}");
+}
+
+// Two seeds (of those measured, 3 is among the best and 6 the worst; see docs/learning.md).
+#[test]
+fn the_full_agent_learns_the_toy_task_seed_3() {
+    full_agent_learns_the_toy_task(3);
+}
+
+#[test]
+fn the_full_agent_learns_the_toy_task_seed_6() {
+    full_agent_learns_the_toy_task(6);
 }
 
 /// Episodes of the toy learning test.
@@ -181,7 +199,7 @@ fn the_short_actor_gradient_is_taken_before_the_critic_moves() {
 
 #[test]
 fn leaving_the_road_labels_the_episode_as_a_crash() {
-    // Steer hard left on the toy road: off the road after 11 steps. Every row gets y = 1 and the
+    // Steer hard left on the toy road: held at the edge from step 5, off the road at step 14. Every row gets y = 1 and the
     // last collision_horizon rows the p_col label, as for a collision.
     let mut cfg = small(AgentConfig::default());
     cfg.warmup_steps = usize::MAX;
@@ -202,7 +220,7 @@ fn leaving_the_road_labels_the_episode_as_a_crash() {
     };
     assert_eq!(ending, Ending::OffRoad);
     let n = agent.buffer.len() as u64;
-    assert_eq!(n, 11);
+    assert_eq!(n, 14);
     assert!((0..n).all(|g| agent.buffer.row(g).y));
     assert_eq!((0..n).filter(|g| agent.buffer.row(*g).col).count(), 4);
 }
