@@ -21,7 +21,8 @@ use crate::losses::GateTensors;
 use crate::nets::{gaussian_kl, mean_penalty, tanh_gaussian_log_prob, Actor, Critics, EnvModel, Normaliser, Params, ShortActor};
 use crate::observation::OBS_DIM;
 use crate::posterior::{advantages, fear_cost, fit_eta, posterior_weights, update_lambda, weight_entropy};
-use crate::projection::{brake_bound, project, risk_brake_demands, RiskInput};
+use crate::observation::LATERAL;
+use crate::projection::{brake_bound, keep_on_road, project, risk_brake_demands, RiskInput};
 use crate::rng::Rng;
 
 pub const ACTION_DIM: usize = 2;
@@ -295,6 +296,8 @@ impl Agent {
             let out = self.model.forward(&z, &a)?;
             let sigma = out.log_std.exp()?;
             p_sum = (p_sum + candle_nn::ops::sigmoid(&out.col_logit)?.squeeze(D::Minus1)?)?;
+            // The state deviation in state units (sigma_z times the normaliser's std), so a
+            // dimension the warm-up saw nearly constant does not dominate Fear.
             sigma_sum = (sigma_sum + sigma.mean(D::Minus1)?)?;
             let eps = self.normal_tensor(&[k, n, OBS_DIM])?;
             z = ((z + out.delta)? + (sigma * eps)?)?;
@@ -350,16 +353,19 @@ impl Agent {
         let lambda = if multiplier { self.lambda } else { 0.0 };
         let adv = advantages(&q_r, &psi, lambda);
         let (fit, kl_weight) = self.trust_region();
-        if fit {
+        // The duals (eta, lambda) move with the M-step: not before the critics they read have
+        // trained (Section 3.4's order), and never in evaluation.
+        let learn = self.learning && self.training_stage().m_step;
+        if fit && learn {
             self.eta = fit_eta(&adv, self.eta, self.cfg.eps_kl, self.cfg.eta_steps);
         }
         let w = posterior_weights(&adv, self.eta);
-        if multiplier && self.learning {
+        if multiplier && learn {
             let expected: f64 = w.iter().zip(&psi).map(|(w, p)| w * p).sum();
             self.lambda = update_lambda(self.lambda, expected, self.cfg.eps_fear, self.cfg.lambda_lr);
         }
         // The M-step waits for the critics it reads (Section 3.4's order, `training_stage`).
-        if self.learning && self.training_stage().m_step {
+        if learn {
             trace.actor_loss = Some(self.m_step(s, candidates, &w, kl_weight)?);
         }
         trace.weight_entropy = weight_entropy(&w);
@@ -407,7 +413,8 @@ impl Agent {
         let noise = if self.learning { self.cfg.short_noise as f32 } else { 0.0 };
         let risk = [a[0] + noise * self.rng.normal(), a[1] + noise * self.rng.normal()];
         let bound = self.bound_of(obs, max_brake);
-        let safe = project(risk, bound, self.cfg.ablation.projection);
+        let mode = self.cfg.ablation.projection;
+        let safe = keep_on_road(project(risk, bound, mode), obs.state[LATERAL] as f64, mode);
         trace.risk_action = Some(risk);
         trace.safe_action = Some(safe);
         trace.brake_bound = bound;

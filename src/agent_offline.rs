@@ -188,7 +188,9 @@ impl Agent {
             let mut safe_next = Vec::with_capacity(raw_next.len());
             for (i, a) in raw_next.chunks(ACTION_DIM).enumerate() {
                 let bound = (sb.bound_next[i] < NO_BOUND).then_some(sb.bound_next[i] as f64);
-                safe_next.extend(project([a[0], a[1]], bound, cfg.ablation.projection));
+                let lateral = sb.s_next[i * OBS_DIM + crate::observation::LATERAL] as f64;
+                let mode = cfg.ablation.projection;
+                safe_next.extend(crate::projection::keep_on_road(project([a[0], a[1]], bound, mode), lateral, mode));
             }
             let a2 = self.tensor(&safe_next, ACTION_DIM)?;
             let q_next: Vec<f32> = self.short_target.mean_q(&s2, &a2)?.to_vec1()?;
@@ -208,11 +210,17 @@ impl Agent {
         trace.total = value(&total)?;
         // Both gradient sets first, then the steps: the actor's critic-to-actor gradient is
         // taken against the critic as it was when the loss was computed.
+        // Each optimiser steps only once its part trains (Adam counts its steps for the bias
+        // correction: an idle part must not age).
         let grads = total.backward()?;
         let actor_grads = actor_loss.map(|la| la.backward()).transpose()?;
         self.opt_model.step(&grads)?;
-        self.opt_critics.step(&grads)?;
-        self.opt_gate.step(&grads)?;
+        if trace.reward_critic.is_finite() || trace.short_critic.is_finite() {
+            self.opt_critics.step(&grads)?;
+        }
+        if trace.gate.is_finite() {
+            self.opt_gate.step(&grads)?;
+        }
         if let Some(g) = actor_grads {
             self.opt_short.step(&g)?;
         }

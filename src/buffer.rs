@@ -172,16 +172,18 @@ impl ReplayBuffer {
         out
     }
 
-    /// A window of up to `max_len` rows at a uniformly drawn position of a random stored
+    /// A window of up to `max_len` rows at a uniformly drawn position of a random finished
     /// episode, with the Fear values of that episode's rows before the window (eq 17 replays
     /// the signals from 0.5 at the episode's start up to the window, then trains on the window:
     /// every part of an episode, the junction and the sudden vehicles included, reaches the
     /// gate's loss).
     pub fn episode_window(&self, max_len: usize, rng: &mut Rng) -> (Vec<f32>, Vec<&Row>) {
-        if self.episode_starts.is_empty() || max_len == 0 {
+        // Only finished episodes: the running one's y is not known yet.
+        let finished = self.episode_starts.len().saturating_sub(self.current_start.is_some() as usize);
+        if finished == 0 || max_len == 0 {
             return (Vec::new(), Vec::new());
         }
-        let k = rng.below(self.episode_starts.len());
+        let k = rng.below(finished);
         let start = self.episode_starts[k];
         let end = self.episode_starts.get(k + 1).copied().unwrap_or(self.written);
         let at = start + rng.below((end - start) as usize) as u64;
@@ -244,6 +246,9 @@ mod tests {
             b.push(row(0, t, true));
         }
         let mut rng = Rng::new(3);
+        // The running episode is not drawn (its y is not known yet).
+        assert!(b.episode_window(32, &mut rng).1.is_empty());
+        b.end_episode(false, 1);
         let starts: Vec<u32> = (0..200).map(|_| b.episode_window(32, &mut rng).1[0].step).collect();
         assert!(starts.iter().any(|s| *s > 150), "{:?}", starts.iter().max());
         assert!(starts.iter().any(|s| *s < 50));

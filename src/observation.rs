@@ -22,6 +22,8 @@ use std::f64::consts::PI;
 use crate::geometry::{box_gap, wrap_angle, OrientedBox, Polyline, Pose};
 
 pub const OBS_DIM: usize = 27;
+/// Index of the ego's lateral position in the state.
+pub const LATERAL: usize = 26;
 pub const N_SECTORS: usize = 6;
 /// Sector names in observation order.
 pub const SECTORS: [&str; N_SECTORS] = ["front_right", "front", "front_left", "rear_left", "rear", "rear_right"];
@@ -301,7 +303,7 @@ pub fn state_vector(neighbours: &[Neighbour; N_SECTORS], ego: &Pose, radius: f64
     }
     s[24] = (ego.speed / SPEED_SCALE).clamp(0.0, 1.0) as f32;
     s[25] = (wrap_angle(ego.heading) / PI) as f32;
-    s[26] = lateral.clamp(-1.0, 1.0) as f32;
+    s[LATERAL] = lateral.clamp(-1.0, 1.0) as f32;
     s
 }
 

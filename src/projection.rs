@@ -67,6 +67,28 @@ pub fn project(risk: [f32; 2], bound: Option<f64>, mode: ProjectionMode) -> [f32
     }
 }
 
+/// Lateral position (observation index 26, +-1 = the body touching the road's edge) beyond
+/// which the fear boundary forbids steering further towards that edge.
+pub const EDGE_ZONE: f64 = 0.8;
+
+/// The road edge's part of the fear boundary (ours; eq 13-15 bound only the vertical action):
+/// near an edge the steer towards it is clipped to 0, the minimum shift that keeps the car on
+/// the road (steer > 0 = right, lateral > 0 = left). Only with the full fear boundary (combos
+/// 1-8); the box-only and no-boundary ablations keep the steer as it is.
+pub fn keep_on_road(action: [f32; 2], lateral: f64, mode: ProjectionMode) -> [f32; 2] {
+    if mode != ProjectionMode::FearBoundary {
+        return action;
+    }
+    let mut a = action;
+    if lateral > EDGE_ZONE {
+        a[0] = a[0].max(0.0);
+    }
+    if lateral < -EDGE_ZONE {
+        a[0] = a[0].min(0.0);
+    }
+    a
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -111,5 +133,18 @@ mod tests {
         // Ablations: box only ignores the bound; none passes the raw action.
         assert_eq!(project([0.2, 0.5], Some(-0.3), ProjectionMode::BoxOnly), [0.2, 0.5]);
         assert_eq!(project([1.2, 0.5], Some(-0.3), ProjectionMode::None), [1.2, 0.5]);
+    }
+
+    #[test]
+    fn the_road_edge_bounds_the_steer() {
+        let m = ProjectionMode::FearBoundary;
+        // Near the left edge (0.9 > 0.8) a left steer (-0.4) becomes 0, a right one stays.
+        assert_eq!(keep_on_road([-0.4, 0.2], 0.9, m), [0.0, 0.2]);
+        assert_eq!(keep_on_road([0.3, 0.2], 0.9, m), [0.3, 0.2]);
+        // Near the right edge the mirror; in the middle nothing changes.
+        assert_eq!(keep_on_road([0.5, 0.0], -0.85, m), [0.0, 0.0]);
+        assert_eq!(keep_on_road([0.5, 0.0], 0.5, m), [0.5, 0.0]);
+        // The ablations without the fear boundary keep the steer.
+        assert_eq!(keep_on_road([-0.4, 0.2], 0.9, ProjectionMode::BoxOnly), [-0.4, 0.2]);
     }
 }

@@ -243,7 +243,7 @@ fn the_normaliser_is_fitted_once_and_frozen() {
 fn the_parts_train_in_section_3_4s_order() {
     // Model first; the gate from update 2; the critics from 4; the M-step from 6.
     let mut cfg = small(AgentConfig::default());
-    cfg.warmup_steps = 20;
+    cfg.warmup_steps = 200; // a toy episode is at most 200 steps: eq 17 has a finished one
     (cfg.gate_from_update, cfg.critics_from_update, cfg.m_step_from_update) = (2, 4, 6);
     cfg.ablation.gate = brainsad::agent_config::GateMode::Random;
     let mut agent = Agent::new(cfg, 61).unwrap();
@@ -262,7 +262,7 @@ fn the_parts_train_in_section_3_4s_order() {
     }
     agent.cfg.ablation.gate = brainsad::agent_config::GateMode::Learned;
     let mut obs = Losses(Vec::new(), Vec::new());
-    train(&mut agent, &mut ToyEnv::new(), 2, 800, &mut obs).unwrap();
+    train(&mut agent, &mut ToyEnv::new(), 3, 800, &mut obs).unwrap();
     let l = &obs.0;
     assert!(l.len() > 10);
     assert!(l[0].model_nll.is_finite() && l[0].gate.is_nan() && l[0].reward_critic.is_nan());
@@ -285,10 +285,11 @@ fn evaluation_is_frozen_and_acts_with_the_mean() {
     let mut agent = Agent::new(small(AgentConfig::default()), 71).unwrap();
     let mut env = ToyEnv::new();
     train(&mut agent, &mut env, 3, 900, &mut Quiet).unwrap();
-    let (w, steps, rows) = (weights(&agent), agent.steps, agent.buffer.len());
+    let state = |a: &Agent| (weights(a), a.steps, a.buffer.len(), a.eta, a.lambda, a.updates);
+    let before = state(&agent);
     let mut seen = Seen(Vec::new());
     evaluate(&mut agent, &mut env, 2, 50_000, &mut seen).unwrap();
-    assert_eq!((weights(&agent), agent.steps, agent.buffer.len()), (w, steps, rows), "nothing learns or is stored");
+    assert_eq!(state(&agent), before, "nothing learns, is stored, or moves a dual");
     // Wherever the long-term policy acted, the action is tanh of its mean at that state.
     let long: Vec<_> = seen.0.iter().filter(|x| x.2).collect();
     assert!(!long.is_empty());
@@ -412,10 +413,10 @@ fn every_network_loss_falls_on_a_fixed_batch() {
 
 #[test]
 fn the_agent_drives_real_sumo_without_saturating() {
-    // FULL on scene A for 4 short episodes: every offline update's losses are finite, Fear is
-    // in [0, 1] before any clamp (p_col and the squashed deviation are), the gate's values are
-    // recorded, and the executed actions are not pinned at +-1 (the collapse: steer and
-    // accelerate saturated at +1).
+    // FULL on scene A for 4 short episodes: every offline update's losses are finite, each
+    // step's Fear is eq (3) of its own parts (beta 0.5: 0.5 p_col + 0.5 sigma / (1 + sigma)),
+    // the episode table's short-term share counts the steps the short-term policy acted, and the
+    // executed actions are not pinned at (+-1, +1) (the collapse).
     let mut env = crate::common::env("A");
     let mut cfg = small(AgentConfig::default());
     cfg.warmup_steps = 64;
@@ -426,12 +427,17 @@ fn the_agent_drives_real_sumo_without_saturating() {
         steps: usize,
         fear_ok: bool,
         losses: usize,
+        short: Vec<u32>,
     }
     impl Observer for Check {
-        fn step(&mut self, _: u32, _: u32, _: &brainsad::env::Observation, t: &brainsad::agent::StepTrace, _: &brainsad::env::Transition) -> brainsad::Result<()> {
+        fn step(&mut self, _: u32, step: u32, _: &brainsad::env::Observation, t: &brainsad::agent::StepTrace, _: &brainsad::env::Transition) -> brainsad::Result<()> {
             self.steps += 1;
             self.saturated += (t.action[0].abs() > 0.97 && t.action[1] > 0.97) as usize;
-            self.fear_ok &= (0.0..=1.0).contains(&t.p_col) && t.deviation >= 0.0 && t.gate > 0.0 && t.gate < 1.0;
+            self.fear_ok &= (t.fear - (0.5 * t.p_col + 0.5 * t.deviation / (1.0 + t.deviation))).abs() < 1e-9;
+            if step == 1 {
+                self.short.push(0);
+            }
+            *self.short.last_mut().unwrap() += !t.long as u32;
             Ok(())
         }
         fn offline(&mut self, l: &brainsad::agent_offline::LossTrace) -> brainsad::Result<()> {
@@ -440,11 +446,13 @@ fn the_agent_drives_real_sumo_without_saturating() {
             Ok(())
         }
     }
-    let mut check = Check { saturated: 0, steps: 0, fear_ok: true, losses: 0 };
+    let mut check = Check { saturated: 0, steps: 0, fear_ok: true, losses: 0, short: Vec::new() };
     let stats = train(&mut agent, &mut env, 4, 1, &mut check).unwrap();
     assert_eq!(stats.len(), 4);
     assert!(check.losses > 20 && check.fear_ok);
-    assert!(stats.iter().all(|s| s.short_share.is_some_and(|x| (0.0..=1.0).contains(&x))));
+    for (s, short) in stats.iter().zip(&check.short) {
+        assert!((s.short_share.unwrap() - *short as f64 / s.steps as f64).abs() < 1e-12, "{s:?} vs {short} short steps");
+    }
     assert!((check.saturated as f64) < 0.2 * check.steps as f64, "{} of {} steps at (+-1, +1)", check.saturated, check.steps);
 }
 
