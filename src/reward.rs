@@ -5,6 +5,7 @@
 //! table, for 22 s and 240 s episodes alike):
 //!   r_t = 80 * (route progress this step / route length)
 //!         - 0.05 * (overspeed / speed limit)        (per step, overspeed = max(0, v - limit))
+//!         - 0.1 while the steer pushes past the road's edge (per step; 10 in a row leave it)
 //!         + 20 on success, - 30 on collision or leaving the road.
 //! Cost c_t in [0, 1]: 1 on collision or leaving the road, else max(0, 1 - minTTC / 3 s).
 
@@ -13,6 +14,11 @@ pub const PROGRESS_REWARD: f64 = 80.0;
 pub const SUCCESS_BONUS: f64 = 20.0;
 pub const CRASH_PENALTY: f64 = 30.0;
 pub const OVERSPEED_WEIGHT: f64 = 0.05;
+/// Per step the steer pushes the body past the road's edge (the car is held there; 10 such
+/// steps in a row leave the road, -30). Without it the critics see nothing of the 9 steps
+/// before the crash, and a steer bias learnt for other reasons (its reward is flat) drives the
+/// frozen policy off the road.
+pub const EDGE_PENALTY: f64 = 0.1;
 /// TTC below which the cost grows linearly from 0 (at this TTC) to 1 (at TTC 0), s.
 pub const COST_TTC: f64 = 3.0;
 
@@ -41,9 +47,13 @@ impl Ending {
     }
 }
 
-/// r_t for `progress` metres of a `route_length` route at `speed` under `limit`.
-pub fn reward(progress: f64, route_length: f64, speed: f64, limit: f64, ending: Option<Ending>) -> f64 {
+/// r_t for `progress` metres of a `route_length` route at `speed` under `limit`, the steer
+/// pushing past the road's edge or not.
+pub fn reward(progress: f64, route_length: f64, speed: f64, limit: f64, pushing_edge: bool, ending: Option<Ending>) -> f64 {
     let mut r = PROGRESS_REWARD * progress.max(0.0) / route_length.max(1.0);
+    if pushing_edge {
+        r -= EDGE_PENALTY;
+    }
     if limit > 0.0 {
         r -= OVERSPEED_WEIGHT * (speed - limit).max(0.0) / limit;
     }
@@ -72,7 +82,7 @@ mod tests {
     fn a_whole_route_earns_eighty_plus_the_bonus() {
         // 300 m route in 300 steps of 1 m each, never over the limit, then success.
         let total: f64 = (0..300)
-            .map(|i| reward(1.0, 300.0, 10.0, 13.89, if i == 299 { Some(Ending::Success) } else { None }))
+            .map(|i| reward(1.0, 300.0, 10.0, 13.89, false, if i == 299 { Some(Ending::Success) } else { None }))
             .sum();
         assert!((total - 100.0).abs() < 1e-9, "{total}");
     }
@@ -80,9 +90,11 @@ mod tests {
     #[test]
     fn overspeed_and_crash_terms() {
         // 0 progress, 2 m/s over a 10 m/s limit: -0.05 * 0.2 = -0.01; collision: -30.
-        assert!((reward(0.0, 100.0, 12.0, 10.0, None) + 0.01).abs() < 1e-12);
-        assert!((reward(0.0, 100.0, 5.0, 10.0, Some(Ending::Collision)) + 30.0).abs() < 1e-12);
-        assert_eq!(reward(0.0, 100.0, 5.0, 10.0, Some(Ending::Timeout)), 0.0);
+        assert!((reward(0.0, 100.0, 12.0, 10.0, false, None) + 0.01).abs() < 1e-12);
+        assert!((reward(0.0, 100.0, 5.0, 10.0, false, Some(Ending::Collision)) + 30.0).abs() < 1e-12);
+        assert_eq!(reward(0.0, 100.0, 5.0, 10.0, false, Some(Ending::Timeout)), 0.0);
+        // Pushing past the road's edge: -0.1 a step.
+        assert!((reward(0.0, 100.0, 5.0, 10.0, true, None) + 0.1).abs() < 1e-12);
     }
 
     #[test]

@@ -522,7 +522,7 @@ impl Environment for SumoEnv {
         // neighbours.
         let min_ttc = self.ttcs.iter().map(|(_, t)| *t).fold(f64::INFINITY, f64::min);
         let crashed = ending.is_some_and(|e| e.is_crash());
-        let reward = reward::reward(progress, self.route_length, self.ego.state.speed, self.ego.allowed_speed, ending);
+        let reward = reward::reward(progress, self.route_length, self.ego.state.speed, self.ego.allowed_speed, self.edge_push > 0, ending);
         let cost = reward::cost(min_ttc, crashed);
         let info = StepInfo {
             time: self.time,

@@ -119,7 +119,7 @@ impl Environment for ToyEnv {
             poses: Vec::new(),
         };
         Ok(Transition {
-            reward: reward::reward(progress, GOAL, self.v, 15.0, ending),
+            reward: reward::reward(progress, GOAL, self.v, 15.0, self.push > 0, ending),
             cost: reward::cost(min_ttc, ending.is_some_and(|e| e.is_crash())),
             obs,
             ending,
