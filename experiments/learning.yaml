@@ -15,3 +15,9 @@ eval_episodes: 20
 seed: 1
 output: results/reproduction
 agent: {ensemble_size: 3, horizon: 3, candidates: 16, hidden: 64}
+# The cautious driver waits for every approaching front-half vehicle near a junction, and scene
+# B's oncoming flows never leave it a gap: 10 of 10 episodes time out (600 steps each, the
+# slowest runs of the benchmark); it is left out on B until it knows which vehicles cross its
+# route.
+matrix:
+  exclude: [{scene: B, method: scripted-cautious}]
