@@ -4,8 +4,9 @@
 # committed under results/reproduction/.
 #
 # The agent is the quickstart's size (K 3, L 3, N_c 16, hidden 64): at the default sizes one
-# 150-episode run takes 40-50 min on this 2-core machine (issue 11), 18 learner runs about 7 h
-# at -j 2; at these sizes a run takes minutes. Delete the `agent` line to measure the defaults.
+# 150-episode FULL run took 18.5 min on this 2-core machine (issue 11), 18 learner runs about
+# 3 h at -j 2; at these sizes a run takes 3-9 min. Delete the `agent` line to measure the
+# defaults.
 name: learning
 scenes: [A, B]
 methods: [combo-01-full, combo-05-long-only, combo-08-short-only, scripted-idm, scripted-cautious]
