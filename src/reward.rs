@@ -5,7 +5,7 @@
 //! table, for 22 s and 240 s episodes alike):
 //!   r_t = 80 * (route progress this step / route length)
 //!         - 0.05 * (overspeed / speed limit)        (per step, overspeed = max(0, v - limit))
-//!         - 0.1 while the steer pushes past the road's edge (per step; 10 in a row leave it)
+//!         - 1 while the steer pushes past the road's edge (per step; 10 in a row leave it)
 //!         + 20 on success, - 30 on collision or leaving the road.
 //! Cost c_t in [0, 1]: 1 on collision or leaving the road, else max(0, 1 - minTTC / 3 s).
 
@@ -18,7 +18,7 @@ pub const OVERSPEED_WEIGHT: f64 = 0.05;
 /// steps in a row leave the road, -30). Without it the critics see nothing of the 9 steps
 /// before the crash, and a steer bias learnt for other reasons (its reward is flat) drives the
 /// frozen policy off the road.
-pub const EDGE_PENALTY: f64 = 0.1;
+pub const EDGE_PENALTY: f64 = 1.0;
 /// TTC below which the cost grows linearly from 0 (at this TTC) to 1 (at TTC 0), s.
 pub const COST_TTC: f64 = 3.0;
 
@@ -93,8 +93,8 @@ mod tests {
         assert!((reward(0.0, 100.0, 12.0, 10.0, false, None) + 0.01).abs() < 1e-12);
         assert!((reward(0.0, 100.0, 5.0, 10.0, false, Some(Ending::Collision)) + 30.0).abs() < 1e-12);
         assert_eq!(reward(0.0, 100.0, 5.0, 10.0, false, Some(Ending::Timeout)), 0.0);
-        // Pushing past the road's edge: -0.1 a step.
-        assert!((reward(0.0, 100.0, 5.0, 10.0, true, None) + 0.1).abs() < 1e-12);
+        // Pushing past the road's edge: -1 a step.
+        assert!((reward(0.0, 100.0, 5.0, 10.0, true, None) + 1.0).abs() < 1e-12);
     }
 
     #[test]
