@@ -145,41 +145,39 @@ pub fn tabulate(planned: &[PlannedRun], size: u32) -> Result<(String, String)> {
             r.scene, r.method, r.round, r.seed
         );
         for w in &ws {
-            let _ = writeln!(
-                md,
-                "| {}-{} | {:.0} | {:.0} | {:.0} | {:.0} | {} | {:.2} | {} | {} | {} |",
-                w.first,
-                w.last,
-                w.sr,
-                w.collision,
-                w.off_road,
-                w.timeout,
+            // One row, as Markdown (rounded) and as CSV (full precision).
+            let o = |v: Option<f64>| v.map(|x| x.to_string()).unwrap_or_default();
+            let shown = [
+                format!("{}-{}", w.first, w.last),
+                format!("{:.0}", w.sr),
+                format!("{:.0}", w.collision),
+                format!("{:.0}", w.off_road),
+                format!("{:.0}", w.timeout),
                 opt(w.short_share, 0),
-                w.abs_steer,
+                format!("{:.2}", w.abs_steer),
                 opt(w.lambda, 3),
                 opt(w.eta, 3),
-                opt(w.weight_entropy, 2)
-            );
-            let o = |v: Option<f64>| v.map(|x| x.to_string()).unwrap_or_default();
-            let _ = writeln!(
-                csv,
-                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-                r.scene,
-                r.method,
-                r.round,
-                r.seed,
-                w.first,
-                w.last,
-                w.sr,
-                w.collision,
-                w.off_road,
-                w.timeout,
+                opt(w.weight_entropy, 2),
+            ];
+            let raw = [
+                r.scene.clone(),
+                r.method.clone(),
+                r.round.to_string(),
+                r.seed.to_string(),
+                w.first.to_string(),
+                w.last.to_string(),
+                w.sr.to_string(),
+                w.collision.to_string(),
+                w.off_road.to_string(),
+                w.timeout.to_string(),
                 o(w.short_share),
-                w.abs_steer,
+                w.abs_steer.to_string(),
                 o(w.lambda),
                 o(w.eta),
-                o(w.weight_entropy)
-            );
+                o(w.weight_entropy),
+            ];
+            let _ = writeln!(md, "| {} |", shown.join(" | "));
+            let _ = writeln!(csv, "{}", raw.join(","));
         }
         let (late, eval) = late_and_eval_sr(&r.dir, 50)?;
         let min_after = ws.iter().filter(|w| w.first >= 50).map(|w| w.sr).fold(f64::INFINITY, f64::min);

@@ -214,23 +214,27 @@ pub fn execute(run: &RunSpec, dir: &Path, sumo: &Sumo, progress: Progress, stop:
     let eval_dir = dir.join(EVAL_DIR);
     let quiet: Progress = &no_progress;
     let eval_seed = ep0 + EVAL_SEED_OFFSET;
+    // The evaluation episodes' own tables (no recording, no progress of their own).
+    let mut eval_obs = if run.eval_episodes > 0 {
+        Some(RunObserver { tables: TableWriter::new(&eval_dir)?, trace: None, log: eval_log, progress: quiet, stop, episodes: run.eval_episodes, successes: 0 })
+    } else {
+        None
+    };
     match &run.method {
         Method::BrainSad { .. } => {
             let mut agent = Agent::new(run.agent.clone(), run.seed)?;
             train(&mut agent, &mut env, run.episodes, ep0, &mut obs)?;
             agent.save(&dir.join("checkpoint"))?;
-            if run.eval_episodes > 0 {
-                let mut eval = RunObserver { tables: TableWriter::new(&eval_dir)?, trace: None, log: eval_log, progress: quiet, stop, episodes: run.eval_episodes, successes: 0 };
-                evaluate(&mut agent, &mut env, run.eval_episodes, eval_seed, &mut eval)?;
+            if let Some(eval) = eval_obs.as_mut() {
+                evaluate(&mut agent, &mut env, run.eval_episodes, eval_seed, eval)?;
             }
         }
         Method::Scripted { policy } => {
             let idm = Idm { yield_oncoming: policy == "cautious", ..Idm::default() };
             let mut p = Scripted::Idm { idm, max_accel: env.max_accel(), max_brake: env.max_brake() };
             drive_scripted(&mut env, &mut p, run.episodes, ep0, &mut obs)?;
-            if run.eval_episodes > 0 {
-                let mut eval = RunObserver { tables: TableWriter::new(&eval_dir)?, trace: None, log: eval_log, progress: quiet, stop, episodes: run.eval_episodes, successes: 0 };
-                drive_scripted(&mut env, &mut p, run.eval_episodes, eval_seed, &mut eval)?;
+            if let Some(eval) = eval_obs.as_mut() {
+                drive_scripted(&mut env, &mut p, run.eval_episodes, eval_seed, eval)?;
             }
         }
     }
