@@ -308,6 +308,6 @@ pub fn report(args: &ReportArgs) -> Result<()> {
         }
     }
     let curves = crate::curves::write_all(&args.results, &out)?;
-    println!("report written to {} ({} curve figures)", out.display(), curves);
+    println!("report written to {} ({} figures, each as SVG and PNG)", out.display(), curves);
     Ok(())
 }

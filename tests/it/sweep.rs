@@ -110,7 +110,11 @@ fn a_killed_sweep_resumes_without_redoing_completed_runs_and_agrees_with_a_clean
     let md = std::fs::read_to_string(clean.join("results/report/report.md")).unwrap();
     assert!(md.contains("## Table 1: ablations on scene A") && md.contains("| combo-01-full | 2 |"), "{md}");
     assert!(clean.join("results/report/table1.csv").is_file());
-    assert!(clean.join("results/report/curves-A-combo-01-full.svg").is_file());
+    for f in ["curves-A", "actions-A", "episode-A-combo-01-full"] {
+        for ext in ["svg", "png"] {
+            assert!(clean.join(format!("results/report/{f}.{ext}")).is_file(), "{f}.{ext}");
+        }
+    }
     assert!(md.contains("## Outcomes: training round and evaluation") && md.contains("| A | combo-01-full | 2 | eval |"), "{md}");
     // Every run played its evaluation episodes after training, on seeds of their own.
     for d in brainsad::run::find_runs(&clean.join("results/smoke")) {
@@ -220,8 +224,16 @@ fn the_report_from_fixture_results_snapshot() {
     let md = md.replace(&results.display().to_string(), "RESULTS");
     snapshot("report.md", &md);
     snapshot("table3.csv", &csvs.iter().find(|(n, _)| n == "table3.csv").unwrap().1);
+    // One training-curve figure per scene, both methods on it; the fixture keeps no step tables,
+    // so no best-episode figures.
     let n = brainsad::curves::write_all(&results, &dir).unwrap();
-    assert_eq!(n, 4);
+    assert_eq!(n, 2);
+    let svg = std::fs::read_to_string(dir.join("curves-A.svg")).unwrap();
+    for label in ["(a) TCT: episode time", "(b) SR, last 10 episodes", "episode", "combo-01-full", "scripted-idm", "reward"] {
+        assert!(svg.contains(label), "{label} missing from curves-A.svg");
+    }
+    let png = std::fs::read(dir.join("curves-B.png")).unwrap();
+    assert!(png.starts_with(b"\x89PNG") && png.len() > 20_000, "{} bytes", png.len());
 }
 
 #[test]
