@@ -198,13 +198,13 @@ pub fn tabulate(planned: &[PlannedRun], size: u32) -> Result<(String, String)> {
 
 pub fn run(args: &BenchLearningArgs, sumo_flag: Option<&Path>) -> Result<()> {
     if !args.no_run {
-        let sweep = SweepArgs { spec: args.spec.clone(), jobs: args.jobs, rerun_failed: false, fail_fast: false, retries: 1 };
+        let sweep = SweepArgs { spec: args.spec.clone(), jobs: args.jobs, rerun_failed: false, fail_fast: false, retries: 1, select: Default::default() };
         let s = crate::sweep::sweep(&sweep, sumo_flag)?;
         if s.interrupted {
             return Err(Error::Interrupted);
         }
     }
-    let (out, planned) = plan_runs(&args.spec)?;
+    let (out, planned) = plan_runs(&args.spec, &Default::default())?;
     let (md, csv) = tabulate(&planned, args.window)?;
     std::fs::create_dir_all(&out).map_err(|e| Error::io(&out, e))?;
     for (name, text) in [("windows.md", &md), ("windows.csv", &csv)] {

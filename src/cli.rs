@@ -171,7 +171,7 @@ pub fn run(cli: Cli) -> Result<()> {
                 return Err(Error::Interrupted);
             }
             if !s.failed.is_empty() {
-                return Err(Error::Usage(format!("{} run(s) failed (see above); rerun them with --rerun-failed", s.failed.len())));
+                return Err(Error::SweepFailed { failed: s.failed.len() });
             }
             Ok(())
         }

@@ -14,8 +14,13 @@ pub enum Error {
     Traci(traci::TraciError),
     /// A file could not be read or written.
     Io { path: PathBuf, source: std::io::Error },
-    /// A bad command-line value.
+    /// A bad command-line value (exit code 2).
     Usage(String),
+    /// An experiment spec that cannot be used (exit code 2): the file, then the line or key
+    /// path, what is wrong and what is expected.
+    Spec { file: PathBuf, message: String },
+    /// A sweep ended with runs that failed for good (exit code 1).
+    SweepFailed { failed: usize },
     /// The environment reached a state it cannot continue from.
     Env(String),
     /// A tensor operation of the agent failed (shape, NaN check, checkpoint I/O).
@@ -31,6 +36,18 @@ impl Error {
     pub fn scene(file: &Path, message: impl Into<String>) -> Self {
         Error::Scene { file: file.to_path_buf(), message: message.into() }
     }
+    pub fn spec(file: &Path, message: impl Into<String>) -> Self {
+        Error::Spec { file: file.to_path_buf(), message: message.into() }
+    }
+    /// The process exit code for this error: 2 for bad input (a flag, a spec), 130 for an
+    /// interruption, 1 for everything that failed while running.
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            Error::Usage(_) | Error::Spec { .. } => 2,
+            Error::Interrupted => 130,
+            _ => 1,
+        }
+    }
 }
 
 impl fmt::Display for Error {
@@ -41,6 +58,8 @@ impl fmt::Display for Error {
             Error::Traci(e) => write!(f, "TraCI: {e}"),
             Error::Io { path, source } => write!(f, "{}: {source}", path.display()),
             Error::Usage(m) => write!(f, "{m}"),
+            Error::Spec { file, message } => write!(f, "{}: {message}", file.display()),
+            Error::SweepFailed { failed } => write!(f, "{failed} run(s) failed (see above); rerun them with --rerun-failed"),
             Error::Env(m) => write!(f, "environment: {m}"),
             Error::Model(m) => write!(f, "agent: {m}"),
             Error::Interrupted => write!(f, "interrupted"),

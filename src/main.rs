@@ -12,7 +12,7 @@ fn main() {
         }
         Err(e) => {
             eprintln!("brainsad: error: {e}");
-            std::process::exit(1);
+            std::process::exit(e.exit_code());
         }
     }
 }

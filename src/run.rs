@@ -2,8 +2,9 @@
 //! provenance, the episodes and steps tables (written as each episode ends), the evaluation
 //! episodes' tables after training (`eval/`, same layout), the metrics of both, the
 //! agent's checkpoint, a log, and last, atomically, the completion marker `DONE`. A run that
-//! failed for good gets `FAILED` with its reason; a directory with neither is stale (killed
-//! mid-run) and is redone.
+//! failed for good gets `FAILED` with its failure class, reason and the log's last lines. A run
+//! with a live claim (`crate::claim`) is `running`; a directory with none of these is stale
+//! (killed mid-run) and is redone.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -12,6 +13,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use serde::Serialize;
 
 use crate::agent::{Agent, StepTrace};
+use crate::claim::ClaimState;
 use crate::agent_offline::LossTrace;
 use crate::env::{Environment, Observation, Transition};
 use crate::error::{Error, Result};
@@ -40,6 +42,8 @@ pub enum Status {
     New,
     Done,
     Failed,
+    /// Claimed by a live process (this or another sweep).
+    Running,
     Stale,
 }
 
@@ -49,6 +53,7 @@ impl Status {
             Status::New => "new",
             Status::Done => "done",
             Status::Failed => "failed",
+            Status::Running => "running",
             Status::Stale => "stale",
         }
     }
@@ -59,11 +64,65 @@ pub fn status(dir: &Path) -> Status {
         Status::Done
     } else if dir.join(FAILED).is_file() {
         Status::Failed
-    } else if dir.is_dir() {
-        Status::Stale
     } else {
-        Status::New
+        match crate::claim::state(dir) {
+            ClaimState::Live(_) => Status::Running,
+            ClaimState::Dead(_) => Status::Stale,
+            ClaimState::Unclaimed if dir.is_dir() => Status::Stale,
+            ClaimState::Unclaimed => Status::New,
+        }
     }
+}
+
+/// Whether retrying a failed run can help.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FailureClass {
+    /// Repeats with the same seed and inputs (a bad scene or network, a non-finite loss, an
+    /// environment state it cannot go on from, a command SUMO refuses): never retried.
+    Deterministic,
+    /// May pass on a second attempt (SUMO crashed or lost the connection, did not start,
+    /// timed out; a file system error): retried up to `--retries` times.
+    Transient,
+}
+
+impl FailureClass {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            FailureClass::Deterministic => "deterministic",
+            FailureClass::Transient => "transient",
+        }
+    }
+}
+
+/// The class of a run's error.
+pub fn failure_class(e: &Error) -> FailureClass {
+    use traci::TraciError as T;
+    match e {
+        Error::Traci(T::ConnectionLost { .. } | T::Timeout { .. } | T::Spawn { .. } | T::Io { .. }) => FailureClass::Transient,
+        Error::Io { .. } => FailureClass::Transient,
+        Error::Traci(_) | Error::Scene { .. } | Error::Spec { .. } | Error::Sumo(_) | Error::Usage(_) | Error::Env(_) | Error::Model(_) => FailureClass::Deterministic,
+        Error::Interrupted | Error::SweepFailed { .. } => FailureClass::Deterministic,
+    }
+}
+
+/// Log lines kept in `FAILED`.
+pub const FAILED_LOG_LINES: usize = 20;
+
+/// Writes `FAILED` into `dir`: the class, the attempts made, the reason, and the last
+/// [`FAILED_LOG_LINES`] lines of the run's log.
+pub fn write_failed(dir: &Path, class: FailureClass, attempts: u32, reason: &str) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let log = std::fs::read_to_string(dir.join("log.txt")).unwrap_or_default();
+    let lines: Vec<&str> = log.lines().collect();
+    let tail = lines[lines.len().saturating_sub(FAILED_LOG_LINES)..].join("\n");
+    let text = format!(
+        "class: {}\nattempts: {attempts}\nat: {}\nreason: {reason}\n\nlast lines of log.txt:\n{}\n",
+        class.as_str(),
+        now(),
+        if tail.is_empty() { "(empty)".to_string() } else { tail }
+    );
+    write_marker(dir, FAILED, &text)
 }
 
 /// Facts about where and how a run was made.

@@ -11,6 +11,7 @@ use sha2::{Digest, Sha256};
 
 use crate::agent_config::AgentConfig;
 use crate::error::{Error, Result};
+use crate::spec_check;
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -224,8 +225,31 @@ pub fn explain_yaml_error(file: &Path, e: &serde_yaml::Error) -> Error {
     Error::scene(file, format!("{at}{msg}{hint}"))
 }
 
-/// The agent config of a combo with the spec's and the variant's overrides.
-fn resolve_agent(file: &Path, combo: &str, overrides: &[(&str, &serde_yaml::Mapping)]) -> Result<AgentConfig> {
+/// The agent config of a combo with the spec's and the variant's overrides (`(key path of the
+/// block, block)`, applied in order). Each block is checked on its own first, so an unknown
+/// key or a bad value is reported with the block's key path; then the merged config's values
+/// are checked against their ranges (`spec_check::out_of_range`). `text` is the spec's text,
+/// for the line of the key.
+fn resolve_agent(file: &Path, text: &str, combo: &str, overrides: &[(&str, &serde_yaml::Mapping)]) -> Result<AgentConfig> {
+    let at = |key: &str| spec_check::line_of_key(text, key).map(|l| format!("line {l}: ")).unwrap_or_default();
+    for (block, m) in overrides {
+        if let Err(e) = serde_yaml::from_value::<AgentConfig>(serde_yaml::Value::Mapping((*m).clone())) {
+            let inner = explain_yaml_error(file, &e).to_string();
+            let inner = inner.split_once(": ").map(|(_, m)| m.to_string()).unwrap_or(inner);
+            // serde names the offending key in backticks (unknown field) or as a path prefix.
+            let key = inner.split('`').nth(1).filter(|_| inner.starts_with("unknown")).map(str::to_string).or_else(|| {
+                inner.split_once(": ").map(|(k, _)| k.rsplit('.').next().unwrap_or(k).to_string()).filter(|k| !k.contains(' '))
+            });
+            let inner = match inner.split_once(", expected one of") {
+                Some((head, rest)) if rest.contains("(did you mean") => format!("{head}{}", &rest[rest.find(" (did you mean").unwrap_or(rest.len())..]),
+                _ => inner,
+            };
+            return Err(match key {
+                Some(k) => Error::spec(file, format!("{}{}: {inner}", at(&k), spec_check::key_path(block, m, &k))),
+                None => Error::spec(file, format!("{block}: {inner}")),
+            });
+        }
+    }
     let overlay = COMBO_OVERLAYS.iter().find(|(n, _)| *n == combo).map(|(_, t)| *t).unwrap_or("{}");
     let mut value = serde_yaml::to_value(AgentConfig::default()).expect("config serialises");
     let overlay: serde_yaml::Value = serde_yaml::from_str(overlay).expect("overlays are valid YAML");
@@ -233,12 +257,18 @@ fn resolve_agent(file: &Path, combo: &str, overrides: &[(&str, &serde_yaml::Mapp
     for (_, m) in overrides {
         merge(&mut value, &serde_yaml::Value::Mapping((*m).clone()));
     }
-    serde_yaml::from_value(value).map_err(|e| {
+    let config: AgentConfig = serde_yaml::from_value(value).map_err(|e| {
         let keys: Vec<String> = overrides.iter().map(|(k, _)| k.to_string()).collect();
-        let inner = explain_yaml_error(file, &e).to_string();
-        let inner = inner.split_once(": ").map(|(_, m)| m.to_string()).unwrap_or(inner);
-        Error::scene(file, format!("{}: {inner}", keys.join(" / ")))
-    })
+        Error::spec(file, format!("{}: {e}", keys.join(" / ")))
+    })?;
+    if let Some((field, shown, expected)) = spec_check::out_of_range(&config) {
+        let path = match overrides.iter().rev().find(|(_, m)| m.contains_key(field.as_str())) {
+            Some((block, m)) => spec_check::key_path(block, m, &field),
+            None => format!("agent.{field} (from {combo})"),
+        };
+        return Err(Error::spec(file, format!("{}{path}: {shown} is out of range; expected {expected}", at(&field))));
+    }
+    Ok(config)
 }
 
 fn merge(base: &mut serde_yaml::Value, over: &serde_yaml::Value) {
@@ -270,25 +300,107 @@ pub fn parse_method(name: &str) -> Option<Method> {
 
 /// Reads, checks and expands a spec file.
 pub fn load(path: &Path) -> Result<(Spec, Vec<RunSpec>)> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-    let spec: Spec = serde_yaml::from_str(&text).map_err(|e| explain_yaml_error(path, &e))?;
-    let runs = expand(&spec, path)?;
+    load_nested(path, &mut Vec::new())
+}
+
+/// Turns the shared YAML explanation (a scene error) into a spec error.
+fn as_spec_error(e: Error) -> Error {
+    match e {
+        Error::Scene { file, message } => Error::Spec { file, message },
+        other => other,
+    }
+}
+
+/// A spec file's text, refused beyond `spec_check::MAX_SPEC_BYTES`.
+fn read_spec(path: &Path) -> Result<String> {
+    use std::io::Read;
+    let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let mut bytes = Vec::new();
+    file.take(spec_check::MAX_SPEC_BYTES + 1).read_to_end(&mut bytes).map_err(|e| Error::io(path, e))?;
+    if bytes.len() as u64 > spec_check::MAX_SPEC_BYTES {
+        return Err(Error::spec(
+            path,
+            format!("larger than {} bytes (1 MiB), the bound on spec files: a spec lists scenes, methods and overrides; is this the right file?", spec_check::MAX_SPEC_BYTES),
+        ));
+    }
+    String::from_utf8(bytes).map_err(|e| Error::spec(path, format!("not UTF-8 text (byte {}): a spec is a YAML text file", e.utf8_error().valid_up_to())))
+}
+
+/// [`load`] inside a chain of includes (the files including this one, outermost first).
+fn load_nested(path: &Path, chain: &mut Vec<PathBuf>) -> Result<(Spec, Vec<RunSpec>)> {
+    let text = read_spec(path)?;
+    let spec: Spec = serde_yaml::from_str(&text).map_err(|e| as_spec_error(explain_yaml_error(path, &e)))?;
+    check(&spec, &text, path)?;
+    chain.push(path.canonicalize().unwrap_or_else(|_| path.to_path_buf()));
+    let runs = expand(&spec, path, &text, chain);
+    chain.pop();
+    let runs = runs?;
+    if runs.is_empty() && chain.is_empty() {
+        return Err(Error::spec(
+            path,
+            "expands into no runs (matrix.exclude removes every cell): give `scenes` and `methods`, or `include` specs that have runs",
+        ));
+    }
     Ok((spec, runs))
 }
 
-fn expand(spec: &Spec, path: &Path) -> Result<Vec<RunSpec>> {
+/// The checks that need no expansion: names, the agent blocks, and scenes with methods.
+fn check(spec: &Spec, text: &str, path: &Path) -> Result<()> {
+    let at = |key: &str| spec_check::line_of_key(text, key).map(|l| format!("line {l}: ")).unwrap_or_default();
+    spec_check::check_name(&spec.name).map_err(|m| Error::spec(path, format!("{}name: {m}", at("name"))))?;
+    for (i, v) in spec.matrix.variants.iter().enumerate() {
+        spec_check::check_name(&v.name).map_err(|m| Error::spec(path, format!("matrix.variants[{i}].name: {m}")))?;
+        if spec.matrix.variants[..i].iter().any(|w| w.name == v.name) {
+            return Err(Error::spec(path, format!("matrix.variants[{i}].name: `{}` is listed twice; variant names must differ", v.name)));
+        }
+    }
+    // The agent blocks, checked even when no method would use them.
+    let default_variant = Variant { name: "default".into(), agent: serde_yaml::Mapping::new() };
+    let variants: Vec<(usize, &Variant)> =
+        if spec.matrix.variants.is_empty() { vec![(0, &default_variant)] } else { spec.matrix.variants.iter().enumerate().collect() };
+    for (i, v) in variants {
+        resolve_agent(path, text, "combo-01-full", &[("agent", &spec.agent), (&format!("matrix.variants[{i}].agent"), &v.agent)])?;
+    }
+    let all_methods: Vec<&str> = COMBO_OVERLAYS.iter().map(|(n, _)| *n).chain(SCRIPTED.iter().copied()).collect();
+    let builtin: Vec<&str> = crate::scene::BUILTIN.iter().map(|(n, _)| *n).collect();
+    let missing = |key: &str, expected: String| {
+        let state = if text.lines().any(|l| l.starts_with(&format!("{key}:"))) { "is empty" } else { "is missing" };
+        Err(Error::spec(path, format!("{}{key}: {state}; expected {expected}", at(key))))
+    };
+    match (spec.scenes.is_empty(), spec.methods.is_empty()) {
+        (true, true) if spec.include.is_empty() && spec.matrix.include.is_empty() => {
+            missing("scenes", format!("a list of scenes (built-in {builtin:?}, scene .yaml files or custom scenarios) and `methods`, or `include` other specs"))
+        }
+        (true, false) => missing("scenes", format!("at least one scene for the {} method(s): built-in {builtin:?}, a scene .yaml, or a custom scenario", spec.methods.len())),
+        (false, true) => missing("methods", format!("at least one method for the {} scene(s), of {all_methods:?}", spec.scenes.len())),
+        _ => Ok(()),
+    }
+}
+
+fn expand(spec: &Spec, path: &Path, text: &str, chain: &mut Vec<PathBuf>) -> Result<Vec<RunSpec>> {
     let dir = path.parent().unwrap_or(Path::new("."));
-    let bad = |key: String, msg: String| Err(Error::scene(path, format!("{key}: {msg}")));
+    let bad = |key: String, msg: String| Err(Error::spec(path, format!("{key}: {msg}")));
     let mut runs = Vec::new();
     for (i, inc) in spec.include.iter().enumerate() {
         let p = dir.join(inc);
         if !p.is_file() {
             return bad(format!("include[{i}]"), format!("no spec file {}", p.display()));
         }
-        runs.extend(load(&p)?.1);
+        let canon = p.canonicalize().unwrap_or_else(|_| p.clone());
+        if let Some(start) = chain.iter().position(|c| *c == canon) {
+            let names: Vec<String> = chain[start..].iter().chain(std::iter::once(&canon)).map(|c| c.display().to_string()).collect();
+            return bad(format!("include[{i}]"), format!("include cycle: {}; remove one of these includes", names.join(" -> ")));
+        }
+        if chain.len() >= spec_check::MAX_INCLUDE_DEPTH {
+            return bad(format!("include[{i}]"), format!("includes nested deeper than {}: flatten the chain", spec_check::MAX_INCLUDE_DEPTH));
+        }
+        runs.extend(load_nested(&p, chain)?.1);
     }
-    if spec.rounds == 0 || spec.episodes == 0 {
-        return bad("rounds / episodes".into(), "must be at least 1".into());
+    if spec.rounds == 0 {
+        return bad("rounds".into(), "0; expected at least 1 (independent rounds, one seed each)".into());
+    }
+    if spec.episodes == 0 {
+        return bad("episodes".into(), "0; expected at least 1 training episode per round".into());
     }
     let builtin: Vec<&str> = crate::scene::BUILTIN.iter().map(|(n, _)| *n).collect();
     let mut scenes = Vec::new();
@@ -376,7 +488,8 @@ fn expand(spec: &Spec, path: &Path) -> Result<Vec<RunSpec>> {
             Method::BrainSad { combo } => combo.clone(),
             Method::Scripted { .. } => "combo-01-full".into(),
         };
-        let agent = resolve_agent(path, &combo, &[("agent", &spec.agent), (&format!("matrix.variants[{}].agent", variant.name), &variant.agent)])?;
+        let vi = spec.matrix.variants.iter().position(|v| v.name == variant.name).unwrap_or(0);
+        let agent = resolve_agent(path, text, &combo, &[("agent", &spec.agent), (&format!("matrix.variants[{vi}].agent"), &variant.agent)])?;
         for round in 0..spec.rounds {
             runs.push(RunSpec {
                 spec: spec.name.clone(),
@@ -434,7 +547,7 @@ mod tests {
     #[test]
     fn overlays_equal_the_code_presets() {
         for (i, (name, _)) in COMBO_OVERLAYS.iter().enumerate() {
-            let from_file = resolve_agent(Path::new("x"), name, &[]).unwrap();
+            let from_file = resolve_agent(Path::new("x"), "", name, &[]).unwrap();
             assert_eq!(from_file, AgentConfig::combo(i + 1).unwrap(), "{name}");
             assert_eq!(*name, crate::agent_config::COMBOS[i]);
         }

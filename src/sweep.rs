@@ -22,6 +22,8 @@ pub struct PlanArgs {
     /// Print the plan as JSON.
     #[arg(long)]
     pub json: bool,
+    #[command(flatten)]
+    pub select: Selection,
 }
 
 #[derive(Args, Debug)]
@@ -34,12 +36,74 @@ pub struct SweepArgs {
     /// Also redo runs recorded as failed.
     #[arg(long)]
     pub rerun_failed: bool,
-    /// Stop the sweep at the first run that fails for good.
+    /// Stop the sweep at the first run that fails for good (exit code 1).
     #[arg(long)]
     pub fail_fast: bool,
-    /// Retries of a failing run before it is recorded as failed.
+    /// Retries of a run failing for a transient reason (SUMO crashed, lost the connection or
+    /// did not start; a file system error) before it is recorded as failed. Deterministic
+    /// failures (a bad scene, a non-finite loss) are never retried.
     #[arg(long, default_value_t = 1)]
     pub retries: u32,
+    #[command(flatten)]
+    pub select: Selection,
+}
+
+/// Where a spec's runs go and which of them a command handles.
+#[derive(Args, Debug, Default, Clone)]
+pub struct Selection {
+    /// The results directory (default: the spec's `output`, else results/<name>).
+    #[arg(long, value_name = "DIR")]
+    pub output: Option<PathBuf>,
+    /// Only the runs matching every given key: --only scene=A,method=combo-01,variant=wide,round=0
+    /// (a key given twice matches either value: --only scene=A,scene=B).
+    #[arg(long, value_name = "KEY=VALUE,...", value_delimiter = ',')]
+    pub only: Vec<String>,
+}
+
+/// A key of `--only`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OnlyKey {
+    Scene,
+    Method,
+    Variant,
+    Round,
+}
+
+const ONLY_KEYS: &[(&str, OnlyKey)] = &[("scene", OnlyKey::Scene), ("method", OnlyKey::Method), ("variant", OnlyKey::Variant), ("round", OnlyKey::Round)];
+
+/// Parses `--only`'s `key=value` items.
+pub fn parse_only(items: &[String]) -> Result<Vec<(OnlyKey, String)>> {
+    let keys: Vec<&str> = ONLY_KEYS.iter().map(|(k, _)| *k).collect();
+    let mut out = Vec::new();
+    for item in items.iter().map(|i| i.trim()).filter(|i| !i.is_empty()) {
+        let Some((k, v)) = item.split_once('=') else {
+            return Err(Error::Usage(format!("--only {item}: expected key=value with a key of {keys:?}, e.g. --only scene=A,method=combo-01")));
+        };
+        let Some((_, key)) = ONLY_KEYS.iter().find(|(name, _)| *name == k.trim()) else {
+            let hint = spec::nearest(k.trim(), keys.iter().copied()).map(|n| format!(" (did you mean `{n}`?)")).unwrap_or_default();
+            return Err(Error::Usage(format!("--only {item}: unknown key `{}`{hint}; keys are {keys:?}", k.trim())));
+        };
+        if *key == OnlyKey::Round && v.trim().parse::<u32>().is_err() {
+            return Err(Error::Usage(format!("--only {item}: a round is a number (0 is the first)")));
+        }
+        out.push((*key, v.trim().to_string()));
+    }
+    Ok(out)
+}
+
+/// Does `run` pass the filters? Every key given must match one of its values; scenes match
+/// case-insensitively, methods by any name `methods:` accepts (`combo-01`, `combo-01-full`).
+pub fn only_matches(filters: &[(OnlyKey, String)], run: &RunSpec) -> bool {
+    ONLY_KEYS.iter().all(|(_, key)| {
+        let values: Vec<&str> = filters.iter().filter(|(k, _)| k == key).map(|(_, v)| v.as_str()).collect();
+        values.is_empty()
+            || values.iter().any(|v| match key {
+                OnlyKey::Scene => run.scene.label().eq_ignore_ascii_case(v),
+                OnlyKey::Method => spec::parse_method(v).as_ref() == Some(&run.method),
+                OnlyKey::Variant => run.variant == *v,
+                OnlyKey::Round => v.parse::<u32>().ok() == Some(run.round),
+            })
+    })
 }
 
 #[derive(Debug, Serialize)]
@@ -59,13 +123,18 @@ pub struct PlannedRun {
     pub run: RunSpec,
 }
 
-/// The spec's runs, their directories and status.
-pub fn plan_runs(spec_path: &Path) -> Result<(PathBuf, Vec<PlannedRun>)> {
+/// The spec's runs (those `select` keeps), their directories and status.
+pub fn plan_runs(spec_path: &Path, select: &Selection) -> Result<(PathBuf, Vec<PlannedRun>)> {
+    let filters = parse_only(&select.only)?;
     let (spec, runs) = spec::load(spec_path)?;
-    let out = spec::output_dir(&spec);
+    let out = select.output.clone().unwrap_or_else(|| spec::output_dir(&spec));
     let mut seen = std::collections::HashSet::new();
     let mut planned = Vec::new();
+    let total = runs.len();
     for r in runs {
+        if !only_matches(&filters, &r) {
+            continue;
+        }
         let dir = out.join(r.dir_name());
         if !seen.insert(dir.clone()) {
             continue; // the same run listed twice (e.g. through includes)
@@ -87,45 +156,72 @@ pub fn plan_runs(spec_path: &Path) -> Result<(PathBuf, Vec<PlannedRun>)> {
             run: r,
         });
     }
+    if planned.is_empty() && !filters.is_empty() {
+        return Err(Error::Usage(format!("--only {}: matches none of the spec's {total} runs (see `brainsad plan {}`)", select.only.join(","), spec_path.display())));
+    }
     Ok((out, planned))
 }
 
-pub fn plan(args: &PlanArgs) -> Result<()> {
-    let (out, runs) = plan_runs(&args.spec)?;
-    if args.json {
-        println!("{}", serde_json::to_string_pretty(&runs).expect("plan serialises"));
-        return Ok(());
+/// Writes `text` to stdout; a closed pipe (`brainsad plan | head`) ends the output quietly.
+fn print_quietly(text: &str) -> Result<()> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|_| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(Error::io(Path::new("<stdout>"), e)),
+        _ => Ok(()),
     }
-    println!("{:<12} {:<8} {:<30} {:<10} {:>5} {:>6} status", "id", "scene", "method", "variant", "round", "seed");
+}
+
+pub fn plan(args: &PlanArgs) -> Result<()> {
+    let (out, runs) = plan_runs(&args.spec, &args.select)?;
+    if args.json {
+        return print_quietly(&format!("{}\n", serde_json::to_string_pretty(&runs).expect("plan serialises")));
+    }
+    let mut text = format!("{:<12} {:<8} {:<30} {:<10} {:>5} {:>6} status\n", "id", "scene", "method", "variant", "round", "seed");
     for r in &runs {
-        println!("{:<12} {:<8} {:<30} {:<10} {:>5} {:>6} {}", r.id, r.scene, r.method, r.variant, r.round, r.seed, r.status.as_str());
+        text += &format!("{:<12} {:<8} {:<30} {:<10} {:>5} {:>6} {}\n", r.id, r.scene, r.method, r.variant, r.round, r.seed, r.status.as_str());
     }
     let count = |s: Status| runs.iter().filter(|r| r.status == s).count();
     let todo: u64 = runs.iter().filter(|r| r.status != Status::Done).map(|r| r.max_env_steps).sum();
-    println!(
-        "{} runs in {}: {} new, {} done, {} failed, {} stale; at most {} environment steps to go",
+    text += &format!(
+        "{} runs in {}: {} new, {} done, {} failed, {} running, {} stale; at most {} environment steps to go\n",
         runs.len(),
         out.display(),
         count(Status::New),
         count(Status::Done),
         count(Status::Failed),
+        count(Status::Running),
         count(Status::Stale),
         todo
     );
-    Ok(())
+    print_quietly(&text)
 }
 
 /// What a sweep ended with.
 #[derive(Debug, Default)]
 pub struct SweepSummary {
     pub done: usize,
+    /// Done before this sweep, or by another process while it ran.
     pub skipped: usize,
+    /// Claimed by another live process when this sweep came to them.
+    pub running_elsewhere: usize,
     pub failed: Vec<(String, String)>,
+    /// Stopped by Ctrl-C before every run was handled.
     pub interrupted: bool,
 }
 
+/// How one run of the sweep ended.
+enum Outcome {
+    Done,
+    /// Finished by another process between the plan and the claim.
+    DoneElsewhere,
+    RunningElsewhere,
+    Failed(String),
+    Interrupted,
+}
+
 pub fn sweep(args: &SweepArgs, sumo_flag: Option<&Path>) -> Result<SweepSummary> {
-    let (out, planned) = plan_runs(&args.spec)?;
+    let (out, planned) = plan_runs(&args.spec, &args.select)?;
     let sumo = crate::sumo::locate(sumo_flag)?;
     std::fs::create_dir_all(&out).map_err(|e| Error::io(&out, e))?;
     let todo: Vec<&PlannedRun> = planned
@@ -133,21 +229,26 @@ pub fn sweep(args: &SweepArgs, sumo_flag: Option<&Path>) -> Result<SweepSummary>
         .filter(|r| match r.status {
             Status::Done => false,
             Status::Failed => args.rerun_failed,
-            Status::New | Status::Stale => true,
+            // Claimed now; tried anyway, since the claim may be released by the time we get
+            // there (then the run is found done, or taken over if its claimant died).
+            Status::Running | Status::New | Status::Stale => true,
         })
         .collect();
     let already_done = planned.iter().filter(|r| r.status == Status::Done).count();
     let skipped_failed = planned.len() - todo.len() - already_done;
-    let mut summary = SweepSummary { skipped: already_done, ..SweepSummary::default() };
     let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2);
     let jobs = args.jobs.unwrap_or(cores).max(1);
     // Candle's matmuls share the sweep's pool; each run may split them over cores / jobs.
     std::env::set_var("RAYON_NUM_THREADS", (cores / jobs).max(1).to_string());
+    // `stop`: no new runs, and running ones end after their episode (Ctrl-C or --fail-fast);
+    // `interrupted`: it was Ctrl-C.
     let stop = Arc::new(AtomicBool::new(false));
+    let interrupted = Arc::new(AtomicBool::new(false));
     {
-        let stop = stop.clone();
+        let (stop, interrupted) = (stop.clone(), interrupted.clone());
         let _ = ctrlc::set_handler(move || {
             eprintln!("\nbrainsad: stopping after the running episodes (completed runs are kept)");
+            interrupted.store(true, Ordering::SeqCst);
             stop.store(true, Ordering::SeqCst);
         });
     }
@@ -156,15 +257,15 @@ pub fn sweep(args: &SweepArgs, sumo_flag: Option<&Path>) -> Result<SweepSummary>
     main.set_style(ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} runs, {msg} ETA {eta}").expect("template").progress_chars("=> "));
     main.set_prefix(format!("sweep {}", args.spec.display()));
     let running = AtomicUsize::new(0);
-    let failed = Mutex::new(Vec::new());
-    let done = AtomicUsize::new(0);
+    let outcomes = Mutex::new(Vec::new());
+    let failures = AtomicUsize::new(0);
     let update_main = |main: &ProgressBar| {
-        main.set_message(format!("{} running, {} failed", running.load(Ordering::SeqCst), failed.lock().unwrap().len()));
+        main.set_message(format!("{} running, {} failed", running.load(Ordering::SeqCst), failures.load(Ordering::SeqCst)));
     };
     let pool = rayon::ThreadPoolBuilder::new().num_threads(jobs).build().map_err(|e| Error::Usage(format!("thread pool: {e}")))?;
     pool.scope(|scope| {
         for r in &todo {
-            let (stop, bars, main, running, failed, done, sumo) = (&stop, &bars, &main, &running, &failed, &done, &sumo);
+            let (stop, bars, main, running, outcomes, failures, sumo) = (&stop, &bars, &main, &running, &outcomes, &failures, &sumo);
             let update_main = &update_main;
             scope.spawn(move |_| {
                 if stop.load(Ordering::SeqCst) {
@@ -172,63 +273,107 @@ pub fn sweep(args: &SweepArgs, sumo_flag: Option<&Path>) -> Result<SweepSummary>
                 }
                 running.fetch_add(1, Ordering::SeqCst);
                 update_main(main);
-                let bar = bars.add(ProgressBar::new(r.episodes as u64));
-                bar.set_style(ProgressStyle::with_template("  {prefix:40} episode {pos}/{len} {msg}").expect("template"));
-                bar.set_prefix(r.run.slug());
-                bar.enable_steady_tick(Duration::from_millis(500));
-                let progress = |k: u32, _n: u32, sr: f64| {
-                    bar.set_position(k as u64);
-                    bar.set_message(format!("SR {:.0}%", 100.0 * sr));
+                let outcome = match one_run(r, args, sumo, bars, stop) {
+                    Ok(o) => o,
+                    Err(e) => Outcome::Failed(format!("claiming the run: {e}")),
                 };
-                let mut attempt = 0;
-                let outcome = loop {
-                    match run::execute(&r.run, &r.dir, sumo, &progress, stop) {
-                        Ok(()) => break Ok(()),
-                        Err(Error::Interrupted) => break Err(None),
-                        Err(e) if attempt < args.retries => {
-                            attempt += 1;
-                            bar.set_message(format!("retry {attempt} after: {e}"));
-                        }
-                        Err(e) => break Err(Some(e.to_string())),
-                    }
-                };
-                bar.finish_and_clear();
                 running.fetch_sub(1, Ordering::SeqCst);
-                match outcome {
-                    Ok(()) => {
-                        done.fetch_add(1, Ordering::SeqCst);
-                    }
-                    Err(None) => {}
-                    Err(Some(reason)) => {
-                        let _ = std::fs::create_dir_all(&r.dir);
-                        let _ = run::write_marker(&r.dir, run::FAILED, &reason);
-                        failed.lock().unwrap().push((r.run.slug(), reason));
-                        if args.fail_fast {
-                            stop.store(true, Ordering::SeqCst);
-                        }
+                if let Outcome::Failed(_) = &outcome {
+                    failures.fetch_add(1, Ordering::SeqCst);
+                    if args.fail_fast {
+                        stop.store(true, Ordering::SeqCst);
                     }
                 }
+                outcomes.lock().unwrap().push((r.run.slug(), outcome));
                 main.inc(1);
                 update_main(main);
             });
         }
     });
     main.finish_and_clear();
-    summary.done = done.load(Ordering::SeqCst);
-    summary.failed = failed.into_inner().unwrap();
-    summary.interrupted = stop.load(Ordering::SeqCst) && summary.done + summary.failed.len() < todo.len();
+    let mut summary = SweepSummary { skipped: already_done, ..SweepSummary::default() };
+    let outcomes = outcomes.into_inner().unwrap();
+    for (slug, o) in outcomes.iter() {
+        match o {
+            Outcome::Done => summary.done += 1,
+            Outcome::DoneElsewhere => summary.skipped += 1,
+            Outcome::RunningElsewhere => summary.running_elsewhere += 1,
+            Outcome::Failed(reason) => summary.failed.push((slug.clone(), reason.clone())),
+            Outcome::Interrupted => {}
+        }
+    }
+    summary.interrupted = interrupted.load(Ordering::SeqCst)
+        && (outcomes.len() < todo.len() || outcomes.iter().any(|(_, o)| matches!(o, Outcome::Interrupted)));
+    let fail_fast_stop = args.fail_fast && !summary.failed.is_empty() && outcomes.len() < todo.len();
     println!(
-        "sweep {}: {} runs done now, {} already done, {} failed{}{} -> {}",
+        "sweep {}: {} runs done now, {} already done, {} failed{}{}{}{} -> {}",
         args.spec.display(),
         summary.done,
         summary.skipped,
         summary.failed.len(),
         if skipped_failed > 0 { format!(", {skipped_failed} failed earlier and skipped (--rerun-failed redoes them)") } else { String::new() },
+        if summary.running_elsewhere > 0 { format!(", {} running in another process and skipped", summary.running_elsewhere) } else { String::new() },
         if summary.interrupted { ", interrupted" } else { "" },
+        if fail_fast_stop { ", stopped by --fail-fast" } else { "" },
         out.display()
     );
     for (slug, reason) in &summary.failed {
         println!("  FAILED {slug}: {reason}");
     }
     Ok(summary)
+}
+
+/// Claims and makes one run: retries transient failures up to `--retries` times, records a
+/// failure for good in `FAILED` (class, attempts, reason, the log's last lines), and releases
+/// the claim after `DONE` or `FAILED` is written (or on Ctrl-C, leaving the run to redo).
+fn one_run(r: &PlannedRun, args: &SweepArgs, sumo: &crate::sumo::Sumo, bars: &MultiProgress, stop: &AtomicBool) -> Result<Outcome> {
+    let Some(claim) = crate::claim::acquire(&r.dir)? else {
+        return Ok(Outcome::RunningElsewhere);
+    };
+    // Another sweep may have finished (or failed) the run since the plan was made.
+    match run::status(&r.dir) {
+        Status::Done => return Ok(Outcome::DoneElsewhere),
+        Status::Failed if !args.rerun_failed || r.status != Status::Failed => return Ok(Outcome::DoneElsewhere),
+        _ => {}
+    }
+    let bar = bars.add(ProgressBar::new(r.episodes as u64));
+    bar.set_style(ProgressStyle::with_template("  {prefix:40} episode {pos}/{len} {msg}").expect("template"));
+    bar.set_prefix(r.run.slug());
+    bar.enable_steady_tick(Duration::from_millis(500));
+    let progress = |k: u32, _n: u32, sr: f64| {
+        bar.set_position(k as u64);
+        bar.set_message(format!("SR {:.0}%", 100.0 * sr));
+    };
+    let mut attempts = 0;
+    let outcome = loop {
+        attempts += 1;
+        let e = match run::execute(&r.run, &r.dir, sumo, &progress, stop) {
+            Ok(()) => break Outcome::Done,
+            Err(e) => e,
+        };
+        // An error once the sweep is stopping (e.g. SUMO killed by the same Ctrl-C) is the stop.
+        if matches!(e, Error::Interrupted) || stop.load(Ordering::SeqCst) {
+            break Outcome::Interrupted;
+        }
+        let class = run::failure_class(&e);
+        log_error(&r.dir, attempts, class, &e);
+        if class == run::FailureClass::Transient && attempts <= args.retries {
+            bar.set_message(format!("retry {attempts} after: {e}"));
+            continue;
+        }
+        let reason = format!("{e} ({} failure, {attempts} attempt{})", class.as_str(), if attempts == 1 { "" } else { "s" });
+        let _ = run::write_failed(&r.dir, class, attempts, &e.to_string());
+        break Outcome::Failed(reason);
+    };
+    bar.finish_and_clear();
+    drop(claim); // after DONE / FAILED
+    Ok(outcome)
+}
+
+/// Appends a failed attempt's error to the run's log, so `FAILED`'s log lines end with it.
+fn log_error(dir: &Path, attempt: u32, class: run::FailureClass, e: &Error) {
+    use std::io::Write;
+    if let Ok(mut f) = std::fs::OpenOptions::new().create(true).append(true).open(dir.join("log.txt")) {
+        let _ = writeln!(f, "attempt {attempt} failed ({}): {e}", class.as_str());
+    }
 }
