@@ -237,8 +237,13 @@ fn resolve_agent(file: &Path, text: &str, combo: &str, overrides: &[(&str, &serd
             let inner = explain_yaml_error(file, &e).to_string();
             let inner = inner.split_once(": ").map(|(_, m)| m.to_string()).unwrap_or(inner);
             // serde names the offending key in backticks (unknown field) or as a path prefix.
+            // serde names an unknown key in backticks; for a bad value, the key is the one
+            // that fails on its own.
             let key = inner.split('`').nth(1).filter(|_| inner.starts_with("unknown")).map(str::to_string).or_else(|| {
-                inner.split_once(": ").map(|(k, _)| k.rsplit('.').next().unwrap_or(k).to_string()).filter(|k| !k.contains(' '))
+                m.iter().find_map(|(k, v)| {
+                    let single = serde_yaml::Mapping::from_iter([(k.clone(), v.clone())]);
+                    serde_yaml::from_value::<AgentConfig>(serde_yaml::Value::Mapping(single)).is_err().then(|| k.as_str().map(str::to_string)).flatten()
+                })
             });
             let inner = match inner.split_once(", expected one of") {
                 Some((head, rest)) if rest.contains("(did you mean") => format!("{head}{}", &rest[rest.find(" (did you mean").unwrap_or(rest.len())..]),

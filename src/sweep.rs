@@ -351,12 +351,16 @@ fn one_run(r: &PlannedRun, args: &SweepArgs, sumo: &crate::sumo::Sumo, bars: &Mu
             Ok(()) => break Outcome::Done,
             Err(e) => e,
         };
-        // An error once the sweep is stopping (e.g. SUMO killed by the same Ctrl-C) is the stop.
-        if matches!(e, Error::Interrupted) || stop.load(Ordering::SeqCst) {
+        if matches!(e, Error::Interrupted) {
             break Outcome::Interrupted;
         }
         let class = run::failure_class(&e);
         log_error(&r.dir, attempts, class, &e);
+        // An error once the sweep is stopping (e.g. a SUMO killed by the same Ctrl-C) is the
+        // stop, not a failure of the run.
+        if stop.load(Ordering::SeqCst) {
+            break Outcome::Interrupted;
+        }
         if class == run::FailureClass::Transient && attempts <= args.retries {
             bar.set_message(format!("retry {attempts} after: {e}"));
             continue;

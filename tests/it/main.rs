@@ -6,6 +6,7 @@ mod cli;
 mod common;
 mod custom;
 mod scenes;
+mod spec_errors;
 mod sweep;
 mod toy;
 mod trace;

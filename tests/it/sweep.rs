@@ -5,16 +5,16 @@ use std::process::Command;
 
 use crate::common::*;
 
-fn spec_path(name: &str) -> PathBuf {
+pub(crate) fn spec_path(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments").join(name)
 }
 
-fn run_in(dir: &Path, args: &[&str]) -> (i32, String, String) {
+pub(crate) fn run_in(dir: &Path, args: &[&str]) -> (i32, String, String) {
     let o = bin().current_dir(dir).args(args).output().unwrap();
     (o.status.code().unwrap_or(-1), String::from_utf8_lossy(&o.stdout).into(), String::from_utf8_lossy(&o.stderr).into())
 }
 
-fn write_spec(dir: &Path, text: &str) -> PathBuf {
+pub(crate) fn write_spec(dir: &Path, text: &str) -> PathBuf {
     let p = dir.join("spec.yaml");
     std::fs::write(&p, text).unwrap();
     p
@@ -54,34 +54,12 @@ fn plan_of_the_smoke_spec() {
     let lines: Vec<&str> = out.lines().collect();
     assert_eq!(lines.len(), 6, "{out}");
     assert!(lines[1].contains("A") && lines[1].contains("combo-01-full") && lines[1].ends_with("new"), "{out}");
-    assert!(lines[5].starts_with("4 runs in results/smoke: 4 new, 0 done, 0 failed, 0 stale; at most 640 environment steps"), "{out}");
+    assert!(lines[5].starts_with("4 runs in results/smoke: 4 new, 0 done, 0 failed, 0 running, 0 stale; at most 640 environment steps"), "{out}");
     let (code, json, _) = run_in(&dir, &["plan", spec_path("smoke.yaml").to_str().unwrap(), "--json"]);
     assert_eq!(code, 0);
     let v: serde_json::Value = serde_json::from_str(&json).unwrap();
     assert_eq!(v.as_array().unwrap().len(), 4);
     assert_eq!(v[0]["status"], "new");
-}
-
-#[test]
-fn malformed_specs_name_the_file_line_key_and_fix() {
-    let dir = tempdir("badspec");
-    let cases: &[(&str, &[&str])] = &[
-        ("name: x\nscenez: [A]\nmethods: [combo-01]\n", &["spec.yaml", "line 2", "scenez", "did you mean `scenes`"]),
-        ("name: x\nscenes: [A]\nmethods: [combo-1-full]\n", &["methods[0]", "combo-1-full", "did you mean `combo-01-full`"]),
-        ("name: x\nscenes: [Q]\nmethods: [combo-01]\n", &["scenes[0]", "unknown scene `Q`"]),
-        ("name: x\nscenes: [A]\nmethods: [combo-01]\nagent: {hiden: 3}\n", &["agent", "hiden", "did you mean `hidden`"]),
-        ("name: x\nscenes: [A]\nmethods: [combo-01]\nepisodes: ten\n", &["line 4", "episodes"]),
-        ("name: x\ninclude: [nope.yaml]\n", &["include[0]", "nope.yaml"]),
-        ("name: x\nscenes: [A]\nmethods: [combo-01]\nmatrix: {exclude: [{scene: A, methd: combo-01}]}\n", &["methd", "did you mean `method`"]),
-    ];
-    for (text, needles) in cases {
-        let p = write_spec(&dir, text);
-        let (code, _, err) = run_in(&dir, &["plan", p.to_str().unwrap()]);
-        assert_eq!(code, 1, "{text}");
-        for n in *needles {
-            assert!(err.contains(n), "for\n{text}\nmissing `{n}` in: {err}");
-        }
-    }
 }
 
 fn metrics_of(dir: &Path) -> Vec<(String, String)> {
@@ -156,7 +134,7 @@ fn a_killed_sweep_resumes_without_redoing_completed_runs_and_agrees_with_a_clean
 }
 
 /// Compares `actual` with tests/it/snapshots/<name>; UPDATE_SNAPSHOTS=1 rewrites it.
-fn snapshot(name: &str, actual: &str) {
+pub(crate) fn snapshot(name: &str, actual: &str) {
     let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/it/snapshots").join(name);
     if std::env::var_os("UPDATE_SNAPSHOTS").is_some() {
         std::fs::write(&p, actual).unwrap();
@@ -240,6 +218,14 @@ fn a_failing_run_is_retried_recorded_and_the_sweep_goes_on() {
     assert!(err.contains("--rerun-failed"), "{err}");
     let failed: Vec<_> = brainsad::run::find_runs(&dir.join("out")).into_iter().filter(|d| d.join("FAILED").is_file()).collect();
     assert_eq!(failed.len(), 1);
+    // A broken network fails the same way every time: not retried despite --retries 1, and
+    // FAILED says so, with the log's last lines (ending with the error).
+    let text = std::fs::read_to_string(failed[0].join("FAILED")).unwrap();
+    assert!(text.starts_with("class: deterministic\nattempts: 1\n"), "{text}");
+    assert!(text.contains("reason: ") && text.contains("not a SUMO network"), "{text}");
+    let log = text.split("last lines of log.txt:\n").nth(1).unwrap();
+    assert!(log.contains("attempt 1 failed (deterministic)") && log.contains("not a SUMO network"), "{text}");
+    assert!(out.contains("(deterministic failure, 1 attempt)"), "{out}");
     // Failed runs are skipped unless asked for.
     let (code, out, _) = run_in(&dir, &["sweep", p.to_str().unwrap()]);
     assert_eq!(code, 0, "{out}");
