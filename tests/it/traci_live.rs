@@ -119,3 +119,64 @@ fn vehicle_add_move_colour_and_remove_through_our_client() {
     let err = c.get(DOM_VEHICLE, VAR_SPEED, "nobody").unwrap_err();
     assert!(matches!(err, TraciError::Command { .. }) && err.to_string().contains("nobody"), "{err}");
 }
+
+/// Fifty SUMOs started at once, each on a port found by binding port 0 and releasing it (so
+/// two starts can pick the same port): every start succeeds, on ports of their own, and each
+/// client talks to its own SUMO: killing that SUMO, and only it, loses the connection.
+#[test]
+fn fifty_parallel_starts_each_reach_their_own_sumo() {
+    use std::sync::{Arc, Barrier};
+    const N: usize = 50;
+    let s = sumo();
+    let scene = brainsad::prepare::prepare("A", s, &brainsad::prepare::CustomEgo::default()).unwrap();
+    let args = Arc::new(scene.sumo_args(0));
+    let envs: Arc<Vec<(String, String)>> = Arc::new(s.home.iter().map(|h| ("SUMO_HOME".to_string(), h.display().to_string())).collect());
+    let log_dir = tempdir("fifty-starts");
+    let started = Arc::new(Barrier::new(N));
+    let killed = Arc::new(Barrier::new(N));
+    let handles: Vec<_> = (0..N)
+        .map(|_| {
+            let (args, envs, log_dir, started, killed, program) = (args.clone(), envs.clone(), log_dir.clone(), started.clone(), killed.clone(), s.sumo.clone());
+            std::thread::spawn(move || {
+                started.wait();
+                let mut c = traci::Client::launch_with_env(&program, &args, &log_dir, &envs).expect("every start succeeds");
+                c.set_timeout(Duration::from_secs(60)).unwrap();
+                c.step(0.0).unwrap();
+                let (port, pid) = {
+                    let p = c.process_mut().unwrap();
+                    (p.port(), p.pid())
+                };
+                // Everyone is connected before anyone kills its SUMO.
+                killed.wait();
+                assert!(std::process::Command::new("kill").args(["-9", &pid.to_string()]).status().unwrap().success());
+                let err = c.step(0.0).unwrap_err();
+                assert!(matches!(err, TraciError::ConnectionLost { .. }), "after killing its own SUMO: {err}");
+                (port, pid)
+            })
+        })
+        .collect();
+    let got: Vec<(u16, u32)> = handles.into_iter().map(|h| h.join().unwrap()).collect();
+    let ports: std::collections::HashSet<u16> = got.iter().map(|g| g.0).collect();
+    let pids: std::collections::HashSet<u32> = got.iter().map(|g| g.1).collect();
+    assert_eq!((ports.len(), pids.len()), (N, N), "{got:?}");
+}
+
+/// A port taken by someone else: SUMO reports the bind failure, and the start goes on on a
+/// new port; a configuration SUMO refuses is returned at once with SUMO's words.
+#[test]
+fn a_taken_port_is_retried_and_a_bad_config_is_not() {
+    let s = sumo();
+    let scene = brainsad::prepare::prepare("A", s, &brainsad::prepare::CustomEgo::default()).unwrap();
+    let envs: Vec<(String, String)> = s.home.iter().map(|h| ("SUMO_HOME".to_string(), h.display().to_string())).collect();
+    let log_dir = tempdir("taken-port");
+    let taken = std::net::TcpListener::bind(("127.0.0.1", 0)).unwrap();
+    let port = taken.local_addr().unwrap().port();
+    let (proc, _stream) = traci::SumoProcess::spawn_trying_ports(&s.sumo, &scene.sumo_args(0), &log_dir, &envs, &[port, port]).unwrap();
+    assert!(proc.port() != port, "started on a free port after the bind failures");
+    assert_eq!(traci::process::listener_of(port, std::process::id()), Some(traci::process::Listener::Child), "the taken port is still ours");
+    drop(proc);
+    let mut bad = scene.sumo_args(0);
+    bad.push("--no-such-option".into());
+    let err = traci::SumoProcess::spawn_trying_ports(&s.sumo, &bad, &log_dir, &envs, &[]).unwrap_err();
+    assert!(matches!(err, TraciError::Spawn { .. }) && err.to_string().contains("no-such-option"), "{err}");
+}
