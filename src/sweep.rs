@@ -238,7 +238,7 @@ pub fn sweep(args: &SweepArgs, sumo_flag: Option<&Path>) -> Result<SweepSummary>
     let skipped_failed = planned.len() - todo.len() - already_done;
     let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2);
     let jobs = args.jobs.unwrap_or(cores).max(1);
-    // Candle's matmuls share the sweep's pool; each run may split them over cores / jobs.
+    // Candle's matmuls use rayon's global pool; each run may split them over cores / jobs.
     std::env::set_var("RAYON_NUM_THREADS", (cores / jobs).max(1).to_string());
     // `stop`: no new runs, and running ones end after their episode (Ctrl-C or --fail-fast);
     // `interrupted`: it was Ctrl-C.
@@ -262,18 +262,20 @@ pub fn sweep(args: &SweepArgs, sumo_flag: Option<&Path>) -> Result<SweepSummary>
     let update_main = |main: &ProgressBar| {
         main.set_message(format!("{} running, {} failed", running.load(Ordering::SeqCst), failures.load(Ordering::SeqCst)));
     };
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(jobs).build().map_err(|e| Error::Usage(format!("thread pool: {e}")))?;
-    pool.scope(|scope| {
-        for r in &todo {
-            let (stop, bars, main, running, outcomes, failures, sumo) = (&stop, &bars, &main, &running, &outcomes, &failures, &sumo);
-            let update_main = &update_main;
-            scope.spawn(move |_| {
+    // `jobs` worker threads taking the runs in order. Not rayon tasks: a worker waiting inside
+    // a run's own rayon work (candle, polars) would steal and start another run, breaking -j.
+    let next = AtomicUsize::new(0);
+    std::thread::scope(|scope| {
+        for _ in 0..jobs.min(todo.len()) {
+            scope.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::SeqCst);
+                let Some(r) = todo.get(i) else { return };
                 if stop.load(Ordering::SeqCst) {
                     return;
                 }
                 running.fetch_add(1, Ordering::SeqCst);
-                update_main(main);
-                let outcome = match one_run(r, args, sumo, bars, stop) {
+                update_main(&main);
+                let outcome = match one_run(r, args, &sumo, &bars, &stop) {
                     Ok(o) => o,
                     Err(e) => Outcome::Failed(format!("claiming the run: {e}")),
                 };
@@ -286,7 +288,7 @@ pub fn sweep(args: &SweepArgs, sumo_flag: Option<&Path>) -> Result<SweepSummary>
                 }
                 outcomes.lock().unwrap().push((r.run.slug(), outcome));
                 main.inc(1);
-                update_main(main);
+                update_main(&main);
             });
         }
     });

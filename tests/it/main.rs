@@ -8,6 +8,7 @@ mod custom;
 mod scenes;
 mod spec_errors;
 mod sweep;
+mod sweep_claims;
 mod toy;
 mod trace;
 mod traci_live;

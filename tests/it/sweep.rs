@@ -62,7 +62,7 @@ fn plan_of_the_smoke_spec() {
     assert_eq!(v[0]["status"], "new");
 }
 
-fn metrics_of(dir: &Path) -> Vec<(String, String)> {
+pub(crate) fn metrics_of(dir: &Path) -> Vec<(String, String)> {
     let mut out = Vec::new();
     for d in brainsad::run::find_runs(dir) {
         if let Ok(m) = std::fs::read_to_string(d.join("metrics.json")) {
