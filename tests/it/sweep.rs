@@ -233,4 +233,8 @@ fn a_failing_run_is_retried_recorded_and_the_sweep_goes_on() {
     let (code, out, _) = run_in(&dir, &["sweep", p.to_str().unwrap(), "--rerun-failed", "--retries", "0"]);
     assert_eq!(code, 1);
     assert!(out.contains("0 runs done now, 1 already done, 1 failed"), "{out}");
+    // --fail-fast stops at the failure with exit code 1 (a failed sweep), not 130.
+    let (code, out, err) = run_in(&dir, &["sweep", p.to_str().unwrap(), "--rerun-failed", "--fail-fast"]);
+    assert_eq!(code, 1, "{out}{err}");
+    assert!(!err.contains("interrupted") && err.contains("1 run(s) failed"), "{err}");
 }

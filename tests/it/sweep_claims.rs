@@ -155,3 +155,46 @@ fn children_of(parent: u32) -> Vec<(u32, u32, String)> {
     }
     out
 }
+
+/// Kills the sweep's SUMO once a run (not an old failed one) has finished an episode.
+fn kill_sumo_mid_run(sweep_pid: u32, results: &Path) {
+    let started = || {
+        brainsad::run::find_runs(results)
+            .iter()
+            .any(|d| !d.join("FAILED").exists() && std::fs::read_to_string(d.join("log.txt")).is_ok_and(|l| l.contains("episode 0 ")))
+    };
+    while !started() {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let sumos: Vec<u32> = children_of(sweep_pid).into_iter().filter(|c| c.2 == "sumo").map(|c| c.0).collect();
+    assert_eq!(sumos.len(), 1, "one run, one SUMO");
+    assert!(Command::new("kill").args(["-9", &sumos[0].to_string()]).status().unwrap().success());
+}
+
+#[test]
+fn a_sumo_crash_is_transient_retried_and_recorded_with_its_class() {
+    let dir = tempdir("transient");
+    let spec = write_spec(&dir, "name: tr\nscenes: [A]\nmethods: [scripted-idm]\nepisodes: 40\nmax_steps: 300\neval_episodes: 0\n");
+    let results = dir.join("results/tr");
+    let sweep = |extra: &[&str]| bin().current_dir(&dir).args(["sweep", spec.to_str().unwrap(), "-j", "1"]).args(extra).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    // No retries: the crash is recorded, as a transient failure, with SUMO's lost connection.
+    let child = sweep(&["--retries", "0"]);
+    kill_sumo_mid_run(child.id(), &results);
+    let o = child.wait_with_output().unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(1), "{out}");
+    assert!(out.contains("(transient failure, 1 attempt)"), "{out}");
+    let run = &brainsad::run::find_runs(&results)[0];
+    let failed = std::fs::read_to_string(run.join("FAILED")).unwrap();
+    assert!(failed.starts_with("class: transient\nattempts: 1\n") && failed.contains("connection to SUMO lost"), "{failed}");
+    // The log's last lines: the episodes before the crash, then the error.
+    assert!(failed.contains("episode 0 seed") && failed.contains("attempt 1 failed (transient)"), "{failed}");
+    // One retry: the second attempt, on a fresh SUMO, completes the run.
+    let child = sweep(&["--rerun-failed", "--retries", "1"]);
+    kill_sumo_mid_run(child.id(), &results);
+    let o = child.wait_with_output().unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(0), "{out}");
+    assert!(out.contains("1 runs done now, 0 already done, 0 failed"), "{out}");
+    assert!(run.join("DONE").is_file() && !run.join("FAILED").exists());
+}
