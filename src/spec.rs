@@ -2,7 +2,9 @@
 //! key path, the nearest valid key), and the expansion into runs: scenes x methods x variants x
 //! rounds, minus `matrix.exclude`, plus `matrix.include`, plus the runs of `include`d specs.
 //! Every run carries its fully resolved agent config and seeds; its id is a content hash of
-//! all of that.
+//! all of that. Spec errors (`Error::Spec`, exit code 2) name the file, the line or key path
+//! and what is expected; the checks beyond the schema live in `spec_check`, the include chain
+//! (cycles, depth) here.
 
 use std::path::{Path, PathBuf};
 
