@@ -14,8 +14,10 @@ pub enum Error {
     Traci(traci::TraciError),
     /// A file could not be read or written.
     Io { path: PathBuf, source: std::io::Error },
-    /// A bad command-line value (exit code 2).
+    /// A bad command-line value, or a missing tool it asks for (exit code 1).
     Usage(String),
+    /// A bad value of `plan`'s or `sweep`'s flags (exit code 2, as clap's parse errors).
+    Flag(String),
     /// An experiment spec that cannot be used (exit code 2): the file, then the line or key
     /// path, what is wrong and what is expected.
     Spec { file: PathBuf, message: String },
@@ -39,11 +41,11 @@ impl Error {
     pub fn spec(file: &Path, message: impl Into<String>) -> Self {
         Error::Spec { file: file.to_path_buf(), message: message.into() }
     }
-    /// The process exit code for this error: 2 for bad input (a flag, a spec), 130 for an
-    /// interruption, 1 for everything that failed while running.
+    /// The process exit code for this error: 2 for bad input to plan and sweep (a flag, a
+    /// spec), 130 for an interruption, 1 for everything else (a failed sweep, a run-time error).
     pub fn exit_code(&self) -> i32 {
         match self {
-            Error::Usage(_) | Error::Spec { .. } => 2,
+            Error::Flag(_) | Error::Spec { .. } => 2,
             Error::Interrupted => 130,
             _ => 1,
         }
@@ -57,7 +59,7 @@ impl fmt::Display for Error {
             Error::Scene { file, message } => write!(f, "{}: {message}", file.display()),
             Error::Traci(e) => write!(f, "TraCI: {e}"),
             Error::Io { path, source } => write!(f, "{}: {source}", path.display()),
-            Error::Usage(m) => write!(f, "{m}"),
+            Error::Usage(m) | Error::Flag(m) => write!(f, "{m}"),
             Error::Spec { file, message } => write!(f, "{}: {message}", file.display()),
             Error::SweepFailed { failed } => write!(f, "{failed} run(s) failed (see above); rerun them with --rerun-failed"),
             Error::Env(m) => write!(f, "environment: {m}"),

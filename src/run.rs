@@ -101,7 +101,7 @@ pub fn failure_class(e: &Error) -> FailureClass {
     match e {
         Error::Traci(T::ConnectionLost { .. } | T::Timeout { .. } | T::Spawn { .. } | T::Io { .. }) => FailureClass::Transient,
         Error::Io { .. } => FailureClass::Transient,
-        Error::Traci(_) | Error::Scene { .. } | Error::Spec { .. } | Error::Sumo(_) | Error::Usage(_) | Error::Env(_) | Error::Model(_) => FailureClass::Deterministic,
+        Error::Traci(_) | Error::Scene { .. } | Error::Spec { .. } | Error::Sumo(_) | Error::Usage(_) | Error::Flag(_) | Error::Env(_) | Error::Model(_) => FailureClass::Deterministic,
         Error::Interrupted | Error::SweepFailed { .. } => FailureClass::Deterministic,
     }
 }

@@ -77,14 +77,14 @@ pub fn parse_only(items: &[String]) -> Result<Vec<(OnlyKey, String)>> {
     let mut out = Vec::new();
     for item in items.iter().map(|i| i.trim()).filter(|i| !i.is_empty()) {
         let Some((k, v)) = item.split_once('=') else {
-            return Err(Error::Usage(format!("--only {item}: expected key=value with a key of {keys:?}, e.g. --only scene=A,method=combo-01")));
+            return Err(Error::Flag(format!("--only {item}: expected key=value with a key of {keys:?}, e.g. --only scene=A,method=combo-01")));
         };
         let Some((_, key)) = ONLY_KEYS.iter().find(|(name, _)| *name == k.trim()) else {
             let hint = spec::nearest(k.trim(), keys.iter().copied()).map(|n| format!(" (did you mean `{n}`?)")).unwrap_or_default();
-            return Err(Error::Usage(format!("--only {item}: unknown key `{}`{hint}; keys are {keys:?}", k.trim())));
+            return Err(Error::Flag(format!("--only {item}: unknown key `{}`{hint}; keys are {keys:?}", k.trim())));
         };
         if *key == OnlyKey::Round && v.trim().parse::<u32>().is_err() {
-            return Err(Error::Usage(format!("--only {item}: a round is a number (0 is the first)")));
+            return Err(Error::Flag(format!("--only {item}: a round is a number (0 is the first)")));
         }
         out.push((*key, v.trim().to_string()));
     }
@@ -157,7 +157,7 @@ pub fn plan_runs(spec_path: &Path, select: &Selection) -> Result<(PathBuf, Vec<P
         });
     }
     if planned.is_empty() && !filters.is_empty() {
-        return Err(Error::Usage(format!("--only {}: matches none of the spec's {total} runs (see `brainsad plan {}`)", select.only.join(","), spec_path.display())));
+        return Err(Error::Flag(format!("--only {}: matches none of the spec's {total} runs (see `brainsad plan {}`)", select.only.join(","), spec_path.display())));
     }
     Ok((out, planned))
 }
@@ -215,6 +215,8 @@ enum Outcome {
     Done,
     /// Finished by another process between the plan and the claim.
     DoneElsewhere,
+    /// Failed for good in another process between the plan and the claim.
+    FailedElsewhere,
     RunningElsewhere,
     Failed(String),
     Interrupted,
@@ -295,10 +297,12 @@ pub fn sweep(args: &SweepArgs, sumo_flag: Option<&Path>) -> Result<SweepSummary>
     main.finish_and_clear();
     let mut summary = SweepSummary { skipped: already_done, ..SweepSummary::default() };
     let outcomes = outcomes.into_inner().unwrap();
+    let mut failed_elsewhere = 0;
     for (slug, o) in outcomes.iter() {
         match o {
             Outcome::Done => summary.done += 1,
             Outcome::DoneElsewhere => summary.skipped += 1,
+            Outcome::FailedElsewhere => failed_elsewhere += 1,
             Outcome::RunningElsewhere => summary.running_elsewhere += 1,
             Outcome::Failed(reason) => summary.failed.push((slug.clone(), reason.clone())),
             Outcome::Interrupted => {}
@@ -313,7 +317,10 @@ pub fn sweep(args: &SweepArgs, sumo_flag: Option<&Path>) -> Result<SweepSummary>
         summary.done,
         summary.skipped,
         summary.failed.len(),
-        if skipped_failed > 0 { format!(", {skipped_failed} failed earlier and skipped (--rerun-failed redoes them)") } else { String::new() },
+        match skipped_failed + failed_elsewhere {
+            0 => String::new(),
+            n => format!(", {n} failed earlier and skipped (--rerun-failed redoes them)"),
+        },
         if summary.running_elsewhere > 0 { format!(", {} running in another process and skipped", summary.running_elsewhere) } else { String::new() },
         if summary.interrupted { ", interrupted" } else { "" },
         if fail_fast_stop { ", stopped by --fail-fast" } else { "" },
@@ -335,7 +342,7 @@ fn one_run(r: &PlannedRun, args: &SweepArgs, sumo: &crate::sumo::Sumo, bars: &Mu
     // Another sweep may have finished (or failed) the run since the plan was made.
     match run::status(&r.dir) {
         Status::Done => return Ok(Outcome::DoneElsewhere),
-        Status::Failed if !args.rerun_failed || r.status != Status::Failed => return Ok(Outcome::DoneElsewhere),
+        Status::Failed if !args.rerun_failed || r.status != Status::Failed => return Ok(Outcome::FailedElsewhere),
         _ => {}
     }
     let bar = bars.add(ProgressBar::new(r.episodes as u64));
