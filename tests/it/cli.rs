@@ -67,3 +67,16 @@ fn scene_build_prints_where_the_files_are() {
     assert_eq!(code, 0, "{err}");
     assert!(out.contains("scene B built in") && out.contains("scene.net.xml") && out.contains("scene.sumocfg"), "{out}");
 }
+
+#[test]
+fn plan_into_a_closed_pipe_exits_quietly() {
+    // `brainsad plan ... | head`: the reader is gone before plan writes its lines.
+    let spec = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/paper.yaml");
+    let dir = tempdir("closed-pipe");
+    let mut child = bin().current_dir(&dir).arg("plan").arg(&spec).stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped()).spawn().unwrap();
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(0), "{err}");
+    assert!(err.is_empty(), "{err}");
+}
