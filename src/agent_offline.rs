@@ -57,6 +57,7 @@ fn value(t: &Tensor) -> Result<f64> {
 impl Agent {
     /// Stores the transition made by `act`; runs an offline update when one is due.
     pub fn observe(&mut self, prev: &Observation, trace: &StepTrace, t: &Transition, max_brake: f64) -> Result<Option<LossTrace>> {
+        let start = std::time::Instant::now();
         let bound_next = self.bound_of(&t.obs, max_brake).map(|b| b as f32).unwrap_or(NO_BOUND);
         self.buffer.push(Row {
             s: prev.state,
@@ -81,8 +82,11 @@ impl Agent {
             self.buffer.end_episode(e.is_crash(), self.cfg.collision_horizon);
             self.episode += 1;
         }
+        let start = self.profile.lap(crate::profile::Phase::Buffer, start);
         if self.steps >= self.cfg.warmup_steps && self.steps % self.cfg.offline_every.max(1) == 0 {
-            return self.offline_update().map(Some);
+            let loss = self.offline_update()?;
+            self.profile.lap(crate::profile::Phase::Offline, start);
+            return Ok(Some(loss));
         }
         Ok(None)
     }

@@ -28,6 +28,7 @@ pub mod nets;
 pub mod network;
 pub mod observation;
 pub mod posterior;
+pub mod profile;
 pub mod projection;
 pub mod prepare;
 pub mod report;

@@ -9,6 +9,7 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
 
 use serde::Serialize;
 
@@ -24,12 +25,15 @@ use crate::sumo::Sumo;
 use crate::sumo_env::{EnvOptions, SumoEnv};
 use crate::tables::TableWriter;
 use crate::trace::{TraceWriter, TRACE_FILE};
+use crate::profile::{Phase, Profile, RunProfile};
 use crate::train::{evaluate, train, EpisodeStats, Observer};
 
 pub const DONE: &str = "DONE";
 pub const FAILED: &str = "FAILED";
 pub const CONFIG: &str = "config.yaml";
 pub const METRICS: &str = "metrics.json";
+/// Where the training round's time went, per phase (src/profile.rs).
+pub const PROFILE: &str = "profile.json";
 /// The evaluation episodes' tables, inside a run directory.
 pub const EVAL_DIR: &str = "eval";
 /// Evaluation episode e of a run with base episode seed s uses seed s + EVAL_SEED_OFFSET + e,
@@ -179,30 +183,41 @@ struct RunObserver<'a> {
     stop: &'a AtomicBool,
     episodes: u32,
     successes: u32,
+    /// Time spent in each writer (tables, trace, log and progress).
+    profile: Profile,
 }
 
 impl Observer for RunObserver<'_> {
     fn step(&mut self, episode: u32, step: u32, _obs: &Observation, trace: &StepTrace, t: &Transition) -> Result<()> {
+        let start = Instant::now();
         self.tables.step(episode, step, trace.action, t, Some(trace));
+        let start = self.profile.lap(Phase::Tables, start);
         if let Some(w) = self.trace.as_mut() {
             w.step(step, trace.action, t, Some(trace));
+            self.profile.lap(Phase::Trace, start);
         }
         Ok(())
     }
     fn offline(&mut self, loss: &LossTrace) -> Result<()> {
+        let start = Instant::now();
         if let Some(w) = self.trace.as_mut() {
             w.loss(loss);
         }
+        let start = self.profile.lap(Phase::Trace, start);
         if loss.update % 100 == 0 {
             let _ = writeln!(self.log, "offline update {}: {loss:?}", loss.update);
         }
+        self.profile.lap(Phase::Progress, start);
         Ok(())
     }
     fn episode(&mut self, s: &EpisodeStats) -> Result<()> {
+        let start = Instant::now();
         self.tables.end_episode(s)?;
+        let start = self.profile.lap(Phase::Tables, start);
         if let Some(w) = self.trace.as_mut() {
             w.end_episode(s.episode, s.ending)?;
         }
+        let _start = self.profile.lap(Phase::Trace, start);
         self.successes += (s.ending == crate::env::Ending::Success) as u32;
         let _ = writeln!(
             self.log,
@@ -216,6 +231,7 @@ impl Observer for RunObserver<'_> {
             s.mean_fear
         );
         (self.progress)(s.episode + 1, self.episodes, self.successes as f64 / (s.episode + 1) as f64);
+        self.profile.lap(Phase::Progress, _start);
         if self.stop.load(Ordering::SeqCst) {
             return Err(Error::Interrupted);
         }
@@ -239,6 +255,7 @@ fn no_progress(_: u32, _: u32, _: f64) {}
 
 /// Runs `run` in `dir` from scratch (an old partial directory is cleared first).
 pub fn execute(run: &RunSpec, dir: &Path, sumo: &Sumo, progress: Progress, stop: &AtomicBool) -> Result<()> {
+    let wall = Instant::now();
     if dir.exists() {
         std::fs::remove_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     }
@@ -269,20 +286,25 @@ pub fn execute(run: &RunSpec, dir: &Path, sumo: &Sumo, progress: Progress, stop:
         None
     };
     let eval_log = log.try_clone().map_err(|e| Error::io(&log_path, e))?;
-    let mut obs = RunObserver { tables: TableWriter::new(dir)?, trace, log, progress, stop, episodes: run.episodes, successes: 0 };
+    let mut obs = RunObserver { tables: TableWriter::new(dir)?, trace, log, progress, stop, episodes: run.episodes, successes: 0, profile: Profile::new() };
     let eval_dir = dir.join(EVAL_DIR);
     let quiet: Progress = &no_progress;
     let eval_seed = ep0 + EVAL_SEED_OFFSET;
     // The evaluation episodes' own tables (no recording, no progress of their own).
     let mut eval_obs = if run.eval_episodes > 0 {
-        Some(RunObserver { tables: TableWriter::new(&eval_dir)?, trace: None, log: eval_log, progress: quiet, stop, episodes: run.eval_episodes, successes: 0 })
+        Some(RunObserver { tables: TableWriter::new(&eval_dir)?, trace: None, log: eval_log, progress: quiet, stop, episodes: run.eval_episodes, successes: 0, profile: Profile::new() })
     } else {
         None
     };
+    let mut profile = Profile::new();
+    let train_seconds: f64;
     match &run.method {
         Method::BrainSad { .. } => {
             let mut agent = Agent::new(run.agent.clone(), run.seed)?;
+            let t = Instant::now();
             train(&mut agent, &mut env, run.episodes, ep0, &mut obs)?;
+            train_seconds = t.elapsed().as_secs_f64();
+            profile = agent.profile.clone();
             agent.save(&dir.join("checkpoint"))?;
             if let Some(eval) = eval_obs.as_mut() {
                 evaluate(&mut agent, &mut env, run.eval_episodes, eval_seed, eval)?;
@@ -291,21 +313,32 @@ pub fn execute(run: &RunSpec, dir: &Path, sumo: &Sumo, progress: Progress, stop:
         Method::Scripted { policy } => {
             let idm = Idm { yield_oncoming: policy == "cautious", ..Idm::default() };
             let mut p = Scripted::Idm { idm, max_accel: env.max_accel(), max_brake: env.max_brake() };
+            let t = Instant::now();
             drive_scripted(&mut env, &mut p, run.episodes, ep0, &mut obs)?;
+            train_seconds = t.elapsed().as_secs_f64();
             if let Some(eval) = eval_obs.as_mut() {
                 drive_scripted(&mut env, &mut p, run.eval_episodes, eval_seed, eval)?;
             }
         }
     }
     if let Some(w) = obs.trace.take() {
+        let t = Instant::now();
         w.finish()?;
+        obs.profile.lap(Phase::Trace, t);
     }
+    // Where the training round's time went (`brainsad bench train` prints it).
+    profile.merge(&obs.profile);
+    let steps = profile.count(Phase::Environment);
+    let episodes = profile.count(Phase::Reset);
+    let mut timing = RunProfile { steps, episodes, wall_seconds: 0.0, train_seconds, profile };
     let metrics_of = |d: &Path| -> Result<crate::metrics::Metrics> {
         let (steps, episodes) = crate::tables::read_run(d)?;
         crate::metrics::compute(&steps, &episodes).map_err(|e| Error::Model(format!("metrics of {}: {e}", d.display())))
     };
     let metrics = crate::metrics::RunMetrics { train: metrics_of(dir)?, eval: if run.eval_episodes > 0 { Some(metrics_of(&eval_dir)?) } else { None } };
     write_json(&dir.join(METRICS), &metrics)?;
+    timing.wall_seconds = wall.elapsed().as_secs_f64();
+    write_json(&dir.join(PROFILE), &timing)?;
     prov.end = Some(now());
     write_json(&dir.join("provenance.json"), &prov)?;
     write_marker(dir, DONE, &now())
@@ -314,19 +347,25 @@ pub fn execute(run: &RunSpec, dir: &Path, sumo: &Sumo, progress: Progress, stop:
 /// The scripted drivers through the same tables as the agent (no fear, gate or losses).
 fn drive_scripted(env: &mut SumoEnv, policy: &mut Scripted, episodes: u32, seed: u64, obs_rec: &mut RunObserver) -> Result<()> {
     for e in 0..episodes {
+        let t0 = Instant::now();
         let mut obs = env.reset(seed + e as u64)?;
+        obs_rec.profile.lap(Phase::Reset, t0);
         let (mut steps, mut reward, mut cost) = (0u32, 0.0, 0.0);
         let mut start = None;
         loop {
             let a = policy.act(&obs);
+            let t0 = Instant::now();
             let t = env.step(a)?;
+            let t0 = obs_rec.profile.lap(Phase::Environment, t0);
             steps += 1;
             reward += t.reward;
             cost += t.cost;
             start.get_or_insert(t.info.time);
             obs_rec.tables.step(e, steps, a, &t, None);
+            let t0 = obs_rec.profile.lap(Phase::Tables, t0);
             if let Some(w) = obs_rec.trace.as_mut() {
                 w.step(steps, a, &t, None);
+                obs_rec.profile.lap(Phase::Trace, t0);
             }
             if let Some(ending) = t.ending {
                 let s = EpisodeStats {

@@ -7,6 +7,8 @@ use crate::agent::{Agent, StepTrace};
 use crate::agent_offline::LossTrace;
 use crate::env::{Ending, Environment, Observation, Transition};
 use crate::error::{Error, Result};
+use crate::profile::Phase;
+use std::time::Instant;
 
 /// One finished training episode.
 #[derive(Debug, Clone, PartialEq)]
@@ -64,7 +66,9 @@ fn run_episodes(agent: &mut Agent, env: &mut dyn Environment, episodes: u32, see
     for e in 0..episodes {
         // --- episode start: new scene, signals back to 0.5 ---
         let ep_seed = seed + e as u64;
+        let t0 = Instant::now();
         let mut obs = env.reset(ep_seed)?;
+        agent.profile.lap(Phase::Reset, t0);
         agent.start_episode();
         let (mut total_reward, mut total_cost, mut fear_sum) = (0.0, 0.0, 0.0);
         let (mut steps, mut long_steps) = (0u32, 0u32);
@@ -73,7 +77,9 @@ fn run_episodes(agent: &mut Agent, env: &mut dyn Environment, episodes: u32, see
             // --- online step: imagination, gate, long- or short-term action (eq 2-15) ---
             let (action, trace) = agent.act(&obs, max_brake)?;
             // --- environment step ---
+            let t0 = Instant::now();
             let t = env.step(action)?;
+            agent.profile.lap(Phase::Environment, t0);
             steps += 1;
             long_steps += trace.long as u32;
             total_reward += t.reward;
