@@ -211,7 +211,7 @@ pub fn run(args: &BenchLearningArgs, sumo_flag: Option<&Path>) -> Result<()> {
         let p = out.join(name);
         std::fs::write(&p, text).map_err(|e| Error::io(&p, e))?;
     }
-    let report = crate::report::ReportArgs { results: out.clone(), format: vec!["md".into(), "csv".into()], out: Some(out.join("report")) };
+    let report = crate::report::ReportArgs { spec: args.spec.clone(), format: vec!["md".into(), "csv".into(), "json".into()], out: Some(out.join("report")), recompute: false };
     crate::report::report(&report)?;
     println!("{md}");
     println!("windows written to {}", out.join("windows.md").display());

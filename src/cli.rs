@@ -35,7 +35,7 @@ pub enum Command {
     Plan(crate::sweep::PlanArgs),
     /// Run an experiment spec's runs (skipping completed ones).
     Sweep(crate::sweep::SweepArgs),
-    /// Tables 1-5 and training curves from a results directory.
+    /// Tables 1-5, differences against FULL and training curves for one spec's runs.
     Report(crate::report::ReportArgs),
     /// Open a run's Rerun recording in the viewer (or --print its contents).
     View(crate::view::ViewArgs),

@@ -29,6 +29,7 @@ pub mod observation;
 pub mod posterior;
 pub mod projection;
 pub mod prepare;
+pub mod provenance;
 pub mod report;
 pub mod reward;
 pub mod rng;

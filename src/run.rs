@@ -16,6 +16,7 @@ use crate::agent_offline::LossTrace;
 use crate::env::{Environment, Observation, Transition};
 use crate::error::{Error, Result};
 use crate::prepare::{prepare, CustomEgo};
+use crate::provenance::{now, Provenance};
 use crate::scripted::{Idm, Scripted};
 use crate::spec::{Method, RunSpec, SceneRef};
 use crate::sumo::Sumo;
@@ -63,37 +64,6 @@ pub fn status(dir: &Path) -> Status {
         Status::Stale
     } else {
         Status::New
-    }
-}
-
-/// Facts about where and how a run was made.
-#[derive(Debug, Clone, Serialize)]
-pub struct Provenance {
-    pub brainsad_version: String,
-    pub git_commit: String,
-    pub git_dirty: bool,
-    pub sumo_version: String,
-    pub agent_seed: u64,
-    pub episode_seeds: String,
-    pub host: String,
-    pub start: String,
-    pub end: Option<String>,
-}
-
-fn now() -> String {
-    let t = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap_or_default();
-    format!("{}", t.as_secs())
-}
-
-/// The git commit and dirty flag of the working directory's repository ("unknown" outside one).
-pub fn git_state() -> (String, bool) {
-    let run = |args: &[&str]| std::process::Command::new("git").args(args).output().ok().filter(|o| o.status.success());
-    match run(&["rev-parse", "HEAD"]) {
-        Some(o) => {
-            let dirty = run(&["status", "--porcelain", "--untracked-files=no"]).map(|o| !o.stdout.is_empty()).unwrap_or(false);
-            (String::from_utf8_lossy(&o.stdout).trim().to_string(), dirty)
-        }
-        None => ("unknown".into(), false),
     }
 }
 
@@ -186,20 +156,9 @@ pub fn execute(run: &RunSpec, dir: &Path, sumo: &Sumo, progress: Progress, stop:
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     let config = dir.join(CONFIG);
     std::fs::write(&config, serde_yaml::to_string(run).expect("run serialises")).map_err(|e| Error::io(&config, e))?;
-    let (git_commit, git_dirty) = git_state();
     let ep0 = run.seed * 100_000;
-    let mut prov = Provenance {
-        brainsad_version: env!("CARGO_PKG_VERSION").into(),
-        git_commit,
-        git_dirty,
-        sumo_version: sumo.version.clone(),
-        agent_seed: run.seed,
-        episode_seeds: format!("{ep0}..{}", ep0 + run.episodes as u64),
-        host: std::fs::read_to_string("/etc/hostname").unwrap_or_default().trim().to_string(),
-        start: now(),
-        end: None,
-    };
-    write_json(&dir.join("provenance.json"), &prov)?;
+    let mut prov = Provenance::start(&sumo.version, run.seed, format!("{ep0}..{}", ep0 + run.episodes as u64));
+    prov.write(dir)?;
     let log_path = dir.join("log.txt");
     let log = std::fs::File::create(&log_path).map_err(|e| Error::io(&log_path, e))?;
     let mut env = open_env(run, sumo, dir)?;
@@ -241,14 +200,9 @@ pub fn execute(run: &RunSpec, dir: &Path, sumo: &Sumo, progress: Progress, stop:
     if let Some(w) = obs.trace.take() {
         w.finish()?;
     }
-    let metrics_of = |d: &Path| -> Result<crate::metrics::Metrics> {
-        let (steps, episodes) = crate::tables::read_run(d)?;
-        crate::metrics::compute(&steps, &episodes).map_err(|e| Error::Model(format!("metrics of {}: {e}", d.display())))
-    };
-    let metrics = crate::metrics::RunMetrics { train: metrics_of(dir)?, eval: if run.eval_episodes > 0 { Some(metrics_of(&eval_dir)?) } else { None } };
-    write_json(&dir.join(METRICS), &metrics)?;
+    write_json(&dir.join(METRICS), &crate::metrics::of_run(dir, run.eval_episodes > 0)?)?;
     prov.end = Some(now());
-    write_json(&dir.join("provenance.json"), &prov)?;
+    prov.write(dir)?;
     write_marker(dir, DONE, &now())
 }
 

@@ -55,6 +55,8 @@ pub struct PlannedRun {
     pub status: Status,
     /// Upper bound of the environment steps (episodes x step cap).
     pub max_env_steps: u64,
+    /// For a done run made by other code: another commit, a dirty tree, older metrics.
+    pub notes: Vec<String>,
     #[serde(skip)]
     pub run: RunSpec,
 }
@@ -73,6 +75,7 @@ pub fn plan_runs(spec_path: &Path) -> Result<(PathBuf, Vec<PlannedRun>)> {
         let cap = r.max_steps.unwrap_or_else(|| {
             crate::scene::builtin(&r.scene_arg).map(|s| s.max_steps).unwrap_or(600)
         }) as u64;
+        let notes = if run::status(&dir) == Status::Done { crate::provenance::Origin::of(&dir).notes() } else { Vec::new() };
         planned.push(PlannedRun {
             id: r.id(),
             status: run::status(&dir),
@@ -84,6 +87,7 @@ pub fn plan_runs(spec_path: &Path) -> Result<(PathBuf, Vec<PlannedRun>)> {
             seed: r.seed,
             episodes: r.episodes,
             max_env_steps: cap * r.episodes as u64,
+            notes,
             run: r,
         });
     }
@@ -98,7 +102,12 @@ pub fn plan(args: &PlanArgs) -> Result<()> {
     }
     println!("{:<12} {:<8} {:<30} {:<10} {:>5} {:>6} status", "id", "scene", "method", "variant", "round", "seed");
     for r in &runs {
-        println!("{:<12} {:<8} {:<30} {:<10} {:>5} {:>6} {}", r.id, r.scene, r.method, r.variant, r.round, r.seed, r.status.as_str());
+        let notes = if r.notes.is_empty() { String::new() } else { format!(" ({})", r.notes.join(", ")) };
+        println!("{:<12} {:<8} {:<30} {:<10} {:>5} {:>6} {}{notes}", r.id, r.scene, r.method, r.variant, r.round, r.seed, r.status.as_str());
+    }
+    let flagged = runs.iter().filter(|r| !r.notes.is_empty()).count();
+    if flagged > 0 {
+        println!("{flagged} done run(s) were made by other code than this binary ({}): see the notes", crate::provenance::short(crate::provenance::BUILD_COMMIT));
     }
     let count = |s: Status| runs.iter().filter(|r| r.status == s).count();
     let todo: u64 = runs.iter().filter(|r| r.status != Status::Done).map(|r| r.max_env_steps).sum();

@@ -1,6 +1,8 @@
 //! A run's tables, recorded as it goes and written with Polars: one Parquet file of steps per
 //! episode (`steps/ep-NNNN.parquet`, written when the episode ends) and the episodes table
-//! (`episodes.parquet`, rewritten after every episode), so a failure later loses nothing.
+//! (`episodes.parquet`, rewritten after every episode), so a failure later loses nothing. The
+//! steps hold what the metrics need (speeds, limits, both TTCs' inputs: the predicted TTC and
+//! every sector neighbour's gap and closing speed), so `report --recompute` can redo them.
 
 use std::path::{Path, PathBuf};
 
@@ -9,6 +11,7 @@ use polars::prelude::*;
 use crate::agent::StepTrace;
 use crate::env::{Action, Transition};
 use crate::error::{Error, Result};
+use crate::observation::{N_SECTORS, SECTORS};
 use crate::train::EpisodeStats;
 
 pub const EPISODES_FILE: &str = "episodes.parquet";
@@ -31,6 +34,10 @@ struct StepColumns {
     speed_limit: Vec<f64>,
     accel: Vec<f64>,
     min_ttc: Vec<f64>,
+    /// Per sector (observation order): the neighbour's box gap and closing speed (the metrics'
+    /// line-of-sight TTC); an empty sector reads the sensing radius and 0.
+    sector_dist: [Vec<f64>; N_SECTORS],
+    sector_closing: [Vec<f64>; N_SECTORS],
     collision: Vec<bool>,
     reward: Vec<f64>,
     cost: Vec<f64>,
@@ -80,6 +87,10 @@ impl TableWriter {
         c.speed_limit.push(i.speed_limit);
         c.accel.push(i.ego_accel);
         c.min_ttc.push(i.min_ttc);
+        for (k, n) in i.neighbours.iter().enumerate() {
+            c.sector_dist[k].push(n.dist);
+            c.sector_closing[k].push(n.closing_speed);
+        }
         c.collision.push(i.collision);
         c.reward.push(t.reward);
         c.cost.push(t.cost);
@@ -101,7 +112,8 @@ impl TableWriter {
     /// Writes the finished episode's steps and the episodes table.
     pub fn end_episode(&mut self, stats: &EpisodeStats) -> Result<()> {
         let c = std::mem::take(&mut self.steps);
-        let mut df = DataFrame::new(c.episode.len(), vec![
+        let height = c.episode.len();
+        let mut columns = vec![
             Column::new("episode".into(), c.episode),
             Column::new("step".into(), c.step),
             Column::new("time".into(), c.time),
@@ -128,8 +140,12 @@ impl TableWriter {
             Column::new("lambda".into(), c.lambda),
             Column::new("eta".into(), c.eta),
             Column::new("weight_entropy".into(), c.weight_entropy),
-        ])
-        .map_err(|e| polars_err(&self.dir, e))?;
+        ];
+        for (k, (d, v)) in c.sector_dist.into_iter().zip(c.sector_closing).enumerate() {
+            columns.push(Column::new(format!("{}_dist", SECTORS[k]).into(), d));
+            columns.push(Column::new(format!("{}_closing", SECTORS[k]).into(), v));
+        }
+        let mut df = DataFrame::new(height, columns).map_err(|e| polars_err(&self.dir, e))?;
         let path = self.dir.join(STEPS_DIR).join(format!("ep-{:04}.parquet", stats.episode));
         write_parquet(&mut df, &path)?;
         self.episodes.push(stats.clone());

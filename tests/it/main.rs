@@ -5,6 +5,7 @@ mod agent;
 mod cli;
 mod common;
 mod custom;
+mod metrics;
 mod scenes;
 mod sweep;
 mod toy;

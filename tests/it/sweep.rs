@@ -104,14 +104,41 @@ fn a_killed_sweep_resumes_without_redoing_completed_runs_and_agrees_with_a_clean
     assert_eq!(code, 0, "{out}\n{err}");
     assert!(out.contains("4 runs done now, 0 already done, 0 failed"), "{out}");
     // The report of the end-to-end sweep.
-    let (code, out, err) = run_in(&clean, &["report", "results"]);
+    let (code, out, err) = run_in(&clean, &["report", spec.to_str().unwrap()]);
     assert_eq!(code, 0, "{err}");
-    assert!(out.contains("report written to results/report"), "{out}");
-    let md = std::fs::read_to_string(clean.join("results/report/report.md")).unwrap();
-    assert!(md.contains("## Table 1: ablations on scene A") && md.contains("| combo-01-full | 2 |"), "{md}");
-    assert!(clean.join("results/report/table1.csv").is_file());
-    assert!(clean.join("results/report/curves-A-combo-01-full.svg").is_file());
-    assert!(md.contains("## Outcomes: training round and evaluation") && md.contains("| A | combo-01-full | 2 | eval |"), "{md}");
+    assert!(out.contains("4 cells, 4 of 4 runs done, 0 failed, 0 missing") && out.contains("report written to results/smoke/report"), "{out}");
+    let md = std::fs::read_to_string(clean.join("results/smoke/report/report.md")).unwrap();
+    assert!(md.contains("## Table 1: ablations on scene A") && md.contains("| combo-01-full | 2/2 |"), "{md}");
+    assert!(md.contains("## Training and evaluation") && md.contains("| A | combo-01-full | 2/2 | eval |"), "{md}");
+    assert!(md.contains("### Scene A") && md.contains("| scripted-idm | 2 |"), "{md}");
+    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(clean.join("results/smoke/report/report.json")).unwrap()).unwrap();
+    assert_eq!(json["runs"]["done"], 4);
+    assert!(clean.join("results/smoke/report/tables.csv").is_file());
+    assert!(clean.join("results/smoke/report/curves-A-combo-01-full.svg").is_file());
+    // Every run says which code made it; recomputing from the tables gives the same metrics.
+    let before = metrics_of(&clean.join("results/smoke"));
+    let prov: brainsad::provenance::Provenance = serde_json::from_str(&std::fs::read_to_string(brainsad::run::find_runs(&clean.join("results/smoke"))[0].join("provenance.json")).unwrap()).unwrap();
+    assert_eq!(prov.git_commit, brainsad::provenance::BUILD_COMMIT);
+    assert!(prov.cargo_lock_sha256.len() == 64 && prov.rustc.starts_with("rustc ") && prov.threads >= 1 && prov.command_line.iter().any(|a| a == "sweep"), "{prov:?}");
+    let (code, out, err) = run_in(&clean, &["report", spec.to_str().unwrap(), "--recompute", "--format", "json"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("recomputed the metrics of 4 of 4 done runs"), "{out}");
+    let norm = |v: Vec<(String, String)>| v.into_iter().map(|(d, m)| (d, serde_json::from_str::<brainsad::metrics::RunMetrics>(&m).unwrap())).collect::<Vec<_>>();
+    assert_eq!(norm(metrics_of(&clean.join("results/smoke"))), norm(before));
+    // A run with older metrics is flagged by plan and left out of the report until recomputed.
+    let first = brainsad::run::find_runs(&clean.join("results/smoke"))[0].clone();
+    let text = std::fs::read_to_string(first.join("metrics.json")).unwrap().replace("\"version\": 2", "\"version\": 1");
+    std::fs::write(first.join("metrics.json"), text).unwrap();
+    let (_, out, _) = run_in(&clean, &["plan", spec.to_str().unwrap()]);
+    assert!(out.contains("done (metrics v1 (report --recompute))") && out.contains("1 done run(s) were made by other code"), "{out}");
+    let (_, out, _) = run_in(&clean, &["report", spec.to_str().unwrap()]);
+    assert!(out.contains("3 of 4 runs done, 0 failed, 0 missing, 1 with older metrics"), "{out}");
+    let (_, out, _) = run_in(&clean, &["report", spec.to_str().unwrap(), "--recompute"]);
+    assert!(out.contains("4 of 4 runs done, 0 failed, 0 missing, 0 with older metrics"), "{out}");
+    // A directory is not a spec.
+    let (code, _, err) = run_in(&clean, &["report", "results"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("results: a directory") && err.contains("brainsad report experiments/quickstart.yaml"), "{err}");
     // Every run played its evaluation episodes after training, on seeds of their own.
     for d in brainsad::run::find_runs(&clean.join("results/smoke")) {
         let m: brainsad::metrics::RunMetrics = serde_json::from_str(&std::fs::read_to_string(d.join("metrics.json")).unwrap()).unwrap();
@@ -165,63 +192,108 @@ fn snapshot(name: &str, actual: &str) {
     assert_eq!(actual, expected, "snapshot {} differs (UPDATE_SNAPSHOTS=1 to accept)", p.display());
 }
 
-#[test]
-fn the_report_from_fixture_results_snapshot() {
+/// A finished run of the fixture: its tables (two episodes), metrics and provenance.
+fn fixture_run(d: &Path, r: &brainsad::spec::RunSpec, k: f64, commit: &str, version: u32) {
     use brainsad::metrics::Metrics;
+    std::fs::create_dir_all(d).unwrap();
+    std::fs::write(d.join("config.yaml"), serde_yaml::to_string(r).unwrap()).unwrap();
+    let m = Metrics {
+        episodes: 2,
+        tct: Some(28.0 + k),
+        sr: 90.0 + k,
+        reward: 95.0 + 2.0 * k,
+        slc: 88.0 - k,
+        comfortable: Some(80.0 + k),
+        rect: if k < 2.0 { Some(0.5 + 0.1 * k) } else { None },
+        rect_spells: 4,
+        rect_unrecovered: Some(25.0),
+        rect_crashed: Some(25.0 * (k % 2.0)),
+        median_ttc: Some(1.5 + 0.25 * k),
+        no_approach: Some(10.0),
+        conflict_median_ttc: Some(2.5),
+        no_conflict: Some(95.0),
+        conflict_rect: Some(0.8),
+        conflict_rect_unrecovered: Some(0.0),
+        collision_rate: 10.0 - k,
+        off_road_rate: k,
+        timeout_rate: 0.0,
+        short_share: if r.method.label().starts_with("combo") { Some(20.0 + k) } else { None },
+    };
+    let eval = Metrics { sr: 100.0 - k, ..m.clone() };
+    let both = brainsad::metrics::RunMetrics { version, train: m, eval: Some(eval) };
+    std::fs::write(d.join("metrics.json"), serde_json::to_string(&both).unwrap()).unwrap();
+    let mut prov = brainsad::provenance::Provenance::start("Eclipse SUMO sumo Version 1.24.0", r.seed, "0..2".into());
+    prov.git_commit = commit.into();
+    prov.git_dirty = false;
+    prov.write(d).unwrap();
+    let eps: Vec<brainsad::train::EpisodeStats> = (0..2)
+        .map(|e| brainsad::train::EpisodeStats {
+            short_share: None,
+            episode: e,
+            seed: e as u64,
+            steps: 100 + e,
+            ending: if e == 0 { brainsad::env::Ending::Success } else { brainsad::env::Ending::Collision },
+            total_reward: 50.0 * (e + 1) as f64,
+            total_cost: 1.0,
+            long_steps: 10,
+            mean_fear: 0.2,
+            start_time: 0.0,
+            end_time: 10.0,
+        })
+        .collect();
+    let mut df = brainsad::tables::episodes_frame(&eps).unwrap();
+    brainsad::tables::write_parquet(&mut df, &d.join("episodes.parquet")).unwrap();
+    std::fs::write(d.join("DONE"), "0").unwrap();
+}
+
+#[test]
+fn the_report_is_scoped_to_its_spec_and_counts_what_is_missing_snapshot() {
+    use brainsad::provenance::BUILD_COMMIT;
     let dir = tempdir("report-fixture");
-    let p = write_spec(&dir, "name: fx\nscenes: [A, B]\nmethods: [combo-01, scripted-idm]\nrounds: 2\nepisodes: 2\n");
-    let (_, runs) = brainsad::spec::load(&p).unwrap();
     let results = dir.join("results");
+    let spec_text = format!("name: fx\nscenes: [A, B]\nmethods: [combo-01, combo-08, scripted-idm]\nrounds: 3\nepisodes: 2\noutput: {}\n", results.display());
+    let p = write_spec(&dir, &spec_text);
+    let (_, runs) = brainsad::spec::load(&p).unwrap();
     for (i, r) in runs.iter().enumerate() {
         let d = results.join(r.dir_name());
-        std::fs::create_dir_all(&d).unwrap();
-        std::fs::write(d.join("config.yaml"), serde_yaml::to_string(r).unwrap()).unwrap();
-        let k = i as f64;
-        let m = Metrics {
-            episodes: 2,
-            tct: Some(28.0 + k),
-            sr: 90.0 + k,
-            reward: 95.0 + 2.0 * k,
-            slc: 88.0,
-            comfortable: Some(80.0 + k),
-            rect: if i % 2 == 0 { Some(0.5) } else { None },
-            median_ttc: Some(2.0),
-            collision_rate: 10.0 - k,
-            off_road_rate: k,
-            timeout_rate: 0.0,
-            short_share: if i % 2 == 0 { Some(20.0 + k) } else { None },
-        };
-        let eval = Metrics { sr: 100.0 - k, ..m.clone() };
-        let both = brainsad::metrics::RunMetrics { train: m, eval: Some(eval) };
-        std::fs::write(d.join("metrics.json"), serde_json::to_string(&both).unwrap()).unwrap();
-        let eps: Vec<brainsad::train::EpisodeStats> = (0..2)
-            .map(|e| brainsad::train::EpisodeStats {
-                short_share: None,
-                episode: e,
-                seed: e as u64,
-                steps: 100 + e,
-                ending: if e == 0 { brainsad::env::Ending::Success } else { brainsad::env::Ending::Collision },
-                total_reward: 50.0 * (e + 1) as f64,
-                total_cost: 1.0,
-                long_steps: 10,
-                mean_fear: 0.2,
-                start_time: 0.0,
-                end_time: 10.0,
-            })
-            .collect();
-        let mut df = brainsad::tables::episodes_frame(&eps).unwrap();
-        brainsad::tables::write_parquet(&mut df, &d.join("episodes.parquet")).unwrap();
-        std::fs::write(d.join("DONE"), "0").unwrap();
+        let (scene, method, round) = (r.scene.label(), r.method.label(), r.round);
+        let k = i as f64 % 3.0 + if method == "combo-01-full" { 0.0 } else { 1.0 + 0.1 * round as f64 };
+        match (scene.as_str(), method.as_str(), round) {
+            // B: combo-08's round 2 failed, scripted-idm's round 1 never ran, its round 2 has
+            // the old metrics definition, combo-01's round 0 comes from another commit.
+            ("B", "combo-08-short-only", 2) => {
+                std::fs::create_dir_all(&d).unwrap();
+                std::fs::write(d.join("FAILED"), "SUMO: the scene did not load\nmore").unwrap();
+            }
+            ("B", "scripted-idm", 1) => {}
+            ("B", "scripted-idm", 2) => fixture_run(&d, r, k, BUILD_COMMIT, 1),
+            ("B", "combo-01-full", 0) => fixture_run(&d, r, k, "0123456789abcdef", brainsad::metrics::METRICS_VERSION),
+            _ => fixture_run(&d, r, k, BUILD_COMMIT, brainsad::metrics::METRICS_VERSION),
+        }
     }
-    // An unfinished run is left out.
-    std::fs::create_dir_all(results.join("stale-run")).unwrap();
-    std::fs::write(results.join("stale-run/config.yaml"), serde_yaml::to_string(&runs[0]).unwrap()).unwrap();
-    let (md, csvs) = brainsad::report::render(&results).unwrap();
-    let md = md.replace(&results.display().to_string(), "RESULTS");
+    // Runs that are not this spec's are never counted: the quickstart's in the same directory,
+    // and a copy of a planned run under another name.
+    let other_spec = write_spec(&dir, "name: other\nscenes: [A]\nmethods: [combo-01]\nrounds: 5\nepisodes: 40\n");
+    for r in brainsad::spec::load(&other_spec).unwrap().1 {
+        fixture_run(&results.join(r.dir_name()), &r, 50.0, BUILD_COMMIT, brainsad::metrics::METRICS_VERSION);
+    }
+    let p = write_spec(&dir, &spec_text);
+    let (out, planned) = brainsad::sweep::plan_runs(&p).unwrap();
+    assert_eq!(planned.len(), 18);
+    let r = brainsad::report::render(&p, &out, &planned).unwrap();
+    let own = brainsad::provenance::short(BUILD_COMMIT);
+    let clean = |t: &str| t.replace(&dir.display().to_string(), "DIR").replace(&format!("{own}+dirty"), "BINARY").replace(own, "BINARY");
+    let md = clean(&r.markdown);
     snapshot("report.md", &md);
-    snapshot("table3.csv", &csvs.iter().find(|(n, _)| n == "table3.csv").unwrap().1);
-    let n = brainsad::curves::write_all(&results, &dir).unwrap();
-    assert_eq!(n, 4);
+    snapshot("differences.csv", &r.csv.iter().find(|(n, _)| n == "differences.csv").unwrap().1);
+    // The A cells: 3 of 3 rounds each, one commit; B's show what is missing.
+    assert!(md.contains("| combo-01-full | 3/3 |") && md.contains("| combo-08-short-only | 2/3: 1 failed |"), "{md}");
+    assert!(md.contains("| combo-01-full | 3/3 † |") && md.contains("| scripted-idm | 1/3: 1 missing, 1 old metrics |"), "{md}");
+    assert!(md.contains("| B | scripted-idm | 1/3: 1 missing, 1 old metrics | 29.10 (n = 1) |"), "{md}");
+    let v: serde_json::Value = serde_json::from_str(&r.json).unwrap();
+    assert_eq!(v["runs"], serde_json::json!({"expected": 18, "done": 14, "failed": 1, "missing": 1, "outdated": 1}));
+    let a_full = v["cells"].as_array().unwrap().iter().find(|c| c["scene"] == "A" && c["method"] == "combo-01-full").unwrap();
+    assert_eq!(a_full["train"]["SR"]["n"], 3, "{a_full}");
 }
 
 #[test]
