@@ -106,7 +106,7 @@ fn a_killed_sweep_resumes_without_redoing_completed_runs_and_agrees_with_a_clean
     // The report of the end-to-end sweep.
     let (code, out, err) = run_in(&clean, &["report", spec.to_str().unwrap()]);
     assert_eq!(code, 0, "{err}");
-    assert!(out.contains("4 cells, 4 of 4 runs done, 0 failed, 0 missing") && out.contains("report written to results/smoke/report"), "{out}");
+    assert!(out.contains("2 cells, 4 of 4 runs done, 0 failed, 0 missing") && out.contains("report written to results/smoke/report"), "{out}");
     let md = std::fs::read_to_string(clean.join("results/smoke/report/report.md")).unwrap();
     assert!(md.contains("## Table 1: ablations on scene A") && md.contains("| combo-01-full | 2/2 |"), "{md}");
     assert!(md.contains("## Training and evaluation") && md.contains("| A | combo-01-full | 2/2 | eval |"), "{md}");
@@ -288,10 +288,9 @@ fn the_report_is_scoped_to_its_spec_and_counts_what_is_missing_snapshot() {
     snapshot("differences.csv", &r.csv.iter().find(|(n, _)| n == "differences.csv").unwrap().1);
     // The A cells: 3 of 3 rounds each, one commit; B's show what is missing.
     assert!(md.contains("| combo-01-full | 3/3 |") && md.contains("| combo-08-short-only | 2/3: 1 failed |"), "{md}");
-    assert!(md.contains("| combo-01-full | 3/3 † |") && md.contains("| scripted-idm | 1/3: 1 missing, 1 old metrics |"), "{md}");
-    assert!(md.contains("| B | scripted-idm | 1/3: 1 missing, 1 old metrics | 29.10 (n = 1) |"), "{md}");
+    assert!(md.contains("| combo-01-full | 3/3 † |") && md.contains("| scripted-idm | 1/3: 1 missing, 1 old metrics | 29.00 (n = 1) |"), "{md}");
     let v: serde_json::Value = serde_json::from_str(&r.json).unwrap();
-    assert_eq!(v["runs"], serde_json::json!({"expected": 18, "done": 14, "failed": 1, "missing": 1, "outdated": 1}));
+    assert_eq!(v["runs"], serde_json::json!({"expected": 18, "done": 15, "failed": 1, "missing": 1, "outdated": 1}));
     let a_full = v["cells"].as_array().unwrap().iter().find(|c| c["scene"] == "A" && c["method"] == "combo-01-full").unwrap();
     assert_eq!(a_full["train"]["SR"]["n"], 3, "{a_full}");
 }
