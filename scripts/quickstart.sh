@@ -8,5 +8,5 @@ export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/brainsad/target}"
 cargo build --release --locked
 bin="$CARGO_TARGET_DIR/release/brainsad"
 "$bin" sweep experiments/quickstart.yaml
-"$bin" report results/quickstart
+"$bin" report experiments/quickstart.yaml
 echo "quickstart report: results/quickstart/report/report.md"
