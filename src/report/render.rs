@@ -285,20 +285,25 @@ pub fn render(spec_path: &Path, results: &Path, planned: &[PlannedRun]) -> Resul
         }
     }
     if commits.is_empty() {
-        md.push_str("No run of the plan is done yet: `brainsad sweep ");
-        let _ = write!(md, "{}`.\n", spec_path.display());
+        md.push_str("No round is averaged yet.\n");
     } else {
         for (k, n) in &commits {
             let own = if *k == binary { " (this binary's)" } else { "" };
             let _ = writeln!(md, "- {n} round(s) by commit {k}{own}");
         }
     }
-    let left: Vec<_> = all.iter().flat_map(|c| c.left_out.iter()).collect();
+    // Failed and outdated runs one by one; runs not made yet as a count (a new spec has them all).
+    let spec_arg = spec_path.display().to_string();
+    let left: Vec<_> = all.iter().flat_map(|c| c.left_out.iter()).filter(|l| l.status == "failed" || l.status == "done").collect();
     if !left.is_empty() {
         let _ = writeln!(md, "\nLeft out of the cells ({}):\n", left.len());
         for l in &left {
-            let _ = writeln!(md, "- {} ({}): {}", l.slug, l.status, l.reason);
+            let _ = writeln!(md, "- {} ({}): {}", l.slug, l.status, l.reason.replace("<spec>", &spec_arg));
         }
+    }
+    if missing > 0 {
+        let stale = all.iter().flat_map(|c| c.left_out.iter()).filter(|l| l.status == "stale").count();
+        let _ = writeln!(md, "\n{missing} planned run(s) not made yet ({stale} of them stale, killed mid-run): `brainsad sweep {spec_arg}` makes them.");
     }
     // The long-form CSV of every cell, both phases, every metric.
     let mut csv_cells = String::from("scene,method,variant,expected,done,failed,missing,outdated,phase,metric,n,mean,std,ci_low,ci_high\n");
