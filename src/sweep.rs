@@ -107,7 +107,7 @@ pub fn plan(args: &PlanArgs) -> Result<()> {
     }
     let flagged = runs.iter().filter(|r| !r.notes.is_empty()).count();
     if flagged > 0 {
-        println!("{flagged} done run(s) were made by other code than this binary ({}): see the notes", crate::provenance::short(crate::provenance::BUILD_COMMIT));
+        println!("{flagged} done run(s) flagged (another commit than this binary's {}, a dirty tree, or older metrics): see the notes", crate::provenance::short(crate::provenance::BUILD_COMMIT));
     }
     let count = |s: Status| runs.iter().filter(|r| r.status == s).count();
     let todo: u64 = runs.iter().filter(|r| r.status != Status::Done).map(|r| r.max_env_steps).sum();

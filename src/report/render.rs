@@ -42,7 +42,7 @@ fn our_columns(paper_metrics: &[&'static str]) -> Vec<&'static str> {
 }
 
 const OTHER_COLUMNS: &[&str] = &["TCT", "RECT", "unrecovered", "SR", "CR", "off-road", "timeout", "Reward", "SLC", "Comfortable", "Median-TTC", "no approach"];
-const DIFF_COLUMNS: &[&str] = &["TCT", "RECT", "SR", "CR", "Reward", "SLC", "Comfortable", "Median-TTC"];
+const DIFF_COLUMNS: &[&str] = &["TCT", "RECT", "SR", "CR", "off-road", "timeout", "Reward", "SLC", "Comfortable", "Median-TTC"];
 const TTC_COLUMNS: &[&str] = &["Median-TTC", "no approach", "RECT", "unrecovered", "crashed spells", "Median-TTC (conflicts)", "no conflict", "RECT (conflicts)", "unrecovered (conflicts)"];
 const OUTCOME_COLUMNS: &[&str] = &["SR", "CR", "off-road", "timeout", "short-term", "Reward", "TCT", "Median-TTC"];
 

@@ -108,8 +108,9 @@ fn a_killed_sweep_resumes_without_redoing_completed_runs_and_agrees_with_a_clean
     assert_eq!(code, 0, "{err}");
     assert!(out.contains("2 cells, 4 of 4 runs done, 0 failed, 0 missing") && out.contains("report written to results/smoke/report"), "{out}");
     let md = std::fs::read_to_string(clean.join("results/smoke/report/report.md")).unwrap();
-    assert!(md.contains("## Table 1: ablations on scene A") && md.contains("| combo-01-full | 2/2 |"), "{md}");
-    assert!(md.contains("## Training and evaluation") && md.contains("| A | combo-01-full | 2/2 | eval |"), "{md}");
+    assert!(md.contains("## Table 1: ablations on scene A") && md.contains("| combo-01-full | 2/2"), "{md}");
+    // (2/2, with † when the binary was built from a dirty tree.)
+    assert!(md.contains("## Training and evaluation") && md.contains("| A | combo-01-full | 2/2") && md.contains(" | eval |"), "{md}");
     assert!(md.contains("### Scene A") && md.contains("| scripted-idm | 2 |"), "{md}");
     let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(clean.join("results/smoke/report/report.json")).unwrap()).unwrap();
     assert_eq!(json["runs"]["done"], 4);
@@ -130,7 +131,7 @@ fn a_killed_sweep_resumes_without_redoing_completed_runs_and_agrees_with_a_clean
     let text = std::fs::read_to_string(first.join("metrics.json")).unwrap().replace("\"version\": 2", "\"version\": 1");
     std::fs::write(first.join("metrics.json"), text).unwrap();
     let (_, out, _) = run_in(&clean, &["plan", spec.to_str().unwrap()]);
-    assert!(out.contains("done (metrics v1 (report --recompute))") && out.contains("1 done run(s) were made by other code"), "{out}");
+    assert!(out.contains("metrics v1 (report --recompute))") && out.contains("done run(s) flagged"), "{out}");
     let (_, out, _) = run_in(&clean, &["report", spec.to_str().unwrap()]);
     assert!(out.contains("3 of 4 runs done, 0 failed, 0 missing, 1 with older metrics"), "{out}");
     let (_, out, _) = run_in(&clean, &["report", spec.to_str().unwrap(), "--recompute"]);
