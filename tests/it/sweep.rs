@@ -283,7 +283,8 @@ fn the_report_is_scoped_to_its_spec_and_counts_what_is_missing_snapshot() {
     assert_eq!(planned.len(), 18);
     let r = brainsad::report::render(&p, &out, &planned).unwrap();
     let own = brainsad::provenance::short(BUILD_COMMIT);
-    let clean = |t: &str| t.replace(&dir.display().to_string(), "DIR").replace(&format!("{own}+dirty"), "BINARY").replace(own, "BINARY");
+    // (Whether the fixture's clean commit is "this binary's" depends on the build being clean.)
+    let clean = |t: &str| t.replace(&dir.display().to_string(), "DIR").replace(" (this binary's)", "").replace(&format!("{own}+dirty"), "BINARY").replace(own, "BINARY");
     let md = clean(&r.markdown);
     snapshot("report.md", &md);
     snapshot("differences.csv", &r.csv.iter().find(|(n, _)| n == "differences.csv").unwrap().1);
