@@ -31,6 +31,7 @@ pub mod posterior;
 pub mod profile;
 pub mod projection;
 pub mod prepare;
+pub mod provenance;
 pub mod report;
 pub mod reward;
 pub mod rng;

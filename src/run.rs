@@ -19,6 +19,7 @@ use crate::agent_offline::LossTrace;
 use crate::env::{Environment, Observation, Transition};
 use crate::error::{Error, Result};
 use crate::prepare::{prepare, CustomEgo};
+use crate::provenance::{now, Provenance};
 use crate::scripted::{Idm, Scripted};
 use crate::spec::{Method, RunSpec, SceneRef};
 use crate::sumo::Sumo;
@@ -129,37 +130,6 @@ pub fn write_failed(dir: &Path, class: FailureClass, attempts: u32, reason: &str
     write_marker(dir, FAILED, &text)
 }
 
-/// Facts about where and how a run was made.
-#[derive(Debug, Clone, Serialize)]
-pub struct Provenance {
-    pub brainsad_version: String,
-    pub git_commit: String,
-    pub git_dirty: bool,
-    pub sumo_version: String,
-    pub agent_seed: u64,
-    pub episode_seeds: String,
-    pub host: String,
-    pub start: String,
-    pub end: Option<String>,
-}
-
-fn now() -> String {
-    let t = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap_or_default();
-    format!("{}", t.as_secs())
-}
-
-/// The git commit and dirty flag of the working directory's repository ("unknown" outside one).
-pub fn git_state() -> (String, bool) {
-    let run = |args: &[&str]| std::process::Command::new("git").args(args).output().ok().filter(|o| o.status.success());
-    match run(&["rev-parse", "HEAD"]) {
-        Some(o) => {
-            let dirty = run(&["status", "--porcelain", "--untracked-files=no"]).map(|o| !o.stdout.is_empty()).unwrap_or(false);
-            (String::from_utf8_lossy(&o.stdout).trim().to_string(), dirty)
-        }
-        None => ("unknown".into(), false),
-    }
-}
-
 fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<()> {
     let text = serde_json::to_string_pretty(value).expect("serialises");
     std::fs::write(path, text).map_err(|e| Error::io(path, e))
@@ -262,20 +232,9 @@ pub fn execute(run: &RunSpec, dir: &Path, sumo: &Sumo, progress: Progress, stop:
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     let config = dir.join(CONFIG);
     std::fs::write(&config, serde_yaml::to_string(run).expect("run serialises")).map_err(|e| Error::io(&config, e))?;
-    let (git_commit, git_dirty) = git_state();
     let ep0 = run.seed * 100_000;
-    let mut prov = Provenance {
-        brainsad_version: env!("CARGO_PKG_VERSION").into(),
-        git_commit,
-        git_dirty,
-        sumo_version: sumo.version.clone(),
-        agent_seed: run.seed,
-        episode_seeds: format!("{ep0}..{}", ep0 + run.episodes as u64),
-        host: std::fs::read_to_string("/etc/hostname").unwrap_or_default().trim().to_string(),
-        start: now(),
-        end: None,
-    };
-    write_json(&dir.join("provenance.json"), &prov)?;
+    let mut prov = Provenance::start(&sumo.version, run.seed, format!("{ep0}..{}", ep0 + run.episodes as u64));
+    prov.write(dir)?;
     let log_path = dir.join("log.txt");
     let log = std::fs::File::create(&log_path).map_err(|e| Error::io(&log_path, e))?;
     let mut env = open_env(run, sumo, dir)?;
@@ -331,16 +290,11 @@ pub fn execute(run: &RunSpec, dir: &Path, sumo: &Sumo, progress: Progress, stop:
     let steps = profile.count(Phase::Environment);
     let episodes = profile.count(Phase::Reset);
     let mut timing = RunProfile { steps, episodes, wall_seconds: 0.0, train_seconds, profile };
-    let metrics_of = |d: &Path| -> Result<crate::metrics::Metrics> {
-        let (steps, episodes) = crate::tables::read_run(d)?;
-        crate::metrics::compute(&steps, &episodes).map_err(|e| Error::Model(format!("metrics of {}: {e}", d.display())))
-    };
-    let metrics = crate::metrics::RunMetrics { train: metrics_of(dir)?, eval: if run.eval_episodes > 0 { Some(metrics_of(&eval_dir)?) } else { None } };
-    write_json(&dir.join(METRICS), &metrics)?;
+    write_json(&dir.join(METRICS), &crate::metrics::of_run(dir, run.eval_episodes > 0)?)?;
     timing.wall_seconds = wall.elapsed().as_secs_f64();
     write_json(&dir.join(PROFILE), &timing)?;
     prov.end = Some(now());
-    write_json(&dir.join("provenance.json"), &prov)?;
+    prov.write(dir)?;
     write_marker(dir, DONE, &now())
 }
 

@@ -119,6 +119,8 @@ pub struct PlannedRun {
     pub status: Status,
     /// Upper bound of the environment steps (episodes x step cap).
     pub max_env_steps: u64,
+    /// For a done run made by other code: another commit, a dirty tree, older metrics.
+    pub notes: Vec<String>,
     #[serde(skip)]
     pub run: RunSpec,
 }
@@ -142,6 +144,7 @@ pub fn plan_runs(spec_path: &Path, select: &Selection) -> Result<(PathBuf, Vec<P
         let cap = r.max_steps.unwrap_or_else(|| {
             crate::scene::builtin(&r.scene_arg).map(|s| s.max_steps).unwrap_or(600)
         }) as u64;
+        let notes = if run::status(&dir) == Status::Done { crate::provenance::Origin::of(&dir).notes() } else { Vec::new() };
         planned.push(PlannedRun {
             id: r.id(),
             status: run::status(&dir),
@@ -153,6 +156,7 @@ pub fn plan_runs(spec_path: &Path, select: &Selection) -> Result<(PathBuf, Vec<P
             seed: r.seed,
             episodes: r.episodes,
             max_env_steps: cap * r.episodes as u64,
+            notes,
             run: r,
         });
     }
@@ -179,7 +183,15 @@ pub fn plan(args: &PlanArgs) -> Result<()> {
     }
     let mut text = format!("{:<12} {:<8} {:<30} {:<10} {:>5} {:>6} status\n", "id", "scene", "method", "variant", "round", "seed");
     for r in &runs {
-        text += &format!("{:<12} {:<8} {:<30} {:<10} {:>5} {:>6} {}\n", r.id, r.scene, r.method, r.variant, r.round, r.seed, r.status.as_str());
+        let notes = if r.notes.is_empty() { String::new() } else { format!(" ({})", r.notes.join(", ")) };
+        text += &format!("{:<12} {:<8} {:<30} {:<10} {:>5} {:>6} {}{notes}\n", r.id, r.scene, r.method, r.variant, r.round, r.seed, r.status.as_str());
+    }
+    let flagged = runs.iter().filter(|r| !r.notes.is_empty()).count();
+    if flagged > 0 {
+        text += &format!(
+            "{flagged} done run(s) flagged (another commit than this binary's {}, a dirty tree, or older metrics): see the notes\n",
+            crate::provenance::short(crate::provenance::BUILD_COMMIT)
+        );
     }
     let count = |s: Status| runs.iter().filter(|r| r.status == s).count();
     let todo: u64 = runs.iter().filter(|r| r.status != Status::Done).map(|r| r.max_env_steps).sum();
