@@ -115,6 +115,9 @@ pub enum BenchCommand {
     /// Does Brain-SAD learn? Trains the learning spec (FULL, long-only, short-only and the
     /// scripted drivers on scenes A and B, 3 seeds) and tabulates every run per window.
     Learning(crate::bench_learning::BenchLearningArgs),
+    /// One real training run with the time of each phase per step (agent parts, SUMO, each
+    /// writer) and the projected wall time of 150-episode runs and of ablations.yaml.
+    Train(crate::bench_train::BenchTrainArgs),
 }
 
 /// Parses `--action "s,a"`.
@@ -180,6 +183,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Bench(BenchCommand::Env(args)) => crate::bench_env::run(sumo_flag, &args),
         Command::Bench(BenchCommand::Agent(args)) => crate::bench_agent::run(&args),
         Command::Bench(BenchCommand::Learning(args)) => crate::bench_learning::run(&args, sumo_flag),
+        Command::Bench(BenchCommand::Train(args)) => crate::bench_train::run(&args, sumo_flag),
     }
 }
 

@@ -13,6 +13,7 @@ pub mod agent_offline;
 pub mod bench_agent;
 pub mod bench_env;
 pub mod bench_learning;
+pub mod bench_train;
 pub mod checkpoint;
 pub mod buffer;
 pub mod claim;

@@ -281,9 +281,8 @@ pub fn execute(run: &RunSpec, dir: &Path, sumo: &Sumo, progress: Progress, stop:
         }
     }
     if let Some(w) = obs.trace.take() {
-        let t = Instant::now();
+        // (After the training round: in the run's wall time, not in its phases.)
         w.finish()?;
-        obs.profile.lap(Phase::Trace, t);
     }
     // Where the training round's time went (`brainsad bench train` prints it).
     profile.merge(&obs.profile);
