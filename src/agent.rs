@@ -16,13 +16,13 @@ use candle_core::{DType, Device, Result, Tensor, Var, D};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW};
 
 use crate::agent_config::{AgentConfig, GateMode};
-use crate::buffer::ReplayBuffer;
+use crate::buffer::{ReplayBuffer, Rows};
 use crate::env::{Action, Observation};
 use crate::fear::{fear_signal, gate_step, GateParams, Signals};
 use crate::losses::GateTensors;
 use crate::nets::{gaussian_kl, mean_penalty, tanh_gaussian_log_prob, Actor, Critics, EnvModel, Normaliser, Params, ShortActor};
 use crate::observation::OBS_DIM;
-use crate::posterior::{advantages, fear_cost, fit_eta, posterior_weights, update_lambda, weight_entropy};
+use crate::posterior::{advantages, fear_cost, fit_eta_batch, posterior_weights, update_lambda, weight_entropy};
 use crate::observation::LATERAL;
 use crate::projection::{brake_bound, keep_on_road, project, risk_brake_demands, RiskInput};
 use crate::profile::{Phase, Profile};
@@ -290,10 +290,14 @@ impl Agent {
 
     /// Eq (2)-(3): L-step imagination from (s, a_i) for every candidate with all K members
     /// batched: returns per candidate (Fear, mean p_col, mean sigma).
+    /// `s` may hold M states back to back, `candidates` then M x N_c rows (state-major): each
+    /// state's candidates are imagined from it.
     pub fn imagine(&mut self, s: &[f32], candidates: &Tensor) -> Result<Vec<(f64, f64, f64)>> {
         let (k, n, l) = (self.cfg.ensemble_size, candidates.dim(0)?, self.cfg.horizon);
+        let m = s.len() / OBS_DIM;
         let (mean, std) = self.normaliser.tensors(&self.dev)?;
         let z0 = self.state_tensor(s)?.broadcast_sub(&mean)?.broadcast_div(&std)?;
+        let z0 = z0.unsqueeze(1)?.broadcast_as((m, n / m, OBS_DIM))?.reshape((n, OBS_DIM))?;
         let mut z = z0.unsqueeze(0)?.broadcast_as((k, n, OBS_DIM))?.contiguous()?;
         let mut a = candidates.unsqueeze(0)?.broadcast_as((k, n, ACTION_DIM))?.contiguous()?;
         let mut p_sum = Tensor::zeros((k, n), DType::F32, &self.dev)?;
@@ -346,62 +350,97 @@ impl Agent {
         }
     }
 
-    /// Eq (6)-(11) for the current state and candidates; returns the executed action.
-    fn long_term_step(&mut self, s: &[f32], candidates: &Tensor, fears: &[f64], trace: &mut StepTrace) -> Result<Action> {
+    /// Eq (5)-(6) and the advantages of eq (9) for M states' candidates (M x N_c rows,
+    /// state-major): (Psi, Q_R - lambda Psi) per candidate.
+    fn advantages_of(&mut self, states: &[f32], candidates: &Tensor, fears: &[f64]) -> Result<(Vec<f64>, Vec<f64>)> {
         let n = candidates.dim(0)?;
-        let t = Instant::now();
-        let st = self.state_tensor(s)?;
-        let s_rep = st.broadcast_as((n, OBS_DIM))?.contiguous()?;
+        let m = states.len() / OBS_DIM;
+        let st = self.state_tensor(states)?;
+        let s_rep = st.unsqueeze(1)?.broadcast_as((m, n / m, OBS_DIM))?.reshape((n, OBS_DIM))?;
         let q_r: Vec<f64> = vec_of(&self.reward_critics.mean_q(&s_rep, candidates)?)?.into_iter().map(f64::from).collect();
         let q_c: Vec<f64> = vec_of(&self.cost_critics.mean_q(&s_rep, candidates)?)?.into_iter().map(f64::from).collect();
         let with_fear = self.cfg.ablation.fear_in_cost;
         let psi: Vec<f64> = q_c.iter().zip(fears).map(|(c, f)| fear_cost(*c, *f, self.cfg.phi, self.cfg.gamma, with_fear)).collect();
-        let multiplier = self.cfg.ablation.fear_cost_multiplier;
-        let lambda = if multiplier { self.lambda } else { 0.0 };
+        let lambda = if self.cfg.ablation.fear_cost_multiplier { self.lambda } else { 0.0 };
         let adv = advantages(&q_r, &psi, lambda);
+        Ok((psi, adv))
+    }
+
+    /// Eq (11)'s s_t ~ Buff: `online_batch` buffer states drawn uniformly, each with N_c fresh
+    /// candidates from the old policy and their imagined Fear, joining the current state.
+    /// Returns (the states, their candidates, their Fear), the current state's first.
+    fn e_step_batch(&mut self, s: &[f32], candidates: &Tensor, fears: &[f64]) -> Result<(Vec<f32>, Tensor, Vec<f64>)> {
+        let drawn = self.buffer.sample(self.cfg.online_batch, Rows::All, &mut self.rng).s;
+        if drawn.is_empty() {
+            return Ok((s.to_vec(), candidates.clone(), fears.to_vec()));
+        }
+        let nc = self.cfg.candidates;
+        let m = drawn.len() / OBS_DIM;
+        let (mu, ls) = self.actor.dist(&self.state_tensor(&drawn)?)?;
+        let rep = |t: &Tensor| t.unsqueeze(1)?.broadcast_as((m, nc, ACTION_DIM))?.reshape((m * nc, ACTION_DIM));
+        let (mu, ls) = (rep(&mu)?, rep(&ls)?);
+        let drawn_cands = self.sample_actions(&mu, &ls)?;
+        let drawn_fears: Vec<f64> =
+            if self.cfg.needs_imagination() { self.imagine(&drawn, &drawn_cands)?.into_iter().map(|x| x.0).collect() } else { vec![0.0; m * nc] };
+        let mut states = s.to_vec();
+        states.extend(drawn);
+        let mut all_fears = fears.to_vec();
+        all_fears.extend(drawn_fears);
+        Ok((states, Tensor::cat(&[candidates, &drawn_cands], 0)?, all_fears))
+    }
+
+    /// Eq (6)-(11) for the current state and candidates; returns the executed action.
+    fn long_term_step(&mut self, s: &[f32], candidates: &Tensor, fears: &[f64], trace: &mut StepTrace) -> Result<Action> {
+        let nc = candidates.dim(0)?;
+        let t = Instant::now();
         let (fit, kl_weight) = self.trust_region();
         // The duals (eta, lambda) move with the M-step: not before the critics they read have
         // trained (Section 3.4's order), and never in evaluation.
         let learn = self.learning && self.training_stage().m_step;
+        // The E-step's states: the current one, and while learning buffer states too (eq 11).
+        let (states, cands, all_fears) = if learn { self.e_step_batch(s, candidates, fears)? } else { (s.to_vec(), candidates.clone(), fears.to_vec()) };
+        let (psi, adv) = self.advantages_of(&states, &cands, &all_fears)?;
+        let per_state: Vec<&[f64]> = adv.chunks(nc).collect();
         if fit && learn {
-            self.eta = fit_eta(&adv, self.eta, self.cfg.eps_kl, self.cfg.eta_steps);
+            self.eta = fit_eta_batch(&per_state, self.eta, self.cfg.eps_kl, self.cfg.eta_steps);
         }
-        let w = posterior_weights(&adv, self.eta);
-        if multiplier && learn {
-            let expected: f64 = w.iter().zip(&psi).map(|(w, p)| w * p).sum();
+        let w: Vec<f64> = per_state.iter().flat_map(|a| posterior_weights(a, self.eta)).collect();
+        if self.cfg.ablation.fear_cost_multiplier && learn {
+            // E_q[Psi], the mean over the states.
+            let expected: f64 = w.iter().zip(&psi).map(|(w, p)| w * p).sum::<f64>() / per_state.len() as f64;
             self.lambda = update_lambda(self.lambda, expected, self.cfg.eps_fear, self.cfg.lambda_lr);
         }
         let t = self.profile.lap(Phase::EStep, t);
         // The M-step waits for the critics it reads (Section 3.4's order, `training_stage`).
         if learn {
-            trace.actor_loss = Some(self.m_step(s, candidates, &w, kl_weight)?);
+            trace.actor_loss = Some(self.m_step(&states, &cands, &w, kl_weight)?);
         }
         let t = self.profile.lap(Phase::MStep, t);
-        trace.weight_entropy = weight_entropy(&w);
-        trace.weights = w;
+        trace.weight_entropy = weight_entropy(&w[..nc]);
+        trace.weights = w[..nc].to_vec();
         // The executed action: sampled from the updated policy theta_t (its mean when frozen).
+        let st = self.state_tensor(s)?;
         let (mu, ls) = self.actor.dist(&st)?;
         let a = if self.learning { vec_of(&self.sample_actions(&mu, &ls)?)? } else { vec_of(&mu.tanh()?)? };
         self.profile.lap(Phase::LongAction, t);
         Ok([a[0], a[1]])
     }
 
-    /// Eq (11), one gradient step: -sum_i w_i log pi_theta(a_i | s) + beta_KL KL(pi_theta ||
-    /// pi_old) at s and at recent buffer states. Returns the loss before the step.
+    /// Eq (11), one gradient step: -(1/M) sum_s sum_i w_si log pi_theta(a_si | s) + beta_KL
+    /// KL(pi_theta || pi_old) at the M states `s` (back to back; `candidates` and `w` are M x N_c,
+    /// state-major, each state's weights summing to 1). Returns the loss before the step.
     pub fn m_step(&mut self, s: &[f32], candidates: &Tensor, w: &[f64], kl_weight: f64) -> Result<f64> {
         let n = candidates.dim(0)?;
+        let m = s.len() / OBS_DIM;
         let st = self.state_tensor(s)?;
         let (mu, ls) = self.actor.dist(&st)?;
+        let rep = |t: &Tensor| t.unsqueeze(1)?.broadcast_as((m, n / m, ACTION_DIM))?.reshape((n, ACTION_DIM));
         let wt = Tensor::from_vec(w.iter().map(|x| *x as f32).collect::<Vec<_>>(), n, &self.dev)?;
-        let logp = tanh_gaussian_log_prob(&mu.broadcast_as((n, ACTION_DIM))?, &ls.broadcast_as((n, ACTION_DIM))?, candidates)?;
-        let mut loss = ((logp * wt)?.sum_all()?.neg()? + (mean_penalty(&mu)? * self.cfg.actor_mean_penalty)?)?;
+        let logp = tanh_gaussian_log_prob(&rep(&mu)?, &rep(&ls)?, candidates)?;
+        let mut loss = (((logp * wt)?.sum_all()? / m as f64)?.neg()? + (mean_penalty(&mu)? * self.cfg.actor_mean_penalty)?)?;
         if kl_weight > 0.0 {
-            let mut states = s.to_vec();
-            states.extend(self.buffer.recent_states(self.cfg.online_batch));
-            let sb = self.state_tensor(&states)?;
-            let (mu_b, ls_b) = self.actor.dist(&sb)?;
-            let (mu_o, ls_o) = self.actor_target.dist(&sb)?;
-            let kl = gaussian_kl(&mu_b, &ls_b, &mu_o.detach(), &ls_o.detach())?.mean_all()?;
+            let (mu_o, ls_o) = self.actor_target.dist(&st)?;
+            let kl = gaussian_kl(&mu, &ls, &mu_o.detach(), &ls_o.detach())?.mean_all()?;
             loss = (loss + (kl * kl_weight)?)?;
         }
         let value = loss.to_scalar::<f32>()? as f64;

@@ -39,16 +39,32 @@ pub fn eta_dual(adv: &[f64], eta: f64, eps_kl: f64) -> f64 {
 /// Minimises the dual over eta > 0 with `steps` Newton steps on log eta, from `eta0`:
 /// g'(eta) = eps + log mean exp(A/eta) - E_w[A]/eta, g''(eta) = Var_w[A] / eta^3.
 pub fn fit_eta(adv: &[f64], eta0: f64, eps_kl: f64, steps: usize) -> f64 {
+    fit_eta_batch(&[adv], eta0, eps_kl, steps)
+}
+
+/// The dual over a batch of states sharing one temperature (MPO's E-step over a batch):
+/// g(eta) = eta * eps_KL + mean_s eta * log mean_i exp(A_si / eta).
+pub fn eta_dual_batch(adv: &[&[f64]], eta: f64, eps_kl: f64) -> f64 {
+    eps_kl * eta + adv.iter().map(|a| eta_dual(a, eta, 0.0)).sum::<f64>() / adv.len() as f64
+}
+
+/// [`fit_eta`] on the batch dual [`eta_dual_batch`]: the derivatives are the per-state ones
+/// averaged over the states.
+pub fn fit_eta_batch(adv: &[&[f64]], eta0: f64, eps_kl: f64, steps: usize) -> f64 {
     let mut log_eta = eta0.clamp(1e-3, 1e3).ln();
+    let ns = adv.len().max(1) as f64;
     for _ in 0..steps {
         let eta = log_eta.exp();
-        let w = posterior_weights(adv, eta);
-        let m = adv.iter().cloned().fold(f64::MIN, f64::max);
-        let lme = m / eta + (adv.iter().map(|a| ((a - m) / eta).exp()).sum::<f64>() / adv.len() as f64).ln();
-        let ew: f64 = w.iter().zip(adv).map(|(w, a)| w * a).sum();
-        let var: f64 = w.iter().zip(adv).map(|(w, a)| w * (a - ew).powi(2)).sum();
-        let g1 = eps_kl + lme - ew / eta;
-        let g2 = var / eta.powi(3);
+        let (mut g1, mut g2) = (eps_kl, 0.0);
+        for a in adv {
+            let w = posterior_weights(a, eta);
+            let m = a.iter().cloned().fold(f64::MIN, f64::max);
+            let lme = m / eta + (a.iter().map(|x| ((x - m) / eta).exp()).sum::<f64>() / a.len() as f64).ln();
+            let ew: f64 = w.iter().zip(a.iter()).map(|(w, x)| w * x).sum();
+            let var: f64 = w.iter().zip(a.iter()).map(|(w, x)| w * (x - ew).powi(2)).sum();
+            g1 += (lme - ew / eta) / ns;
+            g2 += var / eta.powi(3) / ns;
+        }
         // In log space: d/dlog = eta g1, d2/dlog2 = eta g1 + eta^2 g2.
         let (d1, d2) = (eta * g1, eta * g1 + eta * eta * g2);
         let step = if d2 > 1e-12 { d1 / d2 } else { d1.signum() * 0.5 };
@@ -76,6 +92,24 @@ mod tests {
         // Q_cost 20 with gamma 0.99 -> 0.2 per step; phi 0.5, Fear 0.6: 0.1 + 0.3 = 0.4.
         assert!((fear_cost(20.0, 0.6, 0.5, 0.99, true) - 0.4).abs() < 1e-12);
         assert!((fear_cost(20.0, 0.6, 0.5, 0.99, false) - 0.2).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_batch_dual_is_the_mean_of_the_states_duals() {
+        // Two states: A = [1, 0] and [0, 0]. At eta = 1, eps 0.1: state 1's term is
+        // log((e + 1) / 2) = 0.620115, state 2's is 0; g = 0.1 + (0.620115 + 0) / 2 = 0.410058.
+        let (a, b) = ([1.0, 0.0], [0.0, 0.0]);
+        assert!((eta_dual_batch(&[&a, &b], 1.0, 0.1) - 0.410058).abs() < 1e-6);
+        // One state: the single-state fit. Two copies of one state: the same eta.
+        let one = fit_eta(&a, 1.0, 0.1, 30);
+        assert!((fit_eta_batch(&[&a, &a], 1.0, 0.1, 30) - one).abs() < 1e-9);
+        // A state with no spread adds nothing to the KL, so the shared eta must be smaller
+        // (sharper weights at the informative state): the minimiser of the batch dual.
+        let shared = fit_eta_batch(&[&a, &b], 1.0, 0.1, 30);
+        assert!(shared < one, "{shared} vs {one}");
+        for d in [0.9, 1.1] {
+            assert!(eta_dual_batch(&[&a, &b], shared * d, 0.1) > eta_dual_batch(&[&a, &b], shared, 0.1));
+        }
     }
 
     #[test]

@@ -19,7 +19,8 @@ pub enum Phase {
     Imagination,
     /// Eq (4): the gate.
     Gate,
-    /// Eq (5)-(10): critics, Psi, the duals and the weights.
+    /// Eq (5)-(10): critics, Psi, the duals and the weights (buffer states' candidates and their
+    /// imagination included).
     EStep,
     /// Eq (11): the M-step's gradient step.
     MStep,
