@@ -352,7 +352,7 @@ impl Agent {
 
     /// Eq (5)-(6) and the advantages of eq (9) for M states' candidates (M x N_c rows,
     /// state-major): (Psi, Q_R - lambda Psi) per candidate.
-    fn advantages_of(&mut self, states: &[f32], candidates: &Tensor, fears: &[f64]) -> Result<(Vec<f64>, Vec<f64>)> {
+    pub fn advantages_of(&mut self, states: &[f32], candidates: &Tensor, fears: &[f64]) -> Result<(Vec<f64>, Vec<f64>)> {
         let n = candidates.dim(0)?;
         let m = states.len() / OBS_DIM;
         let st = self.state_tensor(states)?;
@@ -380,8 +380,11 @@ impl Agent {
         let rep = |t: &Tensor| t.unsqueeze(1)?.broadcast_as((m, nc, ACTION_DIM))?.reshape((m * nc, ACTION_DIM));
         let (mu, ls) = (rep(&mu)?, rep(&ls)?);
         let drawn_cands = self.sample_actions(&mu, &ls)?;
-        let drawn_fears: Vec<f64> =
-            if self.cfg.needs_imagination() { self.imagine(&drawn, &drawn_cands)?.into_iter().map(|x| x.0).collect() } else { vec![0.0; m * nc] };
+        // Their Fear matters only where it reaches the weights (lambda Psi with Fear in Psi):
+        // combos 4, 6 and 7 would imagine 16 x N_c candidates for nothing.
+        let a = &self.cfg.ablation;
+        let fear_weighs = self.cfg.needs_imagination() && a.fear_in_cost && a.fear_cost_multiplier;
+        let drawn_fears: Vec<f64> = if fear_weighs { self.imagine(&drawn, &drawn_cands)?.into_iter().map(|x| x.0).collect() } else { vec![0.0; m * nc] };
         let mut states = s.to_vec();
         states.extend(drawn);
         let mut all_fears = fears.to_vec();

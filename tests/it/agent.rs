@@ -127,6 +127,31 @@ fn the_m_step_treats_sampled_candidates_as_data() {
     assert_eq!(weights(&a), weights(&b));
 }
 
+#[test]
+fn the_batched_e_and_m_steps_keep_each_states_candidates_together() {
+    // Eq 11 over M states: rows are state-major (state s's candidates are rows s*N_c ..).
+    // Two states' advantages in one call are each state's own advantages; an M-step on one
+    // state written twice (weights repeated) has the loss of the M-step on it once.
+    let cfg = small(AgentConfig::default());
+    let mut a = Agent::new(cfg.clone(), 23).unwrap();
+    let (s1, s2) = (ToyEnv::new().reset(5).unwrap().state, ToyEnv::new().reset(9).unwrap().state);
+    let (c1, c2) = (a.sample_candidates(&s1).unwrap(), a.sample_candidates(&s2).unwrap());
+    let n = c1.dim(0).unwrap();
+    let f1: Vec<f64> = (0..n).map(|i| 0.01 * i as f64).collect();
+    let f2: Vec<f64> = (0..n).map(|i| 0.5 - 0.01 * i as f64).collect();
+    let (_, a1) = a.advantages_of(&s1, &c1, &f1).unwrap();
+    let (_, a2) = a.advantages_of(&s2, &c2, &f2).unwrap();
+    let both = candle_core::Tensor::cat(&[&c1, &c2], 0).unwrap();
+    let (_, a12) = a.advantages_of(&[s1.clone(), s2.clone()].concat(), &both, &[f1, f2].concat()).unwrap();
+    let close = |x: &[f64], y: &[f64]| x.iter().zip(y).all(|(p, q)| (p - q).abs() < 1e-5);
+    assert!(close(&a12[..n], &a1) && close(&a12[n..], &a2), "{a12:?} vs {a1:?} {a2:?}");
+    let w: Vec<f64> = (0..n).map(|i| (i as f64 + 1.0) / (n * (n + 1) / 2) as f64).collect();
+    let (mut x, mut y) = (Agent::new(cfg.clone(), 24).unwrap(), Agent::new(cfg, 24).unwrap());
+    let once = x.m_step(&s1, &c1, &w, 10.0).unwrap();
+    let twice = y.m_step(&[s1.clone(), s1.clone()].concat(), &candle_core::Tensor::cat(&[&c1, &c1], 0).unwrap(), &[w.clone(), w].concat(), 10.0).unwrap();
+    assert!((once - twice).abs() < 1e-5, "{once} vs {twice}");
+}
+
 /// 300 M-steps with uniform weights on fresh candidates at one state; returns the policy's
 /// (tanh(mean), log std) per action dimension before and after. `attached` builds the
 /// candidates with the graph attached (the pre-fix sampling), else as the online step does.

@@ -8,7 +8,10 @@
 //! use") and exits; it is then started again on a new port. So that a client never connects
 //! to another process's SUMO listening on the same port, it connects only once the listening
 //! socket on the port is one of its own child's (Linux: `/proc/net/tcp*` and
-//! `/proc/<pid>/fd`; elsewhere it connects as soon as the port accepts).
+//! `/proc/<pid>/fd`; elsewhere it connects as soon as the port accepts). Within one process
+//! (a sweep's parallel runs, the tests' 50 parallel starts) a port in use by one start is
+//! never handed to another: each chosen port is reserved until its SUMO is gone, so the race is
+//! left to starts in other processes.
 
 use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
@@ -27,6 +30,8 @@ pub struct SumoProcess {
     port: u16,
     stderr_path: PathBuf,
     program: String,
+    /// The port came from [`free_port`] and is reserved until this process is dropped.
+    reserved: bool,
 }
 
 /// How long to wait for SUMO to accept the connection before starting again on a new port.
@@ -35,10 +40,32 @@ const CONNECT_WINDOW: Duration = Duration::from_secs(20);
 pub const PORT_ATTEMPTS: usize = 8;
 
 fn free_port() -> Result<u16, TraciError> {
-    let l = TcpListener::bind(("127.0.0.1", 0))
-        .map_err(|source| TraciError::Io { context: "finding a free loopback port".into(), source })?;
-    let port = l.local_addr().map_err(|source| TraciError::Io { context: "reading the port".into(), source })?.port();
-    Ok(port)
+    loop {
+        let l = TcpListener::bind(("127.0.0.1", 0))
+            .map_err(|source| TraciError::Io { context: "finding a free loopback port".into(), source })?;
+        let port = l.local_addr().map_err(|source| TraciError::Io { context: "reading the port".into(), source })?.port();
+        // The kernel may hand a just-released port to another thread of this process while
+        // that thread's SUMO is still starting on it: take only ports nobody here holds.
+        if reserve(port) {
+            return Ok(port);
+        }
+    }
+}
+
+/// Ports this process's starts hold (from choosing them until their SUMO is dropped).
+static RESERVED: std::sync::Mutex<Vec<u16>> = std::sync::Mutex::new(Vec::new());
+
+fn reserve(port: u16) -> bool {
+    let mut r = RESERVED.lock().unwrap_or_else(|e| e.into_inner());
+    if r.contains(&port) {
+        return false;
+    }
+    r.push(port);
+    true
+}
+
+fn release(port: u16) {
+    RESERVED.lock().unwrap_or_else(|e| e.into_inner()).retain(|p| *p != port);
 }
 
 /// How a start attempt failed.
@@ -148,9 +175,9 @@ impl SumoProcess {
             .map_err(|source| TraciError::Io { context: format!("creating {}", log_dir.display()), source })?;
         let mut last_err = None;
         for attempt in 0..PORT_ATTEMPTS.max(first.len() + 1) {
-            let port = match first.get(attempt) {
-                Some(p) => *p,
-                None => free_port()?,
+            let (port, reserved) = match first.get(attempt) {
+                Some(p) => (*p, false),
+                None => (free_port()?, true),
             };
             let stderr_path = log_dir.join(format!("sumo-{}-{port}.stderr", std::process::id()));
             let stderr = File::create(&stderr_path)
@@ -165,8 +192,13 @@ impl SumoProcess {
                 .stderr(stderr)
                 .process_group(0)
                 .spawn()
-                .map_err(|e| TraciError::Spawn { program: program_s.clone(), reason: e.to_string(), stderr_tail: String::new() })?;
-            let mut proc = SumoProcess { child, port, stderr_path, program: program_s.clone() };
+                .map_err(|e| {
+                    if reserved {
+                        release(port);
+                    }
+                    TraciError::Spawn { program: program_s.clone(), reason: e.to_string(), stderr_tail: String::new() }
+                })?;
+            let mut proc = SumoProcess { child, port, stderr_path, program: program_s.clone(), reserved };
             match proc.connect() {
                 Ok(stream) => return Ok((proc, stream)),
                 Err(Start::Retry(e)) => last_err = Some(e), // proc dropped: killed and reaped
@@ -231,6 +263,9 @@ impl SumoProcess {
 impl Drop for SumoProcess {
     fn drop(&mut self) {
         self.kill();
+        if self.reserved {
+            release(self.port);
+        }
         let _ = std::fs::remove_file(&self.stderr_path);
     }
 }
@@ -238,6 +273,18 @@ impl Drop for SumoProcess {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_reserved_port_is_not_handed_out_again_until_released() {
+        let p = free_port().unwrap();
+        assert!(!reserve(p), "free_port reserved it");
+        let q = free_port().unwrap();
+        assert_ne!(p, q);
+        release(p);
+        assert!(reserve(p));
+        release(p);
+        release(q);
+    }
 
     #[test]
     fn listening_sockets_from_a_proc_table() {
