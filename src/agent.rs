@@ -367,28 +367,28 @@ impl Agent {
     }
 
     /// Eq (11)'s s_t ~ Buff: `online_batch` buffer states drawn uniformly, each with N_c fresh
-    /// candidates from the old policy and their imagined Fear, joining the current state.
-    /// Returns (the states, their candidates, their Fear), the current state's first.
+    /// candidates from the old policy, joining the current state. Their Fear is the one the
+    /// online step imagined at that state when it was visited (stored in the row), the same for
+    /// every candidate: imagining 16 x N_c more candidates a step cost 17 times the current
+    /// state's imagination (100 ms a step at the default sizes, `brainsad bench train`), and a
+    /// Fear shared by a state's candidates cancels in its weights (eq 9's softmax), so it moves
+    /// only lambda's E_q[Psi]. Returns (the states, their candidates, their Fear), the current
+    /// state's first.
     fn e_step_batch(&mut self, s: &[f32], candidates: &Tensor, fears: &[f64]) -> Result<(Vec<f32>, Tensor, Vec<f64>)> {
-        let drawn = self.buffer.sample(self.cfg.online_batch, Rows::All, &mut self.rng).s;
-        if drawn.is_empty() {
+        let batch = self.buffer.sample(self.cfg.online_batch, Rows::All, &mut self.rng);
+        if batch.len == 0 {
             return Ok((s.to_vec(), candidates.clone(), fears.to_vec()));
         }
         let nc = self.cfg.candidates;
-        let m = drawn.len() / OBS_DIM;
-        let (mu, ls) = self.actor.dist(&self.state_tensor(&drawn)?)?;
+        let m = batch.len;
+        let (mu, ls) = self.actor.dist(&self.state_tensor(&batch.s)?)?;
         let rep = |t: &Tensor| t.unsqueeze(1)?.broadcast_as((m, nc, ACTION_DIM))?.reshape((m * nc, ACTION_DIM));
         let (mu, ls) = (rep(&mu)?, rep(&ls)?);
         let drawn_cands = self.sample_actions(&mu, &ls)?;
-        // Their Fear matters only where it reaches the weights (lambda Psi with Fear in Psi):
-        // combos 4, 6 and 7 would imagine 16 x N_c candidates for nothing.
-        let a = &self.cfg.ablation;
-        let fear_weighs = self.cfg.needs_imagination() && a.fear_in_cost && a.fear_cost_multiplier;
-        let drawn_fears: Vec<f64> = if fear_weighs { self.imagine(&drawn, &drawn_cands)?.into_iter().map(|x| x.0).collect() } else { vec![0.0; m * nc] };
         let mut states = s.to_vec();
-        states.extend(drawn);
+        states.extend(batch.s);
         let mut all_fears = fears.to_vec();
-        all_fears.extend(drawn_fears);
+        all_fears.extend(batch.fear.iter().flat_map(|f| std::iter::repeat_n(*f as f64, nc)));
         Ok((states, Tensor::cat(&[candidates, &drawn_cands], 0)?, all_fears))
     }
 

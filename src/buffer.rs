@@ -44,6 +44,8 @@ pub struct Batch {
     pub done: Vec<f32>,
     pub col: Vec<f32>,
     pub bound_next: Vec<f32>,
+    /// The Fear the online step imagined at the row's state (its prior action's).
+    pub fear: Vec<f32>,
 }
 
 impl Batch {
@@ -57,6 +59,7 @@ impl Batch {
         self.done.push(row.done as u8 as f32);
         self.col.push(row.col as u8 as f32);
         self.bound_next.push(row.bound_next);
+        self.fear.push(row.fear);
     }
 }
 
