@@ -33,8 +33,12 @@ pub enum Command {
     Scene(SceneCommand),
     /// The runs an experiment spec expands into, with their status.
     Plan(crate::sweep::PlanArgs),
-    /// Run an experiment spec's runs (skipping completed ones).
+    /// Run an experiment spec's runs (skipping completed ones), here or as a Slurm job array.
     Sweep(crate::sweep::SweepArgs),
+    /// Make exactly one run of a spec (--id RUN-ID or --index N), with a sweep's claims and markers.
+    Run(crate::run_one::RunArgs),
+    /// A spec's progress, read from its run directories (failures with their reasons).
+    Status(crate::run_one::StatusArgs),
     /// Tables 1-5 and training curves from a results directory.
     Report(crate::report::ReportArgs),
     /// Open a run's Rerun recording in the viewer (or --print its contents).
@@ -175,6 +179,8 @@ pub fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
+        Command::Run(args) => crate::run_one::run(&args, sumo_flag),
+        Command::Status(args) => crate::run_one::status(&args),
         Command::Report(args) => crate::report::report(&args),
         Command::View(args) => crate::view::view(&args),
         Command::Bench(BenchCommand::Env(args)) => crate::bench_env::run(sumo_flag, &args),

@@ -44,8 +44,50 @@ pub struct SweepArgs {
     /// failures (a bad scene, a non-finite loss) are never retried.
     #[arg(long, default_value_t = 1)]
     pub retries: u32,
+    /// Only the i-th of n disjoint slices of the plan (0 <= i < n): the runs at plan positions
+    /// i, i + n, i + 2n, ... For any scheduler: a cron job, a Kubernetes indexed Job, GNU parallel.
+    #[arg(long, value_name = "i/n", value_parser = parse_shard)]
+    pub shard: Option<Shard>,
+    /// Where the runs run: `local` (this machine, -j at once) or `slurm` (one job array).
+    #[arg(long, value_enum, default_value_t = Backend::Local)]
+    pub backend: Backend,
+    #[command(flatten)]
+    pub slurm: crate::slurm::SlurmArgs,
     #[command(flatten)]
     pub select: Selection,
+}
+
+/// Where a sweep's runs run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Backend {
+    Local,
+    Slurm,
+}
+
+/// `--shard i/n`: slice `index` of `count`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shard {
+    pub index: usize,
+    pub count: usize,
+}
+
+impl Shard {
+    /// Does plan position `k` belong to this slice? Slices are strided (k mod n), so each gets
+    /// every scene and method in turn: with 10 runs and n = 3, slice 0 has 0, 3, 6, 9.
+    pub fn keeps(&self, k: usize) -> bool {
+        k % self.count == self.index
+    }
+}
+
+/// Parses `--shard i/n`.
+pub fn parse_shard(s: &str) -> std::result::Result<Shard, String> {
+    let bad = || format!("`{s}`: expected i/n with 0 <= i < n, e.g. --shard 0/4 (the first of four slices)");
+    let (i, n) = s.split_once('/').ok_or_else(bad)?;
+    let (index, count): (usize, usize) = (i.trim().parse().map_err(|_| bad())?, n.trim().parse().map_err(|_| bad())?);
+    if count == 0 || index >= count {
+        return Err(bad());
+    }
+    Ok(Shard { index, count })
 }
 
 /// Where a spec's runs go and which of them a command handles.
@@ -197,6 +239,11 @@ pub fn plan(args: &PlanArgs) -> Result<()> {
     print_quietly(&text)
 }
 
+/// The runs of slice `shard` of a plan.
+pub fn shard_of(planned: Vec<PlannedRun>, shard: Shard) -> Vec<PlannedRun> {
+    planned.into_iter().enumerate().filter(|(k, _)| shard.keeps(*k)).map(|(_, r)| r).collect()
+}
+
 /// What a sweep ended with.
 #[derive(Debug, Default)]
 pub struct SweepSummary {
@@ -211,7 +258,8 @@ pub struct SweepSummary {
 }
 
 /// How one run of the sweep ended.
-enum Outcome {
+#[derive(Debug)]
+pub enum Outcome {
     Done,
     /// Finished by another process between the plan and the claim.
     DoneElsewhere,
@@ -223,7 +271,14 @@ enum Outcome {
 }
 
 pub fn sweep(args: &SweepArgs, sumo_flag: Option<&Path>) -> Result<SweepSummary> {
-    let (out, planned) = plan_runs(&args.spec, &args.select)?;
+    if args.backend == Backend::Slurm {
+        return crate::slurm::sweep(args, sumo_flag);
+    }
+    crate::slurm::reject_slurm_flags(&args.slurm)?;
+    let (out, mut planned) = plan_runs(&args.spec, &args.select)?;
+    if let Some(shard) = args.shard {
+        planned = shard_of(planned, shard);
+    }
     let sumo = crate::sumo::locate(sumo_flag)?;
     std::fs::create_dir_all(&out).map_err(|e| Error::io(&out, e))?;
     let todo: Vec<&PlannedRun> = planned
@@ -332,19 +387,8 @@ pub fn sweep(args: &SweepArgs, sumo_flag: Option<&Path>) -> Result<SweepSummary>
     Ok(summary)
 }
 
-/// Claims and makes one run: retries transient failures up to `--retries` times, records a
-/// failure for good in `FAILED` (class, attempts, reason, the log's last lines), and releases
-/// the claim after `DONE` or `FAILED` is written (or on Ctrl-C, leaving the run to redo).
+/// One run of the sweep with its progress bar.
 fn one_run(r: &PlannedRun, args: &SweepArgs, sumo: &crate::sumo::Sumo, bars: &MultiProgress, stop: &AtomicBool) -> Result<Outcome> {
-    let Some(claim) = crate::claim::acquire(&r.dir)? else {
-        return Ok(Outcome::RunningElsewhere);
-    };
-    // Another sweep may have finished (or failed) the run since the plan was made.
-    match run::status(&r.dir) {
-        Status::Done => return Ok(Outcome::DoneElsewhere),
-        Status::Failed if !args.rerun_failed || r.status != Status::Failed => return Ok(Outcome::FailedElsewhere),
-        _ => {}
-    }
     let bar = bars.add(ProgressBar::new(r.episodes as u64));
     bar.set_style(ProgressStyle::with_template("  {prefix:40} episode {pos}/{len} {msg}").expect("template"));
     bar.set_prefix(r.run.slug());
@@ -353,10 +397,39 @@ fn one_run(r: &PlannedRun, args: &SweepArgs, sumo: &crate::sumo::Sumo, bars: &Mu
         bar.set_position(k as u64);
         bar.set_message(format!("SR {:.0}%", 100.0 * sr));
     };
+    let retry_note = |attempt: u32, e: &Error| bar.set_message(format!("retry {attempt} after: {e}"));
+    let outcome = make_run(r, RunPolicy { retries: args.retries, rerun_failed: args.rerun_failed }, sumo, &progress, &retry_note, stop);
+    bar.finish_and_clear();
+    outcome
+}
+
+/// What [`make_run`] may redo.
+#[derive(Debug, Clone, Copy)]
+pub struct RunPolicy {
+    /// Retries of transient failures.
+    pub retries: u32,
+    /// Redo a run recorded as failed.
+    pub rerun_failed: bool,
+}
+
+/// The claim protocol around one run, for every backend: claims the run, checks `DONE` and
+/// `FAILED` again, makes it, retries transient failures up to `policy.retries` times, records
+/// a failure for good in `FAILED` (class, attempts, reason, the log's last lines), and releases
+/// the claim after `DONE` or `FAILED` is written (or on a stop, leaving the run to redo).
+pub fn make_run(r: &PlannedRun, policy: RunPolicy, sumo: &crate::sumo::Sumo, progress: run::Progress, retry_note: &dyn Fn(u32, &Error), stop: &AtomicBool) -> Result<Outcome> {
+    let Some(claim) = crate::claim::acquire(&r.dir)? else {
+        return Ok(Outcome::RunningElsewhere);
+    };
+    // Another sweep may have finished (or failed) the run since the plan was made.
+    match run::status(&r.dir) {
+        Status::Done => return Ok(Outcome::DoneElsewhere),
+        Status::Failed if !policy.rerun_failed || r.status != Status::Failed => return Ok(Outcome::FailedElsewhere),
+        _ => {}
+    }
     let mut attempts = 0;
     let outcome = loop {
         attempts += 1;
-        let e = match run::execute(&r.run, &r.dir, sumo, &progress, stop) {
+        let e = match run::execute(&r.run, &r.dir, sumo, progress, stop) {
             Ok(()) => break Outcome::Done,
             Err(e) => e,
         };
@@ -370,15 +443,14 @@ fn one_run(r: &PlannedRun, args: &SweepArgs, sumo: &crate::sumo::Sumo, bars: &Mu
         if stop.load(Ordering::SeqCst) {
             break Outcome::Interrupted;
         }
-        if class == run::FailureClass::Transient && attempts <= args.retries {
-            bar.set_message(format!("retry {attempts} after: {e}"));
+        if class == run::FailureClass::Transient && attempts <= policy.retries {
+            retry_note(attempts, &e);
             continue;
         }
         let reason = format!("{e} ({} failure, {attempts} attempt{})", class.as_str(), if attempts == 1 { "" } else { "s" });
         let _ = run::write_failed(&r.dir, class, attempts, &e.to_string());
         break Outcome::Failed(reason);
     };
-    bar.finish_and_clear();
     drop(claim); // after DONE / FAILED
     Ok(outcome)
 }

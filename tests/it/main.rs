@@ -7,6 +7,7 @@ mod common;
 mod custom;
 mod scenes;
 mod spec_errors;
+mod slurm;
 mod sweep;
 mod sweep_claims;
 mod toy;
