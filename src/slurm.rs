@@ -261,7 +261,7 @@ fn record(r: &PlannedRun, job: &str, task: usize, row: Option<&TaskRow>, log: &P
     }
     let state = state_of(row);
     let class = slurm_failure_class(state);
-    let reason = format!("slurm: {said}; task log {}", log.display());
+    let reason = if log.is_file() { format!("slurm: {said}; task log {}", log.display()) } else { format!("slurm: {said}") };
     run::write_failed(&r.dir, class, 1, &reason)?;
     run::write_marker(&r.dir, run::FAILED, &format!("{}slurm: {said}\n", std::fs::read_to_string(&path).unwrap_or_default()))?;
     Ok(Ended::Failed { reason: format!("{reason} ({} failure)", class.as_str()), resubmit: resubmits(state) })

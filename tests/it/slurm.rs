@@ -206,3 +206,96 @@ fn scancel_from_outside_leaves_no_run_marked_done_that_is_not() {
     assert!(not_done >= 2, "the pending tasks were cancelled before they ran: {out}");
     assert!(out.contains(&format!("{not_done} failed")), "{out}");
 }
+
+#[test]
+fn ctrl_c_cancels_exactly_our_jobs_and_leaves_their_runs_to_redo() {
+    if !cluster() {
+        return;
+    }
+    let dir = tempdir("slurm-ctrl-c");
+    let spec = write_spec(
+        &dir,
+        "name: i\nscenes: [A]\nmethods: [combo-01-full]\nrounds: 2\nepisodes: 3\nmax_steps: 80\noutput: out\n\
+         agent: {ensemble_size: 2, horizon: 2, candidates: 8, hidden: 32, warmup_steps: 40, batch_size: 16}\n",
+    );
+    // A job of somebody else's, which our Ctrl-C must leave alone.
+    let other = Command::new("sbatch").args(["--parsable", "--wrap", "sleep 30", "-o", "/dev/null"]).output().unwrap();
+    let other = String::from_utf8_lossy(&other.stdout).trim().to_string();
+    let scratch = dir.join("scratch");
+    let child = bin().current_dir(&dir).args(slurm_sweep(spec.to_str().unwrap(), scratch.to_str().unwrap())).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    let out_dir = dir.join("out");
+    let started = || brainsad::run::find_runs(&out_dir).iter().any(|d| std::fs::read_to_string(d.join("log.txt")).is_ok_and(|l| l.contains("episode 0 ")));
+    while !started() {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert!(Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap().success());
+    let o = child.wait_with_output().unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(130), "{out}\n{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.contains("interrupted (cancelled runs are left to redo)"), "{out}");
+    let job = job_id(&out_dir).unwrap();
+    let state = |id: &str| String::from_utf8_lossy(&Command::new("squeue").args(["-h", "-t", "all", "-j", id, "-o", "%T"]).output().unwrap().stdout).to_string();
+    assert!(state(&job).lines().all(|s| s == "CANCELLED" || s == "COMPLETED"), "{}", state(&job));
+    assert!(state(&other).lines().all(|s| s == "RUNNING" || s == "PENDING"), "not our job: {}", state(&other));
+    let _ = Command::new("scancel").arg(&other).status();
+    // Nothing failed, nothing marked done that is not: the next sweep makes them.
+    for d in brainsad::run::find_runs(&out_dir) {
+        assert!(!d.join("FAILED").exists(), "{}", d.display());
+        assert!(!d.join("DONE").exists() || d.join("metrics.json").is_file());
+    }
+    let (_, status, _) = run_in(&dir, &["status", spec.to_str().unwrap()]);
+    assert!(status.contains(" 0 failed"), "{status}");
+}
+
+#[test]
+fn shards_split_a_plan_and_run_makes_one_run_by_index_or_id() {
+    let dir = tempdir("shards");
+    let spec = write_spec(&dir, "name: s\nscenes: [A]\nmethods: [scripted-idm]\nrounds: 3\nepisodes: 1\nmax_steps: 20\noutput: out\n");
+    let spec = spec.to_str().unwrap();
+    // Slices 0/2 and 1/2 of three runs: positions 0, 2 and 1.
+    for (shard, made) in [("0/2", 2), ("1/2", 1)] {
+        let (code, out, err) = run_in(&dir, &["sweep", spec, "-j", "1", "--shard", shard]);
+        assert_eq!(code, 0, "{out}{err}");
+        assert!(out.contains(&format!("{made} runs done now, 0 already done, 0 failed")), "{shard}: {out}");
+    }
+    let (_, status, _) = run_in(&dir, &["status", spec]);
+    assert!(status.contains("3 runs in out: 3 done"), "{status}");
+    // One run by id: already done; by index after removing it: made again.
+    let plan: serde_json::Value = serde_json::from_str(&run_in(&dir, &["plan", spec, "--json"]).1).unwrap();
+    let (code, out, _) = run_in(&dir, &["run", spec, "--id", plan[1]["id"].as_str().unwrap()]);
+    assert_eq!(code, 0, "{out}");
+    assert!(out.starts_with("run A-scripted-idm-r1: already done -> out/A-scripted-idm-r1-"), "{out}");
+    std::fs::remove_dir_all(dir.join(plan[2]["dir"].as_str().unwrap())).unwrap();
+    let (code, out, err) = run_in(&dir, &["run", spec, "--index", "2"]);
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(out.starts_with("run A-scripted-idm-r2: done -> out/A-scripted-idm-r2-"), "{out}");
+    assert!(dir.join(plan[2]["dir"].as_str().unwrap()).join("DONE").is_file());
+}
+
+/// The flag errors of `run`, `status` and the backends, snapshotted: each names the flag, the
+/// bad value and the fix, with exit code 2.
+#[test]
+fn backend_flag_errors_snapshot() {
+    let dir = tempdir("backend-flags");
+    let spec = write_spec(&dir, "name: s\nscenes: [A]\nmethods: [scripted-idm]\nrounds: 2\nepisodes: 1\noutput: out\n");
+    let spec = spec.to_str().unwrap();
+    let cases: &[&[&str]] = &[
+        &["sweep", spec, "--shard", "2/2"],
+        &["sweep", spec, "--partition", "cpu"],
+        &["sweep", spec, "--backend", "slurm", "-j", "2"],
+        &["sweep", spec, "--backend", "slurm", "--poll", "300"],
+        &["sweep", spec, "--backend", "slurm", "--array-parallelism", "0"],
+        &["run", spec, "--index", "2"],
+        &["run", spec, "--id", "nope"],
+    ];
+    let mut report = String::new();
+    for args in cases {
+        let (code, out, err) = run_in(&dir, args);
+        let shown: Vec<&str> = args.iter().map(|a| if *a == spec { "spec.yaml" } else { a }).collect();
+        let err = err.replace(spec, "spec.yaml");
+        let first = err.lines().find(|l| l.starts_with("error") || l.starts_with("brainsad: error")).unwrap_or("");
+        report += &format!("$ brainsad {}\nexit {code}{}\n{first}\n\n", shown.join(" "), if out.is_empty() { "" } else { " (with stdout)" });
+    }
+    assert!(!dir.join("out").exists(), "nothing written");
+    crate::sweep::snapshot("backend_errors.txt", &report);
+}
