@@ -263,7 +263,13 @@ fn record(r: &PlannedRun, job: &str, task: usize, row: Option<&TaskRow>, log: &P
     let class = slurm_failure_class(state);
     let reason = if log.is_file() { format!("slurm: {said}; task log {}", log.display()) } else { format!("slurm: {said}") };
     run::write_failed(&r.dir, class, 1, &reason)?;
-    run::write_marker(&r.dir, run::FAILED, &format!("{}slurm: {said}\n", std::fs::read_to_string(&path).unwrap_or_default()))?;
+    // The task's own output (a shell error when brainsad could not even start on the node).
+    let task_log = std::fs::read_to_string(log).unwrap_or_default();
+    let lines: Vec<&str> = task_log.lines().collect();
+    let tail = lines[lines.len().saturating_sub(run::FAILED_LOG_LINES)..].join("\n");
+    let text = std::fs::read_to_string(&path).unwrap_or_default();
+    let text = if tail.is_empty() { text } else { format!("{text}\nlast lines of the task log {}:\n{tail}\n", log.display()) };
+    run::write_marker(&r.dir, run::FAILED, &format!("{text}slurm: {said}\n"))?;
     Ok(Ended::Failed { reason: format!("{reason} ({} failure)", class.as_str()), resubmit: resubmits(state) })
 }
 
@@ -272,13 +278,27 @@ fn record(r: &PlannedRun, job: &str, task: usize, row: Option<&TaskRow>, log: &P
 fn follow(job: &str, dir: &Path, runs: &[&PlannedRun], every: Duration, stop: &AtomicBool, ours: &[String], bar: &ProgressBar) -> Result<Vec<Ended>> {
     let mut ended: Vec<Option<Ended>> = vec![None; runs.len()];
     let mut cancelled_at: Option<Instant> = None;
+    let mut squeue_errors = 0u32;
     loop {
         if stop.load(Ordering::SeqCst) && cancelled_at.is_none() {
             bar.println(format!("brainsad: cancelling job(s) {}", ours.join(" ")));
             slurm_cmd("scancel", ours)?;
             cancelled_at = Some(Instant::now());
         }
-        let rows = poll(job)?;
+        // squeue can time out on a busy controller: tolerated for a minute of polls.
+        let rows = match poll(job) {
+            Ok(rows) => {
+                squeue_errors = 0;
+                rows
+            }
+            Err(e) if squeue_errors * every < Duration::from_secs(60) => {
+                squeue_errors += 1;
+                bar.println(format!("brainsad: squeue failed ({e}); trying again in {} s", every.as_secs()));
+                std::thread::sleep(every);
+                continue;
+            }
+            Err(e) => return Err(e),
+        };
         let mut running = 0;
         for (k, r) in runs.iter().enumerate() {
             if ended[k].is_some() {

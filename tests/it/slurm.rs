@@ -215,14 +215,17 @@ fn ctrl_c_cancels_exactly_our_jobs_and_leaves_their_runs_to_redo() {
     let dir = tempdir("slurm-ctrl-c");
     let spec = write_spec(
         &dir,
-        "name: i\nscenes: [A]\nmethods: [combo-01-full]\nrounds: 2\nepisodes: 3\nmax_steps: 80\noutput: out\n\
+        "name: i\nscenes: [A]\nmethods: [combo-01-full]\nrounds: 3\nepisodes: 3\nmax_steps: 80\noutput: out\n\
          agent: {ensemble_size: 2, horizon: 2, candidates: 8, hidden: 32, warmup_steps: 40, batch_size: 16}\n",
     );
-    // A job of somebody else's, which our Ctrl-C must leave alone.
-    let other = Command::new("sbatch").args(["--parsable", "--wrap", "sleep 30", "-o", "/dev/null"]).output().unwrap();
+    // A job of somebody else's, which our Ctrl-C must leave alone (held: it takes no CPU).
+    let other = Command::new("sbatch").args(["--parsable", "--hold", "--wrap", "sleep 1", "-o", "/dev/null"]).output().unwrap();
     let other = String::from_utf8_lossy(&other.stdout).trim().to_string();
     let scratch = dir.join("scratch");
-    let child = bin().current_dir(&dir).args(slurm_sweep(spec.to_str().unwrap(), scratch.to_str().unwrap())).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    // One task at a time, so tasks are still pending when Ctrl-C comes.
+    let mut args = slurm_sweep(spec.to_str().unwrap(), scratch.to_str().unwrap());
+    args.extend(["--array-parallelism", "1"]);
+    let child = bin().current_dir(&dir).args(&args).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
     let out_dir = dir.join("out");
     let started = || brainsad::run::find_runs(&out_dir).iter().any(|d| std::fs::read_to_string(d.join("log.txt")).is_ok_and(|l| l.contains("episode 0 ")));
     while !started() {
@@ -236,7 +239,7 @@ fn ctrl_c_cancels_exactly_our_jobs_and_leaves_their_runs_to_redo() {
     let job = job_id(&out_dir).unwrap();
     let state = |id: &str| String::from_utf8_lossy(&Command::new("squeue").args(["-h", "-t", "all", "-j", id, "-o", "%T"]).output().unwrap().stdout).to_string();
     assert!(state(&job).lines().all(|s| s == "CANCELLED" || s == "COMPLETED"), "{}", state(&job));
-    assert!(state(&other).lines().all(|s| s == "RUNNING" || s == "PENDING"), "not our job: {}", state(&other));
+    assert_eq!(state(&other).trim(), "PENDING", "not our job");
     let _ = Command::new("scancel").arg(&other).status();
     // Nothing failed, nothing marked done that is not: the next sweep makes them.
     for d in brainsad::run::find_runs(&out_dir) {
