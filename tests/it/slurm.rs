@@ -18,7 +18,9 @@ fn cluster() -> bool {
         let root = Command::new("id").arg("-u").output().is_ok_and(|o| String::from_utf8_lossy(&o.stdout).trim() == "0");
         let apt = Command::new("sh").args(["-c", "command -v apt-get"]).output().is_ok_and(|o| o.status.success());
         if !root || !apt {
-            eprintln!("SKIPPED the Slurm tests: they start a local Slurm cluster with scripts/slurm-local.sh, which needs root and apt-get (root: {root}, apt-get: {apt})");
+            // Straight to stderr, past the test harness's capture, so a passing run shows it.
+            use std::io::Write;
+            let _ = writeln!(std::io::stderr(), "SKIPPED the Slurm tests: they start a local Slurm cluster with scripts/slurm-local.sh, which needs root and apt-get (root: {root}, apt-get: {apt})");
             return false;
         }
         let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/slurm-local.sh");
