@@ -18,9 +18,17 @@ PACKAGES=(slurmctld slurmd slurm-client munge)
 
 die() { echo "slurm-local: $*" >&2; exit 1; }
 
+alive() { # process $1 exists, is named $2 and is not a zombie (a container's pid 1 may never reap)
+  local stat
+  stat=$(cat "/proc/$1/stat" 2>/dev/null) || return 1
+  [[ "$(cat "/proc/$1/comm" 2>/dev/null)" == "$2" ]] && [[ "${stat##*) }" != Z* ]]
+}
+
 running() { # a daemon named $1 is running (by its pid file $2, else by name)
-  [[ -f "$2" ]] && kill -0 "$(cat "$2")" 2>/dev/null && return 0
-  pgrep -x "$1" >/dev/null 2>&1
+  [[ -f "$2" ]] && alive "$(cat "$2")" "$1" && return 0
+  local pid
+  for pid in $(pgrep -x "$1" 2>/dev/null); do alive "$pid" "$1" && return 0; done
+  return 1
 }
 
 install_packages() {
@@ -95,9 +103,10 @@ start() {
     /usr/sbin/slurmd
     record slurmd:/run/slurmd.pid
   fi
-  local state=""
-  for _ in $(seq 1 100); do
-    state=$(sinfo -h -N -o %T 2>/dev/null | head -1 || true)
+  local state="" deadline=$((SECONDS + 20))
+  while (( SECONDS < deadline )); do
+    # sinfo waits long for a controller that is not up: bounded.
+    state=$(timeout 3 sinfo -h -N -o %T 2>/dev/null | head -1 || true)
     case "$state" in idle|mixed|allocated|completing) echo "slurm-local: node $(hostname -s) $state"; return 0;; esac
     sleep 0.2
   done
@@ -108,8 +117,10 @@ stop() {
   [[ -f $STATE/started ]] || { echo "slurm-local: nothing started by this script"; return 0; }
   # Reverse order: slurmd, slurmctld, munged.
   tac "$STATE/started" | while IFS=: read -r name pidfile; do
-    if [[ -f $pidfile ]] && pid=$(cat "$pidfile") && [[ "$(cat /proc/"$pid"/comm 2>/dev/null)" == "$name" ]]; then
-      kill "$pid" && echo "slurm-local: stopped $name ($pid)"
+    if [[ -f $pidfile ]] && pid=$(cat "$pidfile") && alive "$pid" "$name"; then
+      kill "$pid"
+      for _ in $(seq 1 50); do alive "$pid" "$name" || break; sleep 0.2; done
+      echo "slurm-local: stopped $name ($pid)"
     fi
   done
   rm -f "$STATE/started"
