@@ -8,6 +8,7 @@ mod custom;
 mod metrics;
 mod scenes;
 mod spec_errors;
+mod slurm;
 mod sweep;
 mod sweep_claims;
 mod toy;
