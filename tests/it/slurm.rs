@@ -74,11 +74,11 @@ fn a_four_run_array_matches_a_local_sweep_and_a_second_submission_submits_nothin
     eprintln!("4-run smoke spec: slurm array {:.1} s, local sweep -j 2 {:.1} s", slurm_time.as_secs_f64(), local_time.as_secs_f64());
     assert_eq!(metrics_of(&results), metrics_of(&local.join("results/smoke")));
     for d in [&dir, &local] {
-        let (code, o, e) = run_in(d, &["report", "results"]);
+        let (code, o, e) = run_in(d, &["report", spec]);
         assert_eq!(code, 0, "{o}{e}");
     }
-    for f in ["report.md", "table1.csv"] {
-        let read = |d: &Path| std::fs::read_to_string(d.join("results/report").join(f)).unwrap();
+    for f in ["report.md", "tables.csv"] {
+        let read = |d: &Path| std::fs::read_to_string(d.join("results/smoke/report").join(f)).unwrap();
         assert_eq!(read(&dir), read(&local), "{f}");
     }
     // Everything done: a second submission submits nothing.
