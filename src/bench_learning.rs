@@ -198,7 +198,7 @@ pub fn tabulate(planned: &[PlannedRun], size: u32) -> Result<(String, String)> {
 
 pub fn run(args: &BenchLearningArgs, sumo_flag: Option<&Path>) -> Result<()> {
     if !args.no_run {
-        let sweep = SweepArgs { spec: args.spec.clone(), jobs: args.jobs, rerun_failed: false, fail_fast: false, retries: 1, select: Default::default() };
+        let sweep = SweepArgs { spec: args.spec.clone(), jobs: args.jobs, rerun_failed: false, fail_fast: false, retries: 1, live: None, select: Default::default() };
         let s = crate::sweep::sweep(&sweep, sumo_flag)?;
         if s.interrupted {
             return Err(Error::Interrupted);

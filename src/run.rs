@@ -23,7 +23,7 @@ use crate::spec::{Method, RunSpec, SceneRef};
 use crate::sumo::Sumo;
 use crate::sumo_env::{EnvOptions, SumoEnv};
 use crate::tables::TableWriter;
-use crate::trace::{TraceWriter, TRACE_FILE};
+use crate::trace::{RecordingMeta, TraceTargets, TraceWriter, TRACE_FILE};
 use crate::train::{evaluate, train, EpisodeStats, Observer};
 
 pub const DONE: &str = "DONE";
@@ -185,13 +185,13 @@ impl Observer for RunObserver<'_> {
     fn step(&mut self, episode: u32, step: u32, _obs: &Observation, trace: &StepTrace, t: &Transition) -> Result<()> {
         self.tables.step(episode, step, trace.action, t, Some(trace));
         if let Some(w) = self.trace.as_mut() {
-            w.step(step, trace.action, t, Some(trace));
+            w.step(episode, step, trace.action, t, Some(trace))?;
         }
         Ok(())
     }
     fn offline(&mut self, loss: &LossTrace) -> Result<()> {
         if let Some(w) = self.trace.as_mut() {
-            w.loss(loss);
+            w.loss(loss)?;
         }
         if loss.update % 100 == 0 {
             let _ = writeln!(self.log, "offline update {}: {loss:?}", loss.update);
@@ -223,22 +223,40 @@ impl Observer for RunObserver<'_> {
     }
 }
 
-fn open_env(run: &RunSpec, sumo: &Sumo, dir: &Path) -> Result<SumoEnv> {
+fn open_env(run: &RunSpec, sumo: &Sumo, dir: &Path, live: bool) -> Result<SumoEnv> {
     let custom = match &run.scene {
         SceneRef::Custom(c) => CustomEgo { id: c.ego.clone(), route: c.ego_route.clone(), depart: c.ego_depart },
         SceneRef::Name(_) => CustomEgo::default(),
     };
     let scene = prepare(&run.scene_arg, sumo, &custom)?;
     // The traces draw the neighbours, so the environment reports every vehicle's pose.
-    let opts = EnvOptions { record_poses: run.trace.enabled, max_steps: run.max_steps, log_dir: dir.join("sumo") };
+    let opts = EnvOptions { record_poses: run.trace.enabled || live, max_steps: run.max_steps, log_dir: dir.join("sumo") };
     SumoEnv::new(sumo, scene, opts)
 }
 
 /// The evaluation episodes report no progress of their own.
 fn no_progress(_: u32, _: u32, _: f64) {}
 
-/// Runs `run` in `dir` from scratch (an old partial directory is cleared first).
-pub fn execute(run: &RunSpec, dir: &Path, sumo: &Sumo, progress: Progress, stop: &AtomicBool) -> Result<()> {
+/// The recordings' name and properties for `run`.
+fn recording_meta(run: &RunSpec, commit: &str, dirty: bool) -> RecordingMeta {
+    let method = if run.variant == "default" { run.method.label() } else { format!("{}-{}", run.method.label(), run.variant) };
+    let run_label = format!("{} · {method} · r{}", run.scene.label(), run.round);
+    let commit = if dirty { format!("{commit} (dirty)") } else { commit.to_string() };
+    let properties = [
+        ("spec", run.spec.clone()),
+        ("scene", run.scene.label()),
+        ("method", method),
+        ("round", run.round.to_string()),
+        ("seed", run.seed.to_string()),
+        ("commit", commit),
+        ("config", serde_yaml::to_string(run).expect("run serialises")),
+    ];
+    RecordingMeta { run_label, properties: properties.into() }
+}
+
+/// Runs `run` in `dir` from scratch (an old partial directory is cleared first); `live`, a
+/// viewer's address, also streams the run to that viewer (`sweep --live`).
+pub fn execute(run: &RunSpec, dir: &Path, sumo: &Sumo, progress: Progress, stop: &AtomicBool, live: Option<&str>) -> Result<()> {
     if dir.exists() {
         std::fs::remove_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     }
@@ -261,10 +279,12 @@ pub fn execute(run: &RunSpec, dir: &Path, sumo: &Sumo, progress: Progress, stop:
     write_json(&dir.join("provenance.json"), &prov)?;
     let log_path = dir.join("log.txt");
     let log = std::fs::File::create(&log_path).map_err(|e| Error::io(&log_path, e))?;
-    let mut env = open_env(run, sumo, dir)?;
-    let trace = if run.trace.enabled {
+    let mut env = open_env(run, sumo, dir, live.is_some())?;
+    let targets = TraceTargets { file: run.trace.enabled.then(|| dir.join(TRACE_FILE)), live: live.map(str::to_string) };
+    let trace = if targets.file.is_some() || targets.live.is_some() {
         let risk = (run.agent.dist_risk, run.agent.ttc_risk);
-        Some(TraceWriter::create(&dir.join(TRACE_FILE), run.trace.clone(), run.episodes, env.network(), risk, env.scene().sensing_radius)?)
+        let meta = recording_meta(run, &prov.git_commit, prov.git_dirty);
+        Some(TraceWriter::create(&targets, run.trace.clone(), meta, run.episodes, env.network(), risk, env.scene().sensing_radius)?)
     } else {
         None
     };
@@ -326,7 +346,7 @@ fn drive_scripted(env: &mut SumoEnv, policy: &mut Scripted, episodes: u32, seed:
             start.get_or_insert(t.info.time);
             obs_rec.tables.step(e, steps, a, &t, None);
             if let Some(w) = obs_rec.trace.as_mut() {
-                w.step(steps, a, &t, None);
+                w.step(e, steps, a, &t, None)?;
             }
             if let Some(ending) = t.ending {
                 let s = EpisodeStats {

@@ -44,6 +44,10 @@ pub struct SweepArgs {
     /// failures (a bad scene, a non-finite loss) are never retried.
     #[arg(long, default_value_t = 1)]
     pub retries: u32,
+    /// Also stream every running run to a Rerun viewer as it trains, one recording per run
+    /// (start the viewer first: `brainsad view --live`; default address: the viewer's own).
+    #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = crate::trace::DEFAULT_LIVE_URL)]
+    pub live: Option<String>,
     #[command(flatten)]
     pub select: Selection,
 }
@@ -356,7 +360,7 @@ fn one_run(r: &PlannedRun, args: &SweepArgs, sumo: &crate::sumo::Sumo, bars: &Mu
     let mut attempts = 0;
     let outcome = loop {
         attempts += 1;
-        let e = match run::execute(&r.run, &r.dir, sumo, &progress, stop) {
+        let e = match run::execute(&r.run, &r.dir, sumo, &progress, stop, args.live.as_deref()) {
             Ok(()) => break Outcome::Done,
             Err(e) => e,
         };
