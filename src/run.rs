@@ -251,7 +251,7 @@ fn recording_meta(run: &RunSpec, commit: &str, dirty: bool) -> RecordingMeta {
         ("commit", commit),
         ("config", serde_yaml::to_string(run).expect("run serialises")),
     ];
-    RecordingMeta { run_label, properties: properties.into() }
+    RecordingMeta { run_label, app: format!("brainsad-{}", run.scene.label().replace(|c: char| !c.is_ascii_alphanumeric() && c != '-' && c != '_', "-")), properties: properties.into() }
 }
 
 /// Runs `run` in `dir` from scratch (an old partial directory is cleared first); `live`, a

@@ -167,7 +167,7 @@ pub fn plan_runs(spec_path: &Path, select: &Selection) -> Result<(PathBuf, Vec<P
 }
 
 /// Writes `text` to stdout; a closed pipe (`brainsad plan | head`) ends the output quietly.
-fn print_quietly(text: &str) -> Result<()> {
+pub(crate) fn print_quietly(text: &str) -> Result<()> {
     use std::io::Write;
     let mut out = std::io::stdout().lock();
     match out.write_all(text.as_bytes()).and_then(|_| out.flush()) {

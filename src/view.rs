@@ -76,24 +76,27 @@ pub fn resolve(target: &Path) -> Result<Vec<PathBuf>> {
     Ok(files)
 }
 
-fn print(files: &[PathBuf]) -> Result<()> {
+/// The listing of `--print`.
+fn listing(files: &[PathBuf]) -> Result<String> {
+    use std::fmt::Write;
+    let mut out = String::new();
     for file in files {
         let size = std::fs::metadata(file).map(|m| m.len()).unwrap_or(0);
         let recs = crate::trace::recordings(file)?;
-        println!("{} ({:.2} MB, {} recordings)", file.display(), size as f64 / 1e6, recs.len());
+        let _ = writeln!(out, "{} ({:.2} MB, {} recordings)", file.display(), size as f64 / 1e6, recs.len());
         for r in recs {
-            println!("  recording \"{}\"", r.name);
+            let _ = writeln!(out, "  recording \"{}\"", r.name);
             for (k, v) in r.properties.iter().filter(|(k, _)| !k.ends_with("/config")) {
-                println!("    {k:24} {v}");
+                let _ = writeln!(out, "    {k:24} {v}");
             }
             for (entity, s) in &r.entities {
-                let timelines: Vec<&str> = s.timelines.iter().map(String::as_str).collect();
+                let timelines: Vec<&str> = s.timelines.iter().filter(|t| *t != "log_time").map(String::as_str).collect();
                 let stat = if s.is_static { format!(" (+{} static)", s.static_rows) } else { String::new() };
-                println!("    {entity:38} {:6} rows{stat}  {}", s.rows, timelines.join(", "));
+                let _ = writeln!(out, "    {entity:38} {:6} rows{stat}  {}", s.rows, timelines.join(", "));
             }
         }
     }
-    Ok(())
+    Ok(out)
 }
 
 pub fn view(args: &ViewArgs) -> Result<()> {
@@ -102,7 +105,7 @@ pub fn view(args: &ViewArgs) -> Result<()> {
         None => Vec::new(),
     };
     if args.print {
-        return print(&files);
+        return crate::sweep::print_quietly(&listing(&files)?);
     }
     let Some(v) = viewer() else {
         let then = match files.first() {

@@ -7,7 +7,8 @@
 use std::sync::Arc;
 use std::time::Duration;
 
-use rerun::blueprint::{BarChartView, Blueprint, ContainerLike, Horizontal, Spatial2DView, TextLogView, TimePanel, TimeSeriesView, Vertical};
+use rerun::blueprint::components::{PanelState, PlayState};
+use rerun::blueprint::{BarChartView, Blueprint, BlueprintPanel, SelectionPanel, ContainerLike, Horizontal, Spatial2DView, TextLogView, TimePanel, TimeSeriesView, Vertical};
 use rerun::log::LogMsg;
 use rerun::sink::{LogSink, SinkFlushError};
 
@@ -16,7 +17,9 @@ use crate::network::Network;
 /// The scene view's display name; the sink finds the view by it.
 pub const SCENE_VIEW: &str = "Scene (m, north up): ego red, neighbours blue, risk neighbours orange";
 /// Margin around the junctions in the scene view, m.
-const FOCUS_MARGIN: f64 = 45.0;
+const FOCUS_MARGIN: f64 = 30.0;
+/// Margin around the ego's path in the scene view, m.
+const PATH_MARGIN: f64 = 10.0;
 
 /// A SUMO point in the viewer's 2D frame (y down): y negated, so SUMO's north is up.
 pub fn to_view(x: f64, y: f64) -> [f32; 2] {
@@ -26,7 +29,7 @@ pub fn to_view(x: f64, y: f64) -> [f32; 2] {
 /// The scene view's window in the viewer's frame, [x_min, x_max, y_min, y_max]: the bounding
 /// box of the junctions' internal lanes plus `FOCUS_MARGIN` on every side, or the whole
 /// network when it has no junction lanes. A crossing at the origin whose internal lanes span
-/// x, y in [-6, 6] gives [-51, 51, -51, 51].
+/// x, y in [-6, 6] gives [-36, 36, -36, 36].
 pub fn focus_window(net: &Network) -> [f64; 4] {
     let pts: Vec<(f64, f64)> = net.edges.values().filter(|e| e.internal).flat_map(|e| e.lanes.iter().flat_map(|l| l.shape.iter().copied())).collect();
     let (x0, y0, x1, y1) = if pts.is_empty() {
@@ -39,6 +42,16 @@ pub fn focus_window(net: &Network) -> [f64; 4] {
     [x0 - m, x1 + m, -y1 - m, -y0 + m]
 }
 
+/// `window` grown to hold `points` (viewer frame) with `PATH_MARGIN` around them: the
+/// junctions' window [-36, 36, -36, 36] and an ego from (0, 150) to (0, 120) give
+/// [-36, 36, -36, 160].
+pub fn include(window: [f64; 4], points: &[[f32; 2]]) -> [f64; 4] {
+    points.iter().fold(window, |[a, b, c, d], p| {
+        let (x, y) = (p[0] as f64, p[1] as f64);
+        [a.min(x - PATH_MARGIN), b.max(x + PATH_MARGIN), c.min(y - PATH_MARGIN), d.max(y + PATH_MARGIN)]
+    })
+}
+
 /// "A · combo-01 · r0 · ep 25 · collision".
 pub fn recording_name(run_label: &str, episode: u32, ending: &str) -> String {
     format!("{run_label} · ep {episode} · {ending}")
@@ -49,7 +62,9 @@ fn series(name: &str, contents: &[&str]) -> ContainerLike {
 }
 
 /// The default layout. `timeline` is the one the time panel opens on (`step` in a file's
-/// per-episode recordings, `run_step` in a live run's recording).
+/// per-episode recordings, `run_step` in a live run's recording); it follows the latest data,
+/// so a file opens on its episode's last step (the whole path, the ending's markers) and a
+/// live recording keeps up with the run. The side panels start collapsed.
 pub fn blueprint(timeline: &str) -> Blueprint {
     let scene = Vertical::new([
         Spatial2DView::new(SCENE_VIEW).with_origin("/scene").into(),
@@ -70,7 +85,9 @@ pub fn blueprint(timeline: &str) -> Blueprint {
     ]);
     Blueprint::new(Horizontal::new([scene.into(), signals.into(), outcome.into()]).with_column_shares([0.4, 0.3, 0.3]))
         .with_auto_views(false)
-        .with_time_panel(TimePanel::new().with_timeline(timeline))
+        .with_blueprint_panel(BlueprintPanel::new().with_state(PanelState::Collapsed))
+        .with_selection_panel(SelectionPanel::new().with_state(PanelState::Collapsed))
+        .with_time_panel(TimePanel::new().with_timeline(timeline).with_play_state(PlayState::Following).with_state(PanelState::Collapsed))
 }
 
 /// Forwards to a shared sink (the run's one file, or a viewer) and adds the scene view's
@@ -81,37 +98,41 @@ pub struct SceneSink {
 }
 
 impl SceneSink {
-    /// The bounds chunk for the view whose blueprint entity `view/<id>` carries `SCENE_VIEW`.
-    fn bounds_msg(&self, blueprint: &[LogMsg]) -> Option<LogMsg> {
+    /// For the blueprint message of the view named `SCENE_VIEW` (entity `view/<id>`), the
+    /// message setting that view's `VisualBounds2D` to the window.
+    fn bounds_msg(&self, msg: &LogMsg) -> Option<LogMsg> {
         use rerun::blueprint::components::VisualBounds2D as Bounds;
-        let (store, view) = blueprint.iter().find_map(|m| {
-            let LogMsg::ArrowMsg(store, arrow) = m else { return None };
-            let chunk = rerun::log::Chunk::from_arrow_msg(arrow).ok()?;
-            let path = chunk.entity_path().to_string();
-            let parts: Vec<&str> = path.trim_start_matches('/').split('/').collect();
-            let named = parts.len() == 2 && parts[0] == "view" && format!("{:?}", arrow.batch).contains(SCENE_VIEW);
-            named.then(|| (store.clone(), path))
-        })?;
+        let LogMsg::ArrowMsg(store, arrow) = msg else { return None };
+        if store.is_recording() {
+            return None;
+        }
+        let chunk = rerun::log::Chunk::from_arrow_msg(arrow).ok()?;
+        let view = chunk.entity_path().to_string();
+        let parts: Vec<&str> = view.trim_start_matches('/').split('/').collect();
+        let named = parts.len() == 2
+            && parts[0] == "view"
+            && chunk.component_descriptors().any(|d| chunk.raw_component_array(d.component).is_some_and(|a| super::strings(a.as_ref()).iter().any(|s| s == SCENE_VIEW)));
+        if !named {
+            return None;
+        }
         let [x0, x1, y0, y1] = self.window;
         let bounds = rerun::external::re_sdk_types::blueprint::archetypes::VisualBounds2D::new(Bounds(rerun::datatypes::Range2D { x_range: [x0, x1].into(), y_range: [y0, y1].into() }));
         let time = rerun::TimePoint::default().with(rerun::Timeline::new_sequence("blueprint"), 0);
         let chunk = rerun::log::Chunk::builder(format!("{view}/VisualBounds2D")).with_archetype(rerun::log::RowId::new(), time, &bounds).build().ok()?;
-        Some(LogMsg::ArrowMsg(store, chunk.to_arrow_msg().ok()?))
+        Some(LogMsg::ArrowMsg(store.clone(), chunk.to_arrow_msg().ok()?))
     }
 }
 
 impl LogSink for SceneSink {
     fn send(&self, msg: LogMsg) {
+        let bounds = self.bounds_msg(&msg);
         self.inner.send(msg);
+        if let Some(b) = bounds {
+            self.inner.send(b);
+        }
     }
     fn flush_blocking(&self, timeout: Duration) -> Result<(), SinkFlushError> {
         self.inner.flush_blocking(timeout)
-    }
-    fn send_blueprint(&self, mut blueprint: Vec<LogMsg>, activation: rerun::external::re_log_types::BlueprintActivationCommand) {
-        if let Some(m) = self.bounds_msg(&blueprint) {
-            blueprint.push(m);
-        }
-        self.inner.send_blueprint(blueprint, activation);
     }
 }
 
@@ -134,15 +155,20 @@ mod tests {
 
     #[test]
     fn the_window_is_the_junction_lanes_plus_the_margin_with_y_negated() {
-        let mut net = Network { bounds: (-300.0, -300.0, 300.0, 300.0), ..Default::default() };
+        let mut net = Network::default();
+        net.bounds = (-300.0, -300.0, 300.0, 300.0);
         // Whole network only while there are no junction lanes.
-        assert_eq!(focus_window(&net), [-345.0, 345.0, -345.0, 345.0]);
+        assert_eq!(focus_window(&net), [-330.0, 330.0, -330.0, 330.0]);
         let lane = |shape: Vec<(f64, f64)>| Lane { id: "l".into(), index: 0, width: 3.2, length: 10.0, shape };
         net.edges.insert(":C_0".into(), Edge { id: ":C_0".into(), internal: true, lanes: vec![lane(vec![(-6.0, 2.0), (4.0, 10.0)])], from: String::new(), to: String::new() });
         net.edges.insert("in".into(), Edge { id: "in".into(), internal: false, lanes: vec![lane(vec![(0.0, -300.0), (0.0, -10.0)])], from: String::new(), to: String::new() });
-        // x in [-6, 4] -> [-51, 49]; SUMO y in [2, 10] is [-10, -2] in the viewer -> [-55, 43].
-        assert_eq!(focus_window(&net), [-51.0, 49.0, -55.0, 43.0]);
+        // x in [-6, 4] -> [-36, 34]; SUMO y in [2, 10] is [-10, -2] in the viewer -> [-40, 28].
+        assert_eq!(focus_window(&net), [-36.0, 34.0, -40.0, 28.0]);
         assert_eq!(to_view(3.0, 7.5), [3.0, -7.5]);
+        // An ego approaching from SUMO's south, y = -150 .. -120, is at viewer y 120 .. 150.
+        let w = [-36.0, 36.0, -36.0, 36.0];
+        assert_eq!(include(w, &[to_view(0.0, -150.0), to_view(0.0, -120.0)]), [-36.0, 36.0, -36.0, 160.0]);
+        assert_eq!(include(w, &[]), w);
     }
 
     #[test]

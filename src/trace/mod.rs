@@ -58,6 +58,9 @@ impl Default for TraceConfig {
 pub struct RecordingMeta {
     /// "A · combo-01 · r0" (scene · method[-variant] · round).
     pub run_label: String,
+    /// The viewer's application id, one per scene ("brainsad-A"): the viewer keeps one
+    /// default blueprint per application, and the scene window differs between scenes.
+    pub app: String,
     /// (key, value): spec, scene, method, variant, round, seed, commit, config (YAML).
     pub properties: Vec<(&'static str, String)>,
 }
@@ -70,8 +73,10 @@ pub struct TraceTargets {
     pub live: Option<String>,
 }
 
+/// The live recording, opened at the run's first step (its scene window includes the ego).
 struct Live {
-    rec: RecordingStream,
+    uri: rerun::external::re_uri::ProxyUri,
+    rec: Option<RecordingStream>,
     log: EpisodeLog,
 }
 
@@ -103,7 +108,8 @@ pub(crate) fn rr(e: impl std::fmt::Display) -> Error {
 /// A recording stream named `name` on `sink`, with the static road, the series' names and
 /// colours, the properties, and the default blueprint opening on `timeline`.
 fn open_recording(name: String, sink: SceneSink, lanes: &[Vec<[f32; 2]>], meta: &RecordingMeta, timeline: &str, make_active: bool) -> Result<RecordingStream> {
-    let builder = rerun::RecordingStreamBuilder::new("brainsad").recording_name(name);
+    let app = rerun::external::re_log_types::ApplicationId::new_or_unknown(meta.app.clone());
+    let builder = rerun::RecordingStreamBuilder::new(app).recording_name(name);
     let (_, store_info, recording_info, batcher, hooks, _) = builder.into_args();
     let rec = RecordingStream::new(store_info, recording_info, batcher, hooks, Box::new(sink)).map_err(rr)?;
     layout::blueprint(timeline).send(&rec, BlueprintActivation { make_active, make_default: true }).map_err(rr)?;
@@ -135,9 +141,7 @@ impl TraceWriter {
                 let rerun::external::re_uri::RedapUri::Proxy(uri) = url.parse().map_err(|e| Error::Usage(format!("--live {url}: {e} (expected e.g. {DEFAULT_LIVE_URL})")))? else {
                     return Err(Error::Usage(format!("--live {url}: not a viewer's proxy address (expected e.g. {DEFAULT_LIVE_URL})")));
                 };
-                let sink = SceneSink { inner: Arc::new(rerun::sink::GrpcSink::new(uri)), window };
-                let rec = open_recording(format!("{} · live", meta.run_label), sink, &lanes, &meta, "run_step", true)?;
-                Some(Live { rec, log: EpisodeLog::default() })
+                Some(Live { uri, rec: None, log: EpisodeLog::default() })
             }
             None => None,
         };
@@ -201,7 +205,14 @@ impl TraceWriter {
         };
         self.run_step += 1;
         if let Some(live) = self.live.as_mut() {
-            live.log.log(&live.rec, episode, &record, true)?;
+            if live.rec.is_none() {
+                let window = layout::include(self.window, &[layout::to_view(ego.x, ego.y)]);
+                let sink = SceneSink { inner: Arc::new(rerun::sink::GrpcSink::new(live.uri.clone())), window };
+                live.rec = Some(open_recording(format!("{} · live", self.meta.run_label), sink, &self.lanes, &self.meta, "run_step", true)?);
+            }
+            if let Some(rec) = &live.rec {
+                live.log.log(rec, episode, &record, true)?;
+            }
         }
         if self.file.is_some() {
             self.buffer.push(record);
@@ -211,8 +222,7 @@ impl TraceWriter {
 
     /// An offline update's losses, logged at the step that triggered it.
     pub fn loss(&mut self, loss: &LossTrace) -> Result<()> {
-        if let Some(live) = self.live.as_ref() {
-            let rec = &live.rec;
+        if let Some(rec) = self.live.as_ref().and_then(|l| l.rec.as_ref()) {
             rec.set_time_sequence("run_step", self.run_step.saturating_sub(1) as i64);
             rec.set_time_sequence("step", self.step_in_episode as i64);
             for (p, v) in [("losses/model_nll", loss.model_nll), ("losses/gate", loss.gate), ("losses/reward_critic", loss.reward_critic), ("losses/cost_critic", loss.cost_critic)] {
@@ -257,7 +267,8 @@ impl TraceWriter {
         }
         self.recorded.push(episode);
         let name = layout::recording_name(&self.meta.run_label, episode, ending.as_str());
-        let sink = SceneSink { inner: Arc::new(Shared(file)), window: self.window };
+        let path: Vec<[f32; 2]> = steps.iter().map(|s| layout::to_view(s.ego.x, s.ego.y)).collect();
+        let sink = SceneSink { inner: Arc::new(Shared(file)), window: layout::include(self.window, &path) };
         let rec = open_recording(name, sink, &self.lanes, &self.meta, "step", false)?;
         let mut log = EpisodeLog::default();
         for s in &steps {
@@ -273,9 +284,9 @@ impl TraceWriter {
     }
 
     pub fn finish(self) -> Result<()> {
-        if let Some(live) = self.live {
+        if let Some(rec) = self.live.and_then(|l| l.rec) {
             // A viewer that went away must not hold the run up.
-            let _ = live.rec.flush_with_timeout(std::time::Duration::from_secs(5));
+            let _ = rec.flush_with_timeout(std::time::Duration::from_secs(5));
         }
         if let Some(file) = self.file {
             file.flush_blocking(std::time::Duration::MAX).map_err(rr)?;
@@ -304,7 +315,7 @@ pub struct RecordingSummary {
 }
 
 /// The strings of a (list of) string array(s).
-fn strings(a: &dyn rerun::external::arrow::array::Array) -> Vec<String> {
+pub(crate) fn strings(a: &dyn rerun::external::arrow::array::Array) -> Vec<String> {
     use rerun::external::arrow::array::{ListArray, StringArray};
     if let Some(s) = a.as_any().downcast_ref::<StringArray>() {
         return s.iter().flatten().map(str::to_string).collect();
@@ -358,6 +369,24 @@ pub fn recordings(path: &Path) -> Result<Vec<RecordingSummary>> {
         e.timelines.extend(chunk.timelines().keys().map(|k| k.to_string()));
     }
     Ok(order.into_iter().filter_map(|k| out.remove(&k)).collect())
+}
+
+/// The entity paths of a .rrd's blueprints (the layout sent with each recording), e.g.
+/// `/viewport`, `/view/<id>/VisualBounds2D`.
+pub fn blueprint_paths(path: &Path) -> Result<std::collections::BTreeSet<String>> {
+    use rerun::external::re_log_encoding::DecoderApp;
+    let f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let mut out = std::collections::BTreeSet::new();
+    for msg in DecoderApp::decode_lazy(std::io::BufReader::new(f)) {
+        let msg = msg.map_err(|e| Error::Model(format!("{}: {e}", path.display())))?;
+        if let rerun::log::LogMsg::ArrowMsg(store, arrow) = msg {
+            if !store.is_recording() {
+                let chunk = rerun::log::Chunk::from_arrow_msg(&arrow).map_err(|e| Error::Model(format!("{}: {e}", path.display())))?;
+                out.insert(chunk.entity_path().to_string());
+            }
+        }
+    }
+    Ok(out)
 }
 
 /// Every recording's entities of a .rrd merged: entity path -> rows and timelines.

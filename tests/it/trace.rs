@@ -1,62 +1,97 @@
-//! Rerun recordings: written by a run, read back through the rerun crates, holding the entity
-//! paths and timelines the docs list with the right number of rows.
+//! Rerun recordings: written by a run (one recording per recorded episode, named, with the
+//! run's properties and a default blueprint), read back through the rerun crates; and rendered
+//! by the real viewer (rerun-sdk 0.36.3) under Xvfb to a PNG that must show the scene.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use crate::common::*;
 
-#[test]
-fn a_run_writes_a_recording_that_reads_back() {
-    let dir = tempdir("trace");
+/// A small sweep of `methods` on scene B; returns the run directories.
+fn smoke_runs(name: &str, methods: &str) -> Vec<PathBuf> {
+    let dir = tempdir(name);
     let spec = dir.join("spec.yaml");
     std::fs::write(
         &spec,
-        "name: t\nscenes: [B]\nmethods: [combo-01-full, scripted-idm]\nepisodes: 3\nmax_steps: 60\nseed: 3\n\
-         agent: {ensemble_size: 2, horizon: 2, candidates: 8, hidden: 32, warmup_steps: 20, batch_size: 16, offline_every: 5}\n\
-         trace: {every: 2, max_collisions: 0}\n",
+        format!(
+            "name: t\nscenes: [B]\nmethods: [{methods}]\nepisodes: 3\nmax_steps: 60\nseed: 3\n\
+             agent: {{ensemble_size: 2, horizon: 2, candidates: 8, hidden: 32, warmup_steps: 20, batch_size: 16, offline_every: 5}}\n\
+             trace: {{every: 2, max_collisions: 0}}\n"
+        ),
     )
     .unwrap();
     let o = bin().current_dir(&dir).args(["sweep", spec.to_str().unwrap(), "-j", "1"]).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let runs = brainsad::run::find_runs(&dir.join("results/t"));
+    brainsad::run::find_runs(&dir.join("results/t"))
+}
+
+#[test]
+fn a_run_writes_one_named_recording_per_recorded_episode() {
+    let runs = smoke_runs("trace", "combo-01-full, scripted-idm");
     let agent_run = runs.iter().find(|d| d.to_string_lossy().contains("combo-01-full")).unwrap();
     let rrd = agent_run.join("trace.rrd");
-    let s = brainsad::trace::summarize(&rrd).unwrap();
-    // Episodes 0 and 2 are recorded (the first, every 2nd, the last); 1 is not.
-    let (steps, episodes) = brainsad::tables::read_run(agent_run).unwrap();
-    let _ = steps;
+    let (_, episodes) = brainsad::tables::read_run(agent_run).unwrap();
     let ca = episodes.column("steps").unwrap().u32().unwrap().clone();
     let per_episode: Vec<u32> = (0..ca.len()).map(|i| ca.get(i).unwrap()).collect();
-    let recorded_steps = (per_episode[0] + per_episode[2]) as usize;
-    for entity in [
-        "/signals/fear",
-        "/signals/ne",
-        "/signals/serotonin",
-        "/signals/gate",
-        "/signals/policy",
-        "/signals/lambda",
-        "/signals/eta",
-        "/reward/step",
-        "/reward/cumulative",
-        "/cost/step",
-        "/ego/speed",
-        "/ego/speed_limit",
-        "/ego/min_ttc",
-        "/actions/executed/steer",
-        "/actions/executed/accel",
-        "/scene/vehicles",
-    ] {
-        let e = s.get(entity).unwrap_or_else(|| panic!("no {entity} in {:?}", s.keys().collect::<Vec<_>>()));
-        assert_eq!(e.rows, recorded_steps, "{entity}");
-        for t in ["episode", "step", "sim_time"] {
-            assert!(e.timelines.contains(t), "{entity} lacks timeline {t}: {:?}", e.timelines);
+    let endings = episodes.column("ending").unwrap().str().unwrap().clone();
+    // Episodes 0 and 2 are recorded (the first, every 2nd, the last); 1 is not. Each is a
+    // recording of its own, named after the run, the episode and its ending.
+    let recs = brainsad::trace::recordings(&rrd).unwrap();
+    assert_eq!(recs.len(), 2, "{:?}", recs.iter().map(|r| &r.name).collect::<Vec<_>>());
+    for (r, ep) in recs.iter().zip([0usize, 2]) {
+        assert_eq!(r.name, format!("B · combo-01-full · r0 · ep {ep} · {}", endings.get(ep).unwrap()));
+        assert_eq!(r.properties["brainsad/scene"], "B");
+        assert_eq!(r.properties["brainsad/method"], "combo-01-full");
+        assert_eq!(r.properties["brainsad/seed"], "3");
+        assert_eq!(r.properties["brainsad/spec"], "t");
+        assert!(!r.properties["brainsad/commit"].is_empty());
+        assert!(r.properties["brainsad/config"].contains("ensemble_size: 2"), "the resolved config");
+        assert_eq!(r.properties["episode/episode"], ep.to_string());
+        assert_eq!(r.properties["episode/steps"], per_episode[ep].to_string());
+        let steps = per_episode[ep] as usize;
+        for entity in [
+            "/signals/fear",
+            "/signals/ne",
+            "/signals/serotonin",
+            "/signals/gate",
+            "/signals/policy",
+            "/signals/lambda",
+            "/signals/eta",
+            "/reward/step",
+            "/reward/cumulative",
+            "/cost/step",
+            "/cost/cumulative",
+            "/ego/speed",
+            "/ego/speed_limit",
+            "/ego/min_ttc",
+            "/actions/executed/steer",
+            "/actions/executed/accel",
+            "/scene/vehicles",
+        ] {
+            let e = r.entities.get(entity).unwrap_or_else(|| panic!("no {entity} in {:?}", r.entities.keys().collect::<Vec<_>>()));
+            assert_eq!(e.rows, steps, "{entity} of episode {ep}");
+            for t in ["step", "sim_time", "run_step"] {
+                assert!(e.timelines.contains(t), "{entity} lacks timeline {t}: {:?}", e.timelines);
+            }
+            assert!(!e.timelines.contains("episode"), "a file's recording is one episode: no episode timeline");
+        }
+        // The series carry their names; the threshold line is two points; one ending event.
+        assert!(r.entities["/signals/gate"].static_rows == 1);
+        assert_eq!(r.entities["/signals/gate_threshold"].rows, 2);
+        assert_eq!(r.entities["/events/ending"].rows, 1);
+        let path_rows = (per_episode[ep] / 10 + 1) as usize;
+        assert!((path_rows - 1..=path_rows).contains(&r.entities["/scene/ego_path"].rows), "{:?}", r.entities["/scene/ego_path"]);
+        assert!(r.entities["/scene/road"].is_static && r.entities["/scene/road"].rows == 0);
+        // An episode that never switched says so; one that did has as many switch events.
+        let switches: usize = r.properties["episode/policy_switches"].parse().unwrap();
+        match switches {
+            0 => assert_eq!(r.entities.get("/events/note").map(|e| e.rows), Some(1)),
+            n => assert_eq!(r.entities["/events/policy_switch"].rows, n),
         }
     }
-    let path_rows = per_episode[0] / 10 + 1 + per_episode[2] / 10 + 1;
-    assert!(s["/scene/ego_path"].rows as u32 >= path_rows - 2 && s["/scene/ego_path"].rows as u32 <= path_rows, "{:?}", s["/scene/ego_path"]);
-    assert!(s["/scene/road"].is_static && s["/scene/road"].static_rows >= 1 && s["/scene/road"].rows == 0);
-    assert!(s.get("/events").is_some_and(|e| e.rows >= 2), "episode endings are events");
-    assert!(s.keys().any(|k| k.starts_with("/losses/")), "offline losses are logged");
+    assert!(recs.iter().any(|r| r.entities.keys().any(|k| k.starts_with("/losses/"))), "offline losses are logged");
+    // The default blueprint came along, with the scene view's bounds.
+    let bp = brainsad::trace::blueprint_paths(&rrd).unwrap();
+    assert!(bp.contains("/viewport") && bp.iter().any(|p| p.ends_with("/VisualBounds2D")), "{bp:?}");
     // The scripted run records the scene and the ego but no agent signals.
     let scripted = runs.iter().find(|d| d.to_string_lossy().contains("scripted-idm")).unwrap();
     let s2 = brainsad::trace::summarize(&scripted.join("trace.rrd")).unwrap();
@@ -65,16 +100,84 @@ fn a_run_writes_a_recording_that_reads_back() {
     // `brainsad view --print` lists them; without a viewer, `view` says how to install one.
     let o = bin().args(["view", "--print"]).arg(agent_run).output().unwrap();
     let out = String::from_utf8_lossy(&o.stdout);
-    assert!(o.status.success() && out.contains("/signals/fear") && out.contains("sim_time"), "{out}");
-    if which_rerun().is_none() {
-        let o = bin().env("BRAINSAD_CACHE", dir.join("no-cache")).args(["view"]).arg(&rrd).output().unwrap();
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(1));
+    assert!(o.status.success() && out.contains("/signals/fear") && out.contains("recording \"B · combo-01-full · r0 · ep 2"), "{out}");
+    let empty = tempdir("trace-empty");
+    let o = bin().env("BRAINSAD_CACHE", empty.join("no-cache")).env("PATH", "/usr/bin:/bin").args(["view"]).arg(&rrd).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    if !Path::new("/usr/bin/rerun").exists() {
+        assert_eq!(o.status.code(), Some(1), "{err}");
         assert!(err.contains("pip install rerun-sdk==0.36.3"), "{err}");
     }
 }
 
-fn which_rerun() -> Option<std::path::PathBuf> {
-    let path = std::env::var_os("PATH")?;
-    std::env::split_paths(&path).map(|d| d.join("rerun")).find(|p| Path::new(p).is_file())
+/// The cached viewer of scripts/viewer-setup.sh, else one on PATH.
+fn viewer() -> Option<PathBuf> {
+    brainsad::view::viewer()
+}
+
+/// Pixels of an RGB(A) PNG: (width, height, rgb triples).
+fn decode_png(path: &Path) -> (u32, u32, Vec<[u8; 3]>) {
+    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
+    let mut reader = decoder.read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    let channels = info.color_type.samples();
+    assert!(channels >= 3, "{:?}", info.color_type);
+    let px = buf[..info.buffer_size()].chunks(channels).map(|c| [c[0], c[1], c[2]]).collect();
+    (info.width, info.height, px)
+}
+
+#[test]
+fn the_real_viewer_renders_a_smoke_run_headless() {
+    let (Some(viewer), true) = (viewer(), Path::new("/usr/bin/xvfb-run").exists()) else {
+        eprintln!(
+            "SKIPPED the_real_viewer_renders_a_smoke_run_headless: needs the Rerun viewer {} and xvfb-run with mesa's Vulkan driver; install them with scripts/viewer-setup.sh (as root for apt-get)",
+            brainsad::view::VIEWER_VERSION
+        );
+        return;
+    };
+    let runs = smoke_runs("trace-viewer", "combo-01-full");
+    let rrd = runs[0].join("trace.rrd");
+    let artefacts = Path::new(env!("CARGO_TARGET_TMPDIR")).join("artefacts");
+    std::fs::create_dir_all(&artefacts).unwrap();
+    let png = artefacts.join("trace-viewer-smoke.png");
+    let _ = std::fs::remove_file(&png);
+    let home = tempdir("trace-viewer-home");
+    // --new: a viewer of its own even when one is listening on the default port. The viewer
+    // 0.36.3 can panic while quitting after the screenshot ("Failed to take store hub"): the
+    // exit code is not the test, the PNG is.
+    let o = std::process::Command::new("timeout")
+        .args(["300", "xvfb-run", "-a", "-s", "-screen 0 1600x900x24"])
+        .arg(&viewer)
+        .args(["--new", "--window-size", "1600x900", "--screenshot-to"])
+        .arg(&png)
+        .arg(&rrd)
+        // A viewer of its own state: a layout remembered from an earlier session would
+        // override the recording's default blueprint.
+        .env("XDG_CONFIG_HOME", home.join("config"))
+        .env("XDG_DATA_HOME", home.join("data"))
+        .env("XDG_CACHE_HOME", home.join("cache"))
+        .output()
+        .unwrap();
+    let log = String::from_utf8_lossy(&o.stderr);
+    assert!(png.is_file(), "no screenshot ({}): {log}", o.status);
+    let (w, h, px) = decode_png(&png);
+    eprintln!("viewer screenshot: {} ({w}x{h})", png.display());
+    assert!(w >= 1600 && h >= 900, "{w}x{h}");
+    // Not blank: many colours, and the most common one (the background) under 90%.
+    let mut counts = std::collections::HashMap::new();
+    for p in &px {
+        *counts.entry(*p).or_insert(0usize) += 1;
+    }
+    let top = counts.values().max().copied().unwrap_or(0);
+    assert!(counts.len() > 200 && top < px.len() * 9 / 10, "{} colours, top {top} of {}", counts.len(), px.len());
+    // The default layout's scene view (the left 40%, from under the top bar to the events)
+    // draws the grey road and the red ego.
+    let scene = |pred: &dyn Fn([u8; 3]) -> bool| {
+        (0..h as usize).filter(|y| *y > h as usize / 20 && *y < h as usize * 73 / 100).flat_map(|y| (0..w as usize * 4 / 10).map(move |x| (x, y))).filter(|(x, y)| pred(px[y * w as usize + x])).count()
+    };
+    let road = scene(&|[r, g, b]| r > 110 && r < 190 && r.abs_diff(g) < 12 && g.abs_diff(b) < 12);
+    let ego = scene(&|[r, g, b]| r > 170 && g < 70 && b < 70);
+    assert!(road > 20_000, "road pixels in the scene view: {road}");
+    assert!(ego > 100, "ego pixels in the scene view: {ego}");
 }
