@@ -1,5 +1,5 @@
-//! One step of a recording, and how it is logged: the scalars (each series named, with its
-//! unit in the panel title), the actions under distinct names, the candidates' weights, the
+//! One step of a recording, and how an episode of them is logged: the scalars as columns
+//! (each series named, with its unit in the panel title), the actions under distinct names, the candidates' weights, the
 //! losses, the scene (ego and neighbours as oriented boxes, the path, markers where the policy
 //! switched and where the ego collided) and the events (policy switches, the collision, the
 //! ending, and a note when the episode never switched policy).
@@ -70,72 +70,110 @@ fn box_strip(p: &Pose) -> Vec<[f32; 2]> {
     v
 }
 
-/// What the logger remembers within an episode.
+/// The scalar series of an episode, gathered to be sent as columns (one chunk per series,
+/// far cheaper than a log call per value): path -> (row, value).
 #[derive(Default)]
-pub struct EpisodeLog {
-    path: Vec<[f32; 2]>,
-    last_long: Option<bool>,
-    switches: Vec<[f32; 2]>,
-    switch_labels: Vec<String>,
+struct Columns(std::collections::BTreeMap<&'static str, Vec<(usize, f64)>>);
+
+impl Columns {
+    fn push(&mut self, path: &'static str, row: usize, v: f64) {
+        self.0.entry(path).or_default().push((row, v));
+    }
+    fn send(self, rec: &RecordingStream, steps: &[StepRecord], episode: Option<u32>) -> Result<()> {
+        for (path, rows) in self.0 {
+            let idx: Vec<usize> = rows.iter().map(|(i, _)| *i).collect();
+            let times = time_columns(steps, &idx, episode);
+            let values = Scalars::new(rows.iter().map(|(_, v)| *v)).columns_of_unit_batches().map_err(rr)?;
+            rec.send_columns(path, times, values).map_err(rr)?;
+        }
+        Ok(())
+    }
 }
 
-impl EpisodeLog {
-    /// Logs step `s` of `episode` to `rec`; `live` adds the `episode` and `run_step` timelines
-    /// (the live recording holds every episode of the run).
-    pub fn log(&mut self, rec: &RecordingStream, episode: u32, s: &StepRecord, live: bool) -> Result<()> {
+/// The timelines of `steps[i]` for each i of `rows`.
+fn time_columns(steps: &[StepRecord], rows: &[usize], episode: Option<u32>) -> Vec<rerun::log::TimeColumn> {
+    use rerun::log::TimeColumn;
+    let mut times = vec![
+        TimeColumn::new_sequence("step", rows.iter().map(|i| steps[*i].step as i64)),
+        TimeColumn::new_sequence("run_step", rows.iter().map(|i| steps[*i].run_step as i64)),
+        TimeColumn::new_duration_secs("sim_time", rows.iter().map(|i| steps[*i].time)),
+    ];
+    if let Some(e) = episode {
+        times.push(TimeColumn::new_sequence("episode", rows.iter().map(|_| e as i64)));
+    }
+    times
+}
+
+fn policy_name(long: bool) -> &'static str {
+    if long {
+        "long-term"
+    } else {
+        "short-term"
+    }
+}
+
+/// Logs an episode's steps to `rec`; `live` adds the `episode` timeline (the live recording
+/// holds every episode of the run). Returns the number of policy switches.
+pub fn log_episode(rec: &RecordingStream, episode: u32, steps: &[StepRecord], live: bool) -> Result<usize> {
+    let mut cols = Columns::default();
+    let mut path: Vec<[f32; 2]> = Vec::with_capacity(steps.len());
+    let mut last_long: Option<bool> = None;
+    let mut switches: Vec<[f32; 2]> = Vec::new();
+    let mut switch_labels: Vec<String> = Vec::new();
+    // Every step's vehicle boxes, sent as one column at the end.
+    let (mut boxes, mut box_colors, mut boxes_per_step) = (Vec::new(), Vec::new(), Vec::with_capacity(steps.len()));
+    for (i, s) in steps.iter().enumerate() {
         if live {
             rec.set_time_sequence("episode", episode as i64);
         }
         rec.set_time_sequence("run_step", s.run_step as i64);
         rec.set_time_sequence("step", s.step as i64);
         rec.set_duration_secs("sim_time", s.time);
-        if self.path.is_empty() {
+        if i == 0 {
             // A live recording runs on into the next episode: its markers start afresh.
             rec.log("scene/markers", &rerun::Clear::recursive()).map_err(rr)?;
         }
-        let scalar = |p: &str, v: f64| rec.log(p, &Scalars::single(v)).map_err(rr);
-        scalar("reward/step", s.reward)?;
-        scalar("reward/cumulative", s.cumulative)?;
-        scalar("cost/step", s.cost)?;
-        scalar("cost/cumulative", s.cumulative_cost)?;
-        scalar("ego/speed", s.speed)?;
-        scalar("ego/speed_limit", s.speed_limit)?;
-        scalar("ego/min_ttc", s.min_ttc)?;
-        scalar("actions/executed/steer", s.action[0] as f64)?;
-        scalar("actions/executed/accel", s.action[1] as f64)?;
+        cols.push("reward/step", i, s.reward);
+        cols.push("reward/cumulative", i, s.cumulative);
+        cols.push("cost/step", i, s.cost);
+        cols.push("cost/cumulative", i, s.cumulative_cost);
+        cols.push("ego/speed", i, s.speed);
+        cols.push("ego/speed_limit", i, s.speed_limit);
+        cols.push("ego/min_ttc", i, s.min_ttc);
+        cols.push("actions/executed/steer", i, s.action[0] as f64);
+        cols.push("actions/executed/accel", i, s.action[1] as f64);
         let here = to_view(s.ego.x, s.ego.y);
         if let Some(t) = &s.trace {
-            scalar("signals/fear", t.fear)?;
-            scalar("signals/ne", t.ne)?;
-            scalar("signals/serotonin", t.serotonin)?;
-            scalar("signals/gate", t.gate)?;
-            scalar("signals/policy", t.long as u8 as f64)?;
-            scalar("signals/lambda", t.lambda)?;
-            scalar("signals/eta", t.eta)?;
+            cols.push("signals/fear", i, t.fear);
+            cols.push("signals/ne", i, t.ne);
+            cols.push("signals/serotonin", i, t.serotonin);
+            cols.push("signals/gate", i, t.gate);
+            cols.push("signals/policy", i, t.long as u8 as f64);
+            cols.push("signals/lambda", i, t.lambda);
+            cols.push("signals/eta", i, t.eta);
             // The threshold's line: two points per episode, at its first and last step.
-            if self.last_long.is_none() || s.ending.is_some() {
-                scalar("signals/gate_threshold", 0.5)?;
+            if i == 0 || i + 1 == steps.len() {
+                cols.push("signals/gate_threshold", i, 0.5);
             }
             if let (Some(r), Some(a)) = (t.risk_action, t.safe_action) {
-                scalar("actions/risk/steer", r[0] as f64)?;
-                scalar("actions/risk/accel", r[1] as f64)?;
-                scalar("actions/safe/steer", a[0] as f64)?;
-                scalar("actions/safe/accel", a[1] as f64)?;
+                cols.push("actions/risk/steer", i, r[0] as f64);
+                cols.push("actions/risk/accel", i, r[1] as f64);
+                cols.push("actions/safe/steer", i, a[0] as f64);
+                cols.push("actions/safe/accel", i, a[1] as f64);
             }
             if !t.weights.is_empty() {
                 rec.log("actions/candidate_weights", &BarChart::new(t.weights.clone())).map_err(rr)?;
-                scalar("actions/weight_entropy", t.weight_entropy)?;
+                cols.push("actions/weight_entropy", i, t.weight_entropy);
             }
-            if self.last_long.is_some_and(|l| l != t.long) {
-                let to = if t.long { "long-term" } else { "short-term" };
-                let text = format!("policy switch to {to} at step {} (Fear {:.3}, g_PFC {:.3})", s.step, t.fear, t.gate);
+            if last_long.is_some_and(|l| l != t.long) {
+                let text = format!("policy switch to {} at step {} (Fear {:.3}, g_PFC {:.3})", policy_name(t.long), s.step, t.fear, t.gate);
                 rec.log("events/policy_switch", &TextLog::new(text).with_level(rerun::TextLogLevel::INFO)).map_err(rr)?;
-                self.switches.push(here);
-                self.switch_labels.push(format!("→ {to}"));
-                let marks = Points2D::new(self.switches.clone()).with_radii([1.5]).with_colors([Color::from_rgb(40, 160, 80)]).with_labels(self.switch_labels.clone());
+                switches.push(here);
+                switch_labels.push(format!("→ {}", policy_name(t.long)));
+                let marks = Points2D::new(switches.clone()).with_radii([1.5]).with_colors([Color::from_rgb(40, 160, 80)]).with_labels(switch_labels.clone());
                 rec.log("scene/markers/policy_switch", &marks).map_err(rr)?;
             }
-            self.last_long = Some(t.long);
+            last_long = Some(t.long);
         }
         if let Some(l) = &s.losses {
             for (p, v) in [
@@ -148,21 +186,21 @@ impl EpisodeLog {
                 ("losses/short_actor", l.short_actor),
             ] {
                 if v.is_finite() {
-                    scalar(p, v)?;
+                    cols.push(p, i, v);
                 }
             }
         }
-        self.path.push(here);
-        let mut strips = vec![box_strip(&s.ego)];
-        let mut colors = vec![Color::from_rgb(220, 30, 30)];
+        path.push(here);
+        boxes.push(box_strip(&s.ego));
+        box_colors.push(Color::from_rgb(220, 30, 30));
         for (p, risky) in &s.others {
-            strips.push(box_strip(p));
-            colors.push(if *risky { Color::from_rgb(255, 150, 0) } else { Color::from_rgb(60, 120, 220) });
+            boxes.push(box_strip(p));
+            box_colors.push(if *risky { Color::from_rgb(255, 150, 0) } else { Color::from_rgb(60, 120, 220) });
         }
-        rec.log("scene/vehicles", &LineStrips2D::new(strips).with_colors(colors)).map_err(rr)?;
+        boxes_per_step.push(1 + s.others.len());
         // The path so far, every 10th step and at the end (each log holds the whole path).
         if s.step % 10 == 0 || s.ending.is_some() {
-            rec.log("scene/ego_path", &LineStrips2D::new([self.path.clone()]).with_colors([Color::from_rgb(220, 30, 30)])).map_err(rr)?;
+            rec.log("scene/ego_path", &LineStrips2D::new([path.clone()]).with_colors([Color::from_rgb(220, 30, 30)])).map_err(rr)?;
         }
         if let Some(e) = s.ending {
             if e == Ending::Collision {
@@ -171,18 +209,16 @@ impl EpisodeLog {
                 let mark = Points2D::new([here]).with_radii([4.0]).with_colors([Color::from_rgb(255, 0, 0)]).with_labels(["collision"]);
                 rec.log("scene/markers/collision", &mark).map_err(rr)?;
             }
-            if let Some(long) = self.last_long.filter(|_| self.switches.is_empty()) {
-                let kept = if long { "long-term" } else { "short-term" };
-                let text = format!("note: this episode never switched policy ({kept} for all {} steps)", s.step);
+            if let Some(long) = last_long.filter(|_| switches.is_empty()) {
+                let text = format!("note: this episode never switched policy ({} for all {} steps)", policy_name(long), s.step);
                 rec.log("events/note", &TextLog::new(text).with_level(rerun::TextLogLevel::WARN)).map_err(rr)?;
             }
             rec.log("events/ending", &TextLog::new(format!("episode {episode}: {}", e.as_str()))).map_err(rr)?;
         }
-        Ok(())
     }
-
-    /// Policy switches logged so far in this episode.
-    pub fn switches(&self) -> usize {
-        self.switches.len()
-    }
+    cols.send(rec, steps, live.then_some(episode))?;
+    let all: Vec<usize> = (0..steps.len()).collect();
+    let vehicles = LineStrips2D::update_fields().with_strips(boxes).with_colors(box_colors).columns(boxes_per_step).map_err(rr)?;
+    rec.send_columns("scene/vehicles", time_columns(steps, &all, live.then_some(episode)), vehicles).map_err(rr)?;
+    Ok(switches.len())
 }

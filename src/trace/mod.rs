@@ -2,7 +2,7 @@
 //! named "A · combo-01 · r0 · ep 25 · collision", with the run's spec, scene, method, seed,
 //! commit and resolved config as properties and a default blueprint (`layout`); its timelines
 //! are `step` (within the episode), `sim_time` and `run_step` (steps of the run before it).
-//! `brainsad sweep --live` also streams every episode of a run, step by step, into one
+//! `brainsad sweep --live` also streams every episode of a run, as it ends, into one
 //! recording per run in a viewer, on the `run_step` timeline (plus `episode`). What a step
 //! logs is in `episode`.
 //!
@@ -26,7 +26,7 @@ use crate::env::{Ending, Transition};
 use crate::error::{Error, Result};
 use crate::network::Network;
 
-use episode::{EpisodeLog, StepRecord, SERIES};
+use episode::{log_episode, StepRecord, SERIES};
 use layout::{SceneSink, Shared};
 
 pub const TRACE_FILE: &str = "trace.rrd";
@@ -73,11 +73,11 @@ pub struct TraceTargets {
     pub live: Option<String>,
 }
 
-/// The live recording, opened at the run's first step (its scene window includes the ego).
+/// The live recording, opened at the end of the run's first episode (so its scene window
+/// includes the ego's path).
 struct Live {
     uri: rerun::external::re_uri::ProxyUri,
     rec: Option<RecordingStream>,
-    log: EpisodeLog,
 }
 
 /// Keeps the recordings out of the training loop: an `Observer` feeds it steps, losses and
@@ -92,7 +92,6 @@ pub struct TraceWriter {
     buffer: Vec<StepRecord>,
     cumulative: (f64, f64),
     run_step: u64,
-    step_in_episode: u32,
     pending_loss: Option<LossTrace>,
     risk: (f64, f64),
     radius: f64,
@@ -141,7 +140,7 @@ impl TraceWriter {
                 let rerun::external::re_uri::RedapUri::Proxy(uri) = url.parse().map_err(|e| Error::Usage(format!("--live {url}: {e} (expected e.g. {DEFAULT_LIVE_URL})")))? else {
                     return Err(Error::Usage(format!("--live {url}: not a viewer's proxy address (expected e.g. {DEFAULT_LIVE_URL})")));
                 };
-                Some(Live { uri, rec: None, log: EpisodeLog::default() })
+                Some(Live { uri, rec: None })
             }
             None => None,
         };
@@ -155,7 +154,6 @@ impl TraceWriter {
             buffer: Vec::new(),
             cumulative: (0.0, 0.0),
             run_step: 0,
-            step_in_episode: 0,
             pending_loss: None,
             risk,
             radius,
@@ -165,10 +163,9 @@ impl TraceWriter {
         })
     }
 
-    pub fn step(&mut self, episode: u32, step: u32, action: [f32; 2], t: &Transition, trace: Option<&StepTrace>) -> Result<()> {
+    pub fn step(&mut self, _episode: u32, step: u32, action: [f32; 2], t: &Transition, trace: Option<&StepTrace>) -> Result<()> {
         self.cumulative.0 += t.reward;
         self.cumulative.1 += t.cost;
-        self.step_in_episode = step;
         let ego = t.info.ego;
         let others = t
             .info
@@ -204,17 +201,7 @@ impl TraceWriter {
             ending: t.ending,
         };
         self.run_step += 1;
-        if let Some(live) = self.live.as_mut() {
-            if live.rec.is_none() {
-                let window = layout::include(self.window, &[layout::to_view(ego.x, ego.y)]);
-                let sink = SceneSink { inner: Arc::new(rerun::sink::GrpcSink::new(live.uri.clone())), window };
-                live.rec = Some(open_recording(format!("{} · live", self.meta.run_label), sink, &self.lanes, &self.meta, "run_step", true)?);
-            }
-            if let Some(rec) = &live.rec {
-                live.log.log(rec, episode, &record, true)?;
-            }
-        }
-        if self.file.is_some() {
+        if self.file.is_some() || self.live.is_some() {
             self.buffer.push(record);
         }
         Ok(())
@@ -222,15 +209,6 @@ impl TraceWriter {
 
     /// An offline update's losses, logged at the step that triggered it.
     pub fn loss(&mut self, loss: &LossTrace) -> Result<()> {
-        if let Some(rec) = self.live.as_ref().and_then(|l| l.rec.as_ref()) {
-            rec.set_time_sequence("run_step", self.run_step.saturating_sub(1) as i64);
-            rec.set_time_sequence("step", self.step_in_episode as i64);
-            for (p, v) in [("losses/model_nll", loss.model_nll), ("losses/gate", loss.gate), ("losses/reward_critic", loss.reward_critic), ("losses/cost_critic", loss.cost_critic)] {
-                if v.is_finite() {
-                    rec.log(p, &rerun::Scalars::single(v)).map_err(rr)?;
-                }
-            }
-        }
         if let Some(last) = self.buffer.last_mut() {
             last.losses = Some(loss.clone());
         } else {
@@ -254,12 +232,20 @@ impl TraceWriter {
         false
     }
 
-    /// Writes the buffered episode, if it is selected, as a recording of its own.
+    /// Streams the buffered episode to the live viewer, and writes it, if it is selected, as a
+    /// recording of its own.
     pub fn end_episode(&mut self, episode: u32, ending: Ending) -> Result<()> {
         let steps = std::mem::take(&mut self.buffer);
         self.cumulative = (0.0, 0.0);
+        let path: Vec<[f32; 2]> = steps.iter().map(|s| layout::to_view(s.ego.x, s.ego.y)).collect();
         if let Some(live) = self.live.as_mut() {
-            live.log = EpisodeLog::default();
+            if live.rec.is_none() {
+                let sink = SceneSink { inner: Arc::new(rerun::sink::GrpcSink::new(live.uri.clone())), window: layout::include(self.window, &path) };
+                live.rec = Some(open_recording(format!("{} · live", self.meta.run_label), sink, &self.lanes, &self.meta, "run_step", true)?);
+            }
+            if let Some(rec) = &live.rec {
+                log_episode(rec, episode, &steps, true)?;
+            }
         }
         let Some(file) = self.file.clone() else { return Ok(()) };
         if !self.selected(episode, ending) {
@@ -267,18 +253,14 @@ impl TraceWriter {
         }
         self.recorded.push(episode);
         let name = layout::recording_name(&self.meta.run_label, episode, ending.as_str());
-        let path: Vec<[f32; 2]> = steps.iter().map(|s| layout::to_view(s.ego.x, s.ego.y)).collect();
         let sink = SceneSink { inner: Arc::new(Shared(file)), window: layout::include(self.window, &path) };
         let rec = open_recording(name, sink, &self.lanes, &self.meta, "step", false)?;
-        let mut log = EpisodeLog::default();
-        for s in &steps {
-            log.log(&rec, episode, s, false)?;
-        }
+        let switches = log_episode(&rec, episode, &steps, false)?;
         let facts = rerun::AnyValues::default()
             .with_component::<rerun::components::Text>("episode", [rerun::components::Text::from(episode.to_string())])
             .with_component::<rerun::components::Text>("ending", [rerun::components::Text::from(ending.as_str())])
             .with_component::<rerun::components::Text>("steps", [rerun::components::Text::from(steps.len().to_string())])
-            .with_component::<rerun::components::Text>("policy_switches", [rerun::components::Text::from(log.switches().to_string())]);
+            .with_component::<rerun::components::Text>("policy_switches", [rerun::components::Text::from(switches.to_string())]);
         rec.send_property("episode", &facts).map_err(rr)?;
         rec.flush_blocking().map_err(rr)
     }
