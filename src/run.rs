@@ -302,7 +302,9 @@ pub fn execute(run: &RunSpec, dir: &Path, sumo: &Sumo, progress: Progress, stop:
     match &run.method {
         Method::BrainSad { .. } => {
             let mut agent = Agent::new(run.agent.clone(), run.seed)?;
+            let started = std::time::Instant::now();
             train(&mut agent, &mut env, run.episodes, ep0, &mut obs)?;
+            let _ = writeln!(obs.log, "training: {:.3} s", started.elapsed().as_secs_f64());
             agent.save(&dir.join("checkpoint"))?;
             if let Some(eval) = eval_obs.as_mut() {
                 evaluate(&mut agent, &mut env, run.eval_episodes, eval_seed, eval)?;
@@ -318,6 +320,9 @@ pub fn execute(run: &RunSpec, dir: &Path, sumo: &Sumo, progress: Progress, stop:
         }
     }
     if let Some(w) = obs.trace.take() {
+        if live.is_some() {
+            let _ = writeln!(obs.log, "live streaming: {:.3} s on the training thread", w.live_time.as_secs_f64());
+        }
         w.finish()?;
     }
     let metrics_of = |d: &Path| -> Result<crate::metrics::Metrics> {

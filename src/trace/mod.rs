@@ -98,6 +98,8 @@ pub struct TraceWriter {
     lanes: Vec<Vec<[f32; 2]>>,
     window: [f64; 4],
     pub recorded: Vec<u32>,
+    /// Time spent streaming to the live viewer, on the training thread.
+    pub live_time: std::time::Duration,
 }
 
 pub(crate) fn rr(e: impl std::fmt::Display) -> Error {
@@ -160,6 +162,7 @@ impl TraceWriter {
             lanes,
             window,
             recorded: Vec::new(),
+            live_time: Default::default(),
         })
     }
 
@@ -239,6 +242,7 @@ impl TraceWriter {
         self.cumulative = (0.0, 0.0);
         let path: Vec<[f32; 2]> = steps.iter().map(|s| layout::to_view(s.ego.x, s.ego.y)).collect();
         if let Some(live) = self.live.as_mut() {
+            let started = std::time::Instant::now();
             if live.rec.is_none() {
                 let sink = SceneSink { inner: Arc::new(rerun::sink::GrpcSink::new(live.uri.clone())), window: layout::include(self.window, &path) };
                 live.rec = Some(open_recording(format!("{} · live", self.meta.run_label), sink, &self.lanes, &self.meta, "run_step", true)?);
@@ -246,6 +250,7 @@ impl TraceWriter {
             if let Some(rec) = &live.rec {
                 log_episode(rec, episode, &steps, true)?;
             }
+            self.live_time += started.elapsed();
         }
         let Some(file) = self.file.clone() else { return Ok(()) };
         if !self.selected(episode, ending) {
