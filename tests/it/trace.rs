@@ -146,8 +146,10 @@ fn the_real_viewer_renders_a_smoke_run_headless() {
     // --new: a viewer of its own even when one is listening on the default port. The viewer
     // 0.36.3 can panic while quitting after the screenshot ("Failed to take store hub"): the
     // exit code is not the test, the PNG is.
-    let o = std::process::Command::new("timeout")
-        .args(["300", "xvfb-run", "-a", "-s", "-screen 0 1600x900x24"])
+    // Niced: the software renderer takes every core for a few seconds, and the SUMO tests
+    // running beside it should not wait for it.
+    let o = std::process::Command::new("nice")
+        .args(["-n", "19", "timeout", "300", "xvfb-run", "-a", "-s", "-screen 0 1600x900x24"])
         .arg(&viewer)
         .args(["--new", "--window-size", "1600x900", "--screenshot-to"])
         .arg(&png)
