@@ -119,7 +119,7 @@ pub fn run(args: &BenchTrainArgs, sumo_flag: Option<&Path>) -> Result<()> {
     let dir = base.join("runs").join(run.dir_name());
     let stop = AtomicBool::new(false);
     let progress = |done: u32, total: u32, sr: f64| eprintln!("bench train: episode {done}/{total}, SR so far {:.0}%", 100.0 * sr);
-    crate::run::execute(&run, &dir, &sumo, &progress, &stop)?;
+    crate::run::execute(&run, &dir, &sumo, &progress, &stop, None)?;
     let p = dir.join(PROFILE);
     let text = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
     let prof: RunProfile = serde_json::from_str(&text).map_err(|e| Error::scene(&p, e.to_string()))?;

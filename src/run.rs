@@ -25,7 +25,7 @@ use crate::spec::{Method, RunSpec, SceneRef};
 use crate::sumo::Sumo;
 use crate::sumo_env::{EnvOptions, SumoEnv};
 use crate::tables::TableWriter;
-use crate::trace::{TraceWriter, TRACE_FILE};
+use crate::trace::{RecordingMeta, TraceTargets, TraceWriter, TRACE_FILE};
 use crate::profile::{Phase, Profile, RunProfile};
 use crate::train::{evaluate, train, EpisodeStats, Observer};
 
@@ -163,7 +163,7 @@ impl Observer for RunObserver<'_> {
         self.tables.step(episode, step, trace.action, t, Some(trace));
         let start = self.profile.lap(Phase::Tables, start);
         if let Some(w) = self.trace.as_mut() {
-            w.step(step, trace.action, t, Some(trace));
+            w.step(episode, step, trace.action, t, Some(trace))?;
             self.profile.lap(Phase::Trace, start);
         }
         Ok(())
@@ -171,7 +171,7 @@ impl Observer for RunObserver<'_> {
     fn offline(&mut self, loss: &LossTrace) -> Result<()> {
         let start = Instant::now();
         if let Some(w) = self.trace.as_mut() {
-            w.loss(loss);
+            w.loss(loss)?;
         }
         let start = self.profile.lap(Phase::Trace, start);
         if loss.update % 100 == 0 {
@@ -209,22 +209,40 @@ impl Observer for RunObserver<'_> {
     }
 }
 
-fn open_env(run: &RunSpec, sumo: &Sumo, dir: &Path) -> Result<SumoEnv> {
+fn open_env(run: &RunSpec, sumo: &Sumo, dir: &Path, live: bool) -> Result<SumoEnv> {
     let custom = match &run.scene {
         SceneRef::Custom(c) => CustomEgo { id: c.ego.clone(), route: c.ego_route.clone(), depart: c.ego_depart },
         SceneRef::Name(_) => CustomEgo::default(),
     };
     let scene = prepare(&run.scene_arg, sumo, &custom)?;
     // The traces draw the neighbours, so the environment reports every vehicle's pose.
-    let opts = EnvOptions { record_poses: run.trace.enabled, max_steps: run.max_steps, log_dir: dir.join("sumo") };
+    let opts = EnvOptions { record_poses: run.trace.enabled || live, max_steps: run.max_steps, log_dir: dir.join("sumo") };
     SumoEnv::new(sumo, scene, opts)
 }
 
 /// The evaluation episodes report no progress of their own.
 fn no_progress(_: u32, _: u32, _: f64) {}
 
-/// Runs `run` in `dir` from scratch (an old partial directory is cleared first).
-pub fn execute(run: &RunSpec, dir: &Path, sumo: &Sumo, progress: Progress, stop: &AtomicBool) -> Result<()> {
+/// The recordings' name and properties for `run`.
+fn recording_meta(run: &RunSpec, commit: &str, dirty: bool) -> RecordingMeta {
+    let method = if run.variant == "default" { run.method.label() } else { format!("{}-{}", run.method.label(), run.variant) };
+    let run_label = format!("{} · {method} · r{}", run.scene.label(), run.round);
+    let commit = if dirty { format!("{commit} (dirty)") } else { commit.to_string() };
+    let properties = [
+        ("spec", run.spec.clone()),
+        ("scene", run.scene.label()),
+        ("method", method),
+        ("round", run.round.to_string()),
+        ("seed", run.seed.to_string()),
+        ("commit", commit),
+        ("config", serde_yaml::to_string(run).expect("run serialises")),
+    ];
+    RecordingMeta { run_label, app: format!("brainsad-{}", run.scene.label().replace(|c: char| !c.is_ascii_alphanumeric() && c != '-' && c != '_', "-")), properties: properties.into() }
+}
+
+/// Runs `run` in `dir` from scratch (an old partial directory is cleared first); `live`, a
+/// viewer's address, also streams the run to that viewer (`sweep --live`).
+pub fn execute(run: &RunSpec, dir: &Path, sumo: &Sumo, progress: Progress, stop: &AtomicBool, live: Option<&str>) -> Result<()> {
     let wall = Instant::now();
     if dir.exists() {
         std::fs::remove_dir_all(dir).map_err(|e| Error::io(dir, e))?;
@@ -237,10 +255,12 @@ pub fn execute(run: &RunSpec, dir: &Path, sumo: &Sumo, progress: Progress, stop:
     prov.write(dir)?;
     let log_path = dir.join("log.txt");
     let log = std::fs::File::create(&log_path).map_err(|e| Error::io(&log_path, e))?;
-    let mut env = open_env(run, sumo, dir)?;
-    let trace = if run.trace.enabled {
+    let mut env = open_env(run, sumo, dir, live.is_some())?;
+    let targets = TraceTargets { file: run.trace.enabled.then(|| dir.join(TRACE_FILE)), live: live.map(str::to_string) };
+    let trace = if targets.file.is_some() || targets.live.is_some() {
         let risk = (run.agent.dist_risk, run.agent.ttc_risk);
-        Some(TraceWriter::create(&dir.join(TRACE_FILE), run.trace.clone(), run.episodes, env.network(), risk, env.scene().sensing_radius)?)
+        let meta = recording_meta(run, &prov.git_commit, prov.git_dirty);
+        Some(TraceWriter::create(&targets, run.trace.clone(), meta, run.episodes, env.network(), risk, env.scene().sensing_radius)?)
     } else {
         None
     };
@@ -264,6 +284,7 @@ pub fn execute(run: &RunSpec, dir: &Path, sumo: &Sumo, progress: Progress, stop:
             train(&mut agent, &mut env, run.episodes, ep0, &mut obs)?;
             train_seconds = t.elapsed().as_secs_f64();
             profile = agent.profile.clone();
+            let _ = writeln!(obs.log, "training: {train_seconds:.3} s");
             agent.save(&dir.join("checkpoint"))?;
             if let Some(eval) = eval_obs.as_mut() {
                 evaluate(&mut agent, &mut env, run.eval_episodes, eval_seed, eval)?;
@@ -282,6 +303,9 @@ pub fn execute(run: &RunSpec, dir: &Path, sumo: &Sumo, progress: Progress, stop:
     }
     if let Some(w) = obs.trace.take() {
         // (After the training round: in the run's wall time, not in its phases.)
+        if live.is_some() {
+            let _ = writeln!(obs.log, "live streaming: {:.3} s on the training thread", w.live_time.as_secs_f64());
+        }
         w.finish()?;
     }
     // Where the training round's time went (`brainsad bench train` prints it).
@@ -317,7 +341,7 @@ fn drive_scripted(env: &mut SumoEnv, policy: &mut Scripted, episodes: u32, seed:
             obs_rec.tables.step(e, steps, a, &t, None);
             let t0 = obs_rec.profile.lap(Phase::Tables, t0);
             if let Some(w) = obs_rec.trace.as_mut() {
-                w.step(steps, a, &t, None);
+                w.step(e, steps, a, &t, None)?;
                 obs_rec.profile.lap(Phase::Trace, t0);
             }
             if let Some(ending) = t.ending {

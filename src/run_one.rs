@@ -87,9 +87,9 @@ pub fn run(args: &RunArgs, sumo_flag: Option<&std::path::Path>) -> Result<()> {
     eprintln!("brainsad: run {slug} ({}) in {} on {}", r.id, r.dir.display(), crate::claim::this_host());
     let progress = |k: u32, n: u32, sr: f64| eprintln!("{slug}: episode {k}/{n}, success rate {:.0}%", 100.0 * sr);
     let retry_note = |attempt: u32, e: &Error| eprintln!("{slug}: retry {attempt} after: {e}");
-    let policy = RunPolicy { retries: args.retries, rerun_failed: args.rerun_failed };
+    let policy = RunPolicy { retries: args.retries, rerun_failed: args.rerun_failed, live: None };
     let outcome = loop {
-        let o = sweep::make_run(&r, policy, &sumo, &progress, &retry_note, &stop)?;
+        let o = sweep::make_run(&r, policy.clone(), &sumo, &progress, &retry_note, &stop)?;
         if !matches!(o, Outcome::RunningElsewhere) || args.manifest.is_none() || stop.load(Ordering::SeqCst) {
             break o;
         }

@@ -53,6 +53,10 @@ pub struct SweepArgs {
     pub backend: Backend,
     #[command(flatten)]
     pub slurm: crate::slurm::SlurmArgs,
+    /// Also stream every running run to a Rerun viewer as it trains, one recording per run
+    /// (start the viewer first: `brainsad view --live`; default address: the viewer's own).
+    #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = crate::trace::DEFAULT_LIVE_URL)]
+    pub live: Option<String>,
     #[command(flatten)]
     pub select: Selection,
 }
@@ -209,7 +213,7 @@ pub fn plan_runs(spec_path: &Path, select: &Selection) -> Result<(PathBuf, Vec<P
 }
 
 /// Writes `text` to stdout; a closed pipe (`brainsad plan | head`) ends the output quietly.
-fn print_quietly(text: &str) -> Result<()> {
+pub(crate) fn print_quietly(text: &str) -> Result<()> {
     use std::io::Write;
     let mut out = std::io::stdout().lock();
     match out.write_all(text.as_bytes()).and_then(|_| out.flush()) {
@@ -410,18 +414,20 @@ fn one_run(r: &PlannedRun, args: &SweepArgs, sumo: &crate::sumo::Sumo, bars: &Mu
         bar.set_message(format!("SR {:.0}%", 100.0 * sr));
     };
     let retry_note = |attempt: u32, e: &Error| bar.set_message(format!("retry {attempt} after: {e}"));
-    let outcome = make_run(r, RunPolicy { retries: args.retries, rerun_failed: args.rerun_failed }, sumo, &progress, &retry_note, stop);
+    let outcome = make_run(r, RunPolicy { retries: args.retries, rerun_failed: args.rerun_failed, live: args.live.clone() }, sumo, &progress, &retry_note, stop);
     bar.finish_and_clear();
     outcome
 }
 
 /// What [`make_run`] may redo.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct RunPolicy {
     /// Retries of transient failures.
     pub retries: u32,
     /// Redo a run recorded as failed.
     pub rerun_failed: bool,
+    /// Stream the run to this viewer as it trains (`sweep --live`).
+    pub live: Option<String>,
 }
 
 /// The claim protocol around one run, for every backend: claims the run, checks `DONE` and
@@ -441,7 +447,7 @@ pub fn make_run(r: &PlannedRun, policy: RunPolicy, sumo: &crate::sumo::Sumo, pro
     let mut attempts = 0;
     let outcome = loop {
         attempts += 1;
-        let e = match run::execute(&r.run, &r.dir, sumo, progress, stop) {
+        let e = match run::execute(&r.run, &r.dir, sumo, progress, stop, policy.live.as_deref()) {
             Ok(()) => break Outcome::Done,
             Err(e) => e,
         };
