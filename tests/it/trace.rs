@@ -129,6 +129,19 @@ fn decode_png(path: &Path) -> (u32, u32, Vec<[u8; 3]>) {
 
 #[test]
 fn the_real_viewer_renders_a_smoke_run_headless() {
+    // As root with apt-get (CI), install what is missing first, as the Slurm tests do; a
+    // set-up that cannot complete (no registry) skips, saying why.
+    let missing = viewer().is_none() || !Path::new("/usr/bin/xvfb-run").exists();
+    let root = std::process::Command::new("id").arg("-u").output().is_ok_and(|o| o.stdout.starts_with(b"0"));
+    if missing && root {
+        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/viewer-setup.sh");
+        let o = std::process::Command::new("bash").arg(&script).output().unwrap();
+        if !o.status.success() {
+            use std::io::Write as _;
+            let _ = writeln!(std::io::stderr(), "SKIPPED the_real_viewer_renders_a_smoke_run_headless: {} failed: {}", script.display(), String::from_utf8_lossy(&o.stderr));
+            return;
+        }
+    }
     let (Some(viewer), true) = (viewer(), Path::new("/usr/bin/xvfb-run").exists()) else {
         eprintln!(
             "SKIPPED the_real_viewer_renders_a_smoke_run_headless: needs the Rerun viewer {} and xvfb-run with mesa's Vulkan driver; install them with scripts/viewer-setup.sh (as root for apt-get)",
