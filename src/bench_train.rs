@@ -123,13 +123,20 @@ pub fn run(args: &BenchTrainArgs, sumo_flag: Option<&Path>) -> Result<()> {
     let p = dir.join(PROFILE);
     let text = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
     let prof: RunProfile = serde_json::from_str(&text).map_err(|e| Error::scene(&p, e.to_string()))?;
-    let planned = crate::spec::load(&args.project).map(|(_, r)| r.len()).unwrap_or(0);
+    let planned = match crate::spec::load(&args.project) {
+        Ok((_, r)) => r.len(),
+        Err(e) => {
+            eprintln!("bench train: no projection for a spec: {e} (pass --project <spec.yaml>)");
+            0
+        }
+    };
     let jobs = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
     let sizes = if args.small { "the learning benchmark's sizes (K 3, L 3, N_c 16, hidden 64)" } else { "the default sizes" };
     println!("# bench train: scene {}, {} episodes, combo-01-full at {sizes}, trace {}\n", args.scene, args.episodes, if args.trace { "on" } else { "off" });
     println!("{}", breakdown(&prof, process.elapsed().as_secs_f64()));
     let spe = prof.steps as f64 / prof.episodes.max(1) as f64;
-    println!("{}", projection(&prof, spe, planned, jobs));
+    let name = args.project.display();
+    println!("{} ({name})", projection(&prof, spe, planned, jobs));
     println!("(150-episode runs average fewer steps an episode than the first few: the learning benchmark's FULL runs on A averaged about 150; at that rate: {})", projection(&prof, 150.0, planned, jobs));
     if args.keep.is_none() {
         let _ = std::fs::remove_dir_all(&base);
