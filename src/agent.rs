@@ -61,6 +61,13 @@ fn adamw(vars: Vec<Var>, lr: f64) -> Result<AdamW> {
     AdamW::new(vars, ParamsAdamW { lr, weight_decay: 0.0, ..ParamsAdamW::default() })
 }
 
+/// Each row of `t` [M, D] repeated `per` times in a row: [M * per, D] (state-major, as the
+/// batched E-step and M-step lay out a state's candidates).
+fn repeat_rows(t: &Tensor, per: usize) -> Result<Tensor> {
+    let (m, d) = t.dims2()?;
+    t.unsqueeze(1)?.broadcast_as((m, per, d))?.reshape((m * per, d))
+}
+
 fn vec_of(t: &Tensor) -> Result<Vec<f32>> {
     t.flatten_all()?.to_dtype(DType::F32)?.to_vec1::<f32>()
 }
@@ -290,14 +297,10 @@ impl Agent {
 
     /// Eq (2)-(3): L-step imagination from (s, a_i) for every candidate with all K members
     /// batched: returns per candidate (Fear, mean p_col, mean sigma).
-    /// `s` may hold M states back to back, `candidates` then M x N_c rows (state-major): each
-    /// state's candidates are imagined from it.
     pub fn imagine(&mut self, s: &[f32], candidates: &Tensor) -> Result<Vec<(f64, f64, f64)>> {
         let (k, n, l) = (self.cfg.ensemble_size, candidates.dim(0)?, self.cfg.horizon);
-        let m = s.len() / OBS_DIM;
         let (mean, std) = self.normaliser.tensors(&self.dev)?;
         let z0 = self.state_tensor(s)?.broadcast_sub(&mean)?.broadcast_div(&std)?;
-        let z0 = z0.unsqueeze(1)?.broadcast_as((m, n / m, OBS_DIM))?.reshape((n, OBS_DIM))?;
         let mut z = z0.unsqueeze(0)?.broadcast_as((k, n, OBS_DIM))?.contiguous()?;
         let mut a = candidates.unsqueeze(0)?.broadcast_as((k, n, ACTION_DIM))?.contiguous()?;
         let mut p_sum = Tensor::zeros((k, n), DType::F32, &self.dev)?;
@@ -355,8 +358,7 @@ impl Agent {
     pub fn advantages_of(&mut self, states: &[f32], candidates: &Tensor, fears: &[f64]) -> Result<(Vec<f64>, Vec<f64>)> {
         let n = candidates.dim(0)?;
         let m = states.len() / OBS_DIM;
-        let st = self.state_tensor(states)?;
-        let s_rep = st.unsqueeze(1)?.broadcast_as((m, n / m, OBS_DIM))?.reshape((n, OBS_DIM))?;
+        let s_rep = repeat_rows(&self.state_tensor(states)?, n / m)?;
         let q_r: Vec<f64> = vec_of(&self.reward_critics.mean_q(&s_rep, candidates)?)?.into_iter().map(f64::from).collect();
         let q_c: Vec<f64> = vec_of(&self.cost_critics.mean_q(&s_rep, candidates)?)?.into_iter().map(f64::from).collect();
         let with_fear = self.cfg.ablation.fear_in_cost;
@@ -380,11 +382,8 @@ impl Agent {
             return Ok((s.to_vec(), candidates.clone(), fears.to_vec()));
         }
         let nc = self.cfg.candidates;
-        let m = batch.len;
         let (mu, ls) = self.actor.dist(&self.state_tensor(&batch.s)?)?;
-        let rep = |t: &Tensor| t.unsqueeze(1)?.broadcast_as((m, nc, ACTION_DIM))?.reshape((m * nc, ACTION_DIM));
-        let (mu, ls) = (rep(&mu)?, rep(&ls)?);
-        let drawn_cands = self.sample_actions(&mu, &ls)?;
+        let drawn_cands = self.sample_actions(&repeat_rows(&mu, nc)?, &repeat_rows(&ls, nc)?)?;
         let mut states = s.to_vec();
         states.extend(batch.s);
         let mut all_fears = fears.to_vec();
@@ -437,9 +436,9 @@ impl Agent {
         let m = s.len() / OBS_DIM;
         let st = self.state_tensor(s)?;
         let (mu, ls) = self.actor.dist(&st)?;
-        let rep = |t: &Tensor| t.unsqueeze(1)?.broadcast_as((m, n / m, ACTION_DIM))?.reshape((n, ACTION_DIM));
+
         let wt = Tensor::from_vec(w.iter().map(|x| *x as f32).collect::<Vec<_>>(), n, &self.dev)?;
-        let logp = tanh_gaussian_log_prob(&rep(&mu)?, &rep(&ls)?, candidates)?;
+        let logp = tanh_gaussian_log_prob(&repeat_rows(&mu, n / m)?, &repeat_rows(&ls, n / m)?, candidates)?;
         let mut loss = (((logp * wt)?.sum_all()? / m as f64)?.neg()? + (mean_penalty(&mu)? * self.cfg.actor_mean_penalty)?)?;
         if kl_weight > 0.0 {
             let (mu_o, ls_o) = self.actor_target.dist(&st)?;

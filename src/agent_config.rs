@@ -128,7 +128,7 @@ pub struct AgentConfig {
     pub batch_size: usize,
     /// Buffer states, drawn uniformly, that join the current state in the online E-step and
     /// M-step (eq 11's s_t ~ Buff): each gets N_c fresh candidates from the old policy, their
-    /// Fear imagined, weights by the shared eta. 0: the current state alone. Default 16.
+    /// Fear stored with its row, weights by the shared eta. 0: the current state alone. Default 16.
     pub online_batch: usize,
     /// Episode segment length for the gate's eq (17). Default 32.
     pub gate_segment: usize,

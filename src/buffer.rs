@@ -165,16 +165,6 @@ impl ReplayBuffer {
         b
     }
 
-    /// The most recent `n` states (for the M-step's KL term).
-    pub fn recent_states(&self, n: usize) -> Vec<f32> {
-        let n = n.min(self.rows.len()) as u64;
-        let mut out = Vec::with_capacity(n as usize * OBS_DIM);
-        for g in self.written - n..self.written {
-            out.extend_from_slice(&self.row(g).s);
-        }
-        out
-    }
-
     /// A window of up to `max_len` rows at a uniformly drawn position of a random finished
     /// episode, with the Fear values of that episode's rows before the window (eq 17 replays
     /// the signals from 0.5 at the episode's start up to the window, then trains on the window:
@@ -281,6 +271,5 @@ mod tests {
         let long = b.sample(8, Rows::Long, &mut rng);
         assert_eq!(long.len, 8);
         assert_eq!(b.long_rows(), 3);
-        assert_eq!(b.recent_states(2), [[1.0; OBS_DIM], [2.0; OBS_DIM]].concat());
     }
 }

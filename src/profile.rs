@@ -128,14 +128,12 @@ impl Profile {
 
     /// The phases of both profiles summed.
     pub fn merge(&mut self, other: &Profile) {
-        for (i, p) in Phase::ALL.iter().enumerate() {
-            if let (Some(s), Some(c)) = (other.seconds.get(i), other.counts.get(i)) {
-                if *c > 0 {
-                    self.add(*p, Duration::ZERO);
-                    self.seconds[i] += s;
-                    self.counts[i] += c - 1;
-                }
-            }
+        if self.seconds.len() != Phase::ALL.len() {
+            *self = Profile::new();
+        }
+        for i in 0..Phase::ALL.len() {
+            self.seconds[i] += other.seconds.get(i).copied().unwrap_or(0.0);
+            self.counts[i] += other.counts.get(i).copied().unwrap_or(0);
         }
     }
 

@@ -187,7 +187,7 @@ impl Observer for RunObserver<'_> {
         if let Some(w) = self.trace.as_mut() {
             w.end_episode(s.episode, s.ending)?;
         }
-        let _start = self.profile.lap(Phase::Trace, start);
+        let start = self.profile.lap(Phase::Trace, start);
         self.successes += (s.ending == crate::env::Ending::Success) as u32;
         let _ = writeln!(
             self.log,
@@ -201,7 +201,7 @@ impl Observer for RunObserver<'_> {
             s.mean_fear
         );
         (self.progress)(s.episode + 1, self.episodes, self.successes as f64 / (s.episode + 1) as f64);
-        self.profile.lap(Phase::Progress, _start);
+        self.profile.lap(Phase::Progress, start);
         if self.stop.load(Ordering::SeqCst) {
             return Err(Error::Interrupted);
         }
