@@ -2,7 +2,10 @@
 //! vehicle of each within the sensing radius, Z = [distance, bearing, closing speed, relative
 //! heading], then the ego's speed and heading (26 numbers, the paper's), and the ego's lateral
 //! position on its road (one more, ours: with a steering action and no road edge in eq (1) the
-//! policy cannot tell where the edge is, and a steer bias drives it off the road): 27 numbers,
+//! policy cannot tell where the edge is, and a steer bias drives it off the road), the speed
+//! limit at the ego and the distance to the next junction (two more, ours: the reward charges
+//! speed over the limit, which drops inside a junction, and a state without the limit or the
+//! junction ahead gives the critics a reward they cannot predict from the state): 29 numbers,
 //! each scaled to [-1, 1].
 //!
 //! Scales (docs/environment.md): distance / sensing radius (box-to-box gap, in [0, 1]);
@@ -10,7 +13,8 @@
 //! (positive = approaching); relative heading / pi; ego speed / 20 m/s clipped to [0, 1]; ego
 //! heading (world, 0 = east, counter-clockwise) / pi; lateral position = the centre's offset
 //! from the road's centre line / the room the body has on either side (+-1 = touching the
-//! edge, positive = left). An empty sector reads distance 1 (the
+//! edge, positive = left); speed limit / 20 m/s clipped to [0, 1]; distance to the end of the
+//! ego's lane / sensing radius clipped to [0, 1] (0 inside a junction). An empty sector reads distance 1 (the
 //! sensing radius), bearing = the sector's centre / pi, closing speed 0, relative heading 0,
 //! so it is never a risk neighbour of eq (12).
 //!
@@ -21,9 +25,13 @@ use std::f64::consts::PI;
 
 use crate::geometry::{box_gap, wrap_angle, OrientedBox, Polyline, Pose};
 
-pub const OBS_DIM: usize = 27;
+pub const OBS_DIM: usize = 29;
 /// Index of the ego's lateral position in the state.
 pub const LATERAL: usize = 26;
+/// Index of the speed limit at the ego in the state.
+pub const SPEED_LIMIT: usize = 27;
+/// Index of the distance to the next junction in the state.
+pub const TO_JUNCTION: usize = 28;
 pub const N_SECTORS: usize = 6;
 /// Sector names in observation order.
 pub const SECTORS: [&str; N_SECTORS] = ["front_right", "front", "front_left", "rear_left", "rear", "rear_right"];
@@ -291,9 +299,21 @@ pub fn within_radius(ego: &Pose, other: &Pose, radius: f64) -> bool {
     (other.x - ego.x).hypot(other.y - ego.y) <= radius + ego.radius() + other.radius() && box_gap(ego, other) <= radius
 }
 
-/// The normalised state: eq (1)'s 26 numbers, then the ego's lateral position `lateral` (offset
-/// from the road's centre line over the body's room to the edge, clipped to [-1, 1]).
-pub fn state_vector(neighbours: &[Neighbour; N_SECTORS], ego: &Pose, radius: f64, lateral: f64) -> [f32; OBS_DIM] {
+/// Where the ego stands on its road, beyond eq (1): the inputs of the state's last three numbers.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RoadPosition {
+    /// Offset from the road's centre line over the body's room to the edge (+-1 = touching it).
+    pub lateral: f64,
+    /// Speed limit at the ego, m/s.
+    pub speed_limit: f64,
+    /// Distance to the end of the ego's lane (the next junction), m; 0 inside a junction.
+    pub to_junction: f64,
+}
+
+/// The normalised state: eq (1)'s 26 numbers, then the ego's lateral position (clipped to
+/// [-1, 1]), the speed limit / 20 m/s and the distance to the junction / `radius` (both clipped
+/// to [0, 1]).
+pub fn state_vector(neighbours: &[Neighbour; N_SECTORS], ego: &Pose, radius: f64, road: RoadPosition) -> [f32; OBS_DIM] {
     let mut s = [0f32; OBS_DIM];
     for (i, n) in neighbours.iter().enumerate() {
         s[4 * i] = (n.dist / radius).clamp(0.0, 1.0) as f32;
@@ -303,7 +323,9 @@ pub fn state_vector(neighbours: &[Neighbour; N_SECTORS], ego: &Pose, radius: f64
     }
     s[24] = (ego.speed / SPEED_SCALE).clamp(0.0, 1.0) as f32;
     s[25] = (wrap_angle(ego.heading) / PI) as f32;
-    s[LATERAL] = lateral.clamp(-1.0, 1.0) as f32;
+    s[LATERAL] = road.lateral.clamp(-1.0, 1.0) as f32;
+    s[SPEED_LIMIT] = (road.speed_limit / SPEED_SCALE).clamp(0.0, 1.0) as f32;
+    s[TO_JUNCTION] = (road.to_junction / radius).clamp(0.0, 1.0) as f32;
     s
 }
 
@@ -421,7 +443,8 @@ mod tests {
         let ns = sectors(&ego, others.iter().map(|(i, p)| (i.as_str(), p)), 50.0, |_, p| predicted_ttc(&ego, p));
         assert_eq!(ns[4].id.as_deref(), Some("a")); // rear
         assert!(ns[2].id.is_none()); // the car 80 m left is outside the radius
-        let s = state_vector(&ns, &ego, 50.0, -0.4);
+        let road = |lateral| RoadPosition { lateral, speed_limit: 13.89, to_junction: 20.0 };
+        let s = state_vector(&ns, &ego, 50.0, road(-0.4));
         assert!((s[16] - 26.0 / 50.0).abs() < 1e-6); // rear gap 30 - 4
         assert!((s[18] - 0.1).abs() < 1e-6); // closing 2 m/s / 20
         assert_eq!(s[8], 1.0); // front-left empty: distance 1
@@ -429,7 +452,12 @@ mod tests {
         assert!((s[24] - 0.5).abs() < 1e-6);
         // The lateral position, as given; beyond the edge it is clipped.
         assert_eq!(s[26], -0.4);
-        assert_eq!(state_vector(&ns, &ego, 50.0, 3.0)[26], 1.0);
+        assert_eq!(state_vector(&ns, &ego, 50.0, road(3.0))[26], 1.0);
+        // The limit over 20 m/s, the junction 20 m ahead over the 50 m radius; farther than the
+        // radius reads 1, inside the junction 0.
+        assert!((s[SPEED_LIMIT] - 13.89 / 20.0).abs() < 1e-6 && (s[TO_JUNCTION] - 0.4).abs() < 1e-6);
+        let far = RoadPosition { to_junction: 120.0, ..road(0.0) };
+        assert_eq!(state_vector(&ns, &ego, 50.0, far)[TO_JUNCTION], 1.0);
         assert!(s.iter().all(|v| (-1.0..=1.0).contains(v)));
     }
 }

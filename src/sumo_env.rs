@@ -18,7 +18,7 @@ use crate::env::{Action, Ending, Environment, Observation, StepInfo, Transition}
 use crate::error::{Error, Result};
 use crate::geometry::{boxes_overlap, Pose};
 use crate::network::Network;
-use crate::observation::{sectors, state_vector, within_radius, Track, TtcPredictor, TTC_HORIZON};
+use crate::observation::{sectors, state_vector, within_radius, RoadPosition, Track, TtcPredictor, TTC_HORIZON};
 use crate::prepare::{EgoSource, PreparedScene};
 use crate::reward;
 use crate::sumo::Sumo;
@@ -324,12 +324,14 @@ impl SumoEnv {
         let (offset, half) = self.lateral_offset();
         let room = (half - 0.5 * self.ego.state.width).max(0.1);
         let lateral = if room.is_finite() { offset / room } else { 0.0 };
+        let to_junction = if in_junction { 0.0 } else { (lane_length - self.ego.lane_pos).max(0.0) };
+        let road = RoadPosition { lateral, speed_limit: self.ego.allowed_speed, to_junction };
         Observation {
-            state: state_vector(&neighbours, &ego, self.scene.sensing_radius, lateral),
+            state: state_vector(&neighbours, &ego, self.scene.sensing_radius, road),
             neighbours,
             ego_speed: self.ego.state.speed,
             speed_limit: self.ego.allowed_speed,
-            to_junction: if in_junction { 0.0 } else { (lane_length - self.ego.lane_pos).max(0.0) },
+            to_junction,
             in_junction,
         }
     }
@@ -392,6 +394,10 @@ impl Environment for SumoEnv {
         let lat_accel = 2.0 * lat_cap / DT;
         self.batch
             .vehicle_set_speed_mode(&ego, EGO_SPEED_MODE)
+            // The ego's limit is the road's: SUMO's per-vehicle speed factor (default
+            // normc(1, 0.1)) made it 11-16 m/s on a 13.89 m/s road, a different limit each
+            // episode for the reward's overspeed term and SLC.
+            .vehicle_set_speed_factor(&ego, 1.0)
             .vehicle_set_lane_change_mode(&ego, 0)
             .vehicle_set_max_speed_lat(&ego, lat_cap)
             .vehicle_set_parameter(&ego, "laneChangeModel.lcMaxSpeedLatStanding", &lat_cap.to_string())

@@ -296,7 +296,11 @@ fn the_parts_train_in_section_3_4s_order() {
     assert!(l.len() > 10);
     assert!(l[0].model_nll.is_finite() && l[0].gate.is_nan() && l[0].reward_critic.is_nan());
     assert!(l[2].gate.is_finite() && l[2].reward_critic.is_nan());
-    assert!(l[4].reward_critic.is_finite() && l[4].cost_critic.is_finite());
+    // The critics from update 4 on: each critic trains once its policy's rows exist (a seed
+    // whose first rows are all short-term trains the short-term critic first).
+    assert!(l[..4].iter().all(|u| u.reward_critic.is_nan() && u.short_critic.is_nan()), "{:#?}", &l[..4]);
+    assert!(l[4].reward_critic.is_finite() || l[4].short_critic.is_finite(), "{:#?}", l[4]);
+    assert!(l[4..].iter().any(|u| u.reward_critic.is_finite() && u.cost_critic.is_finite()));
     // The M-step only once 6 updates have run: the first long-term steps have none, later ones do.
     assert!(!obs.1[0] && *obs.1.last().unwrap());
 }

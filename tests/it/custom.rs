@@ -242,6 +242,8 @@ fn an_unconnected_ego_route_names_the_edges_and_hyphen_ids_are_accepted() {
     let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
     let col = header.iter().position(|h| *h == "vehicles").unwrap();
     let counts: Vec<usize> = csv.lines().skip(1).map(|l| l.split(',').nth(col).unwrap().parse().unwrap()).collect();
-    assert!(counts.iter().all(|c| *c >= 2), "{counts:?}");
+    // The last row may be the step the ego arrived on: SUMO has removed it (and the count reads
+    // what is left within its sensing radius: nothing).
+    assert!(counts[..counts.len() - 1].iter().all(|c| *c >= 2), "{counts:?}");
     assert!(counts.iter().any(|c| *c >= 3), "{counts:?}");
 }

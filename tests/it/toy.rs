@@ -15,7 +15,7 @@
 
 use brainsad::env::{Action, Ending, Environment, Observation, StepInfo, Transition};
 use brainsad::geometry::Pose;
-use brainsad::observation::{Neighbour, OBS_DIM, SPEED_SCALE};
+use brainsad::observation::{Neighbour, RoadPosition, OBS_DIM, SPEED_SCALE};
 use brainsad::reward;
 use brainsad::rng::Rng;
 
@@ -63,7 +63,8 @@ impl ToyEnv {
             };
         }
         let ego = Pose { x: self.x, y: self.y, heading: 0.0, length: CAR, width: 1.8, speed: self.v };
-        let state = brainsad::observation::state_vector(&neighbours, &ego, RADIUS, self.y / (HALF_ROAD - 0.5 * WIDTH));
+        let road = RoadPosition { lateral: self.y / (HALF_ROAD - 0.5 * WIDTH), speed_limit: 15.0, to_junction: f64::INFINITY };
+        let state = brainsad::observation::state_vector(&neighbours, &ego, RADIUS, road);
         assert_eq!(state.len(), OBS_DIM);
         let _ = SPEED_SCALE;
         Observation { state, neighbours, ego_speed: self.v, speed_limit: 15.0, to_junction: f64::INFINITY, in_junction: false }

@@ -187,6 +187,11 @@ impl Batch {
         ]);
         self.set(DOM_VEHICLE, MOVE_TO_XY, veh, &v)
     }
+    /// The vehicle's speed factor: its allowed speed is the lane's limit times this (SUMO
+    /// draws one per vehicle from the vType's speedFactor distribution, default normc(1, 0.1)).
+    pub fn vehicle_set_speed_factor(&mut self, veh: &str, factor: f64) -> &mut Self {
+        self.set(DOM_VEHICLE, VAR_SPEED_FACTOR, veh, &Value::Double(factor))
+    }
     /// The vehicle's own lateral speed limit of the sublane model, m/s.
     pub fn vehicle_set_max_speed_lat(&mut self, veh: &str, speed: f64) -> &mut Self {
         self.set(DOM_VEHICLE, VAR_MAXSPEED_LAT, veh, &Value::Double(speed))

@@ -50,6 +50,7 @@ pub const VAR_DISTANCE: u8 = 0x84;
 pub const VAR_SPEEDSETMODE: u8 = 0xb3;
 pub const VAR_LANECHANGE_MODE: u8 = 0xb6;
 pub const VAR_ALLOWED_SPEED: u8 = 0xb7;
+pub const VAR_SPEED_FACTOR: u8 = 0x5e;
 pub const VAR_LATERAL_LANE_POSITION: u8 = 0xb8;
 pub const VAR_TYPE: u8 = 0x4f;
 pub const VAR_MAXSPEED: u8 = 0x41;
