@@ -3,7 +3,7 @@
 //! heading], then the ego's speed and heading (26 numbers, the paper's), and the ego's lateral
 //! position on its road (one more, ours: with a steering action and no road edge in eq (1) the
 //! policy cannot tell where the edge is, and a steer bias drives it off the road), the speed
-//! limit at the ego and the distance to the next junction (two more, ours: the reward charges
+//! limit at the ego and the distance to the next junction or the route's end (two more, ours: the reward charges
 //! speed over the limit, which drops inside a junction, and a state without the limit or the
 //! junction ahead gives the critics a reward they cannot predict from the state): 29 numbers,
 //! each scaled to [-1, 1].
@@ -30,7 +30,7 @@ pub const OBS_DIM: usize = 29;
 pub const LATERAL: usize = 26;
 /// Index of the speed limit at the ego in the state.
 pub const SPEED_LIMIT: usize = 27;
-/// Index of the distance to the next junction in the state.
+/// Index of the distance to the end of the ego's lane (the next junction, or the route's end).
 pub const TO_JUNCTION: usize = 28;
 pub const N_SECTORS: usize = 6;
 /// Sector names in observation order.
