@@ -10,6 +10,7 @@
 pub mod agent;
 pub mod agent_config;
 pub mod agent_offline;
+pub mod baselines;
 pub mod bench_agent;
 pub mod bench_env;
 pub mod bench_learning;

@@ -1,0 +1,2 @@
+//! FNI-RL (placeholder while written).
+pub const METHOD: &str = "fni-rl";
