@@ -1,2 +1,418 @@
-//! FNI-RL (placeholder while written).
+//! FNI-RL (He et al., "Fear-Neuro-Inspired Reinforcement Learning for Safe Autonomous
+//! Driving", IEEE TPAMI 46(1), 2024) on our 27-D observation and 2-D action, after the facts read
+//! from its public code (../shared/notes/fnirl-facts.md):
+//! - a K-member Gaussian world model over the normalised state with a violation head, fitted
+//!   at each episode's start after a warm-up ([`FniRl::fit_model`]);
+//! - state-level fear: H-step model rollouts from a state under the mixed action
+//!   (1 - m) pi(s) + m pi_adv(s), fear = w P(violation within H) + (1 - w) clamp(sigma, 0, 1)
+//!   ([`FniRl::rollout`], `losses::rollout_fear`);
+//! - a protagonist minimising beta fear(s) - Q(s, a), an adversary maximising fear(s), a fear
+//!   multiplier beta holding the fear to its target, twin critics whose target subtracts
+//!   beta fear(s') and is SMBPO's -C / (1 - gamma) on a violation ([`FniRl::update_once`]);
+//! - virtual states from buffer rollouts and an extra protagonist step on 6 real + 58 virtual
+//!   states.
+//!
+//! Where this differs from the released code, on purpose (the paper's intent):
+//! - The code computes fear without gradient and then marks it as requiring one, so the
+//!   adversary never learns and beta fear never reaches the protagonist. Here fear is a
+//!   differentiable function of the start state's rollout: the gradient flows through the
+//!   mixed actions and the (frozen) model into both actors.
+//! - The code's violation is a hard threshold (predicted cost > 0.1) on a regressed cost
+//!   channel; here the model's violation head is a logit trained by cross-entropy on the
+//!   crash label, and P(violation within H) = 1 - prod (1 - p_t) is the threshold's soft,
+//!   differentiable form.
+//! - The code's fear is one number per step (a mean over 64 buffer states); here fear is per
+//!   state (the paper's "state-level fear"), and the traced fear is the current state's.
+//! - Our steps are 0.1 s, the code's 1 s: H = 5 looks 0.5 s ahead, not 5 s (`horizon`).
+//! - SMBPO's H defaults to the rollout horizon, not the last episode's safe steps
+//!   (`PenaltyHorizon`).
+//! - Evaluation acts with the protagonist's mean alone (the adversary perturbs training).
+
+use std::path::Path;
+
+use candle_core::{Device, Result as CResult, Tensor, Var, D};
+use candle_nn::{AdamW, Optimizer};
+use serde::{Deserialize, Serialize};
+
+use super::config::{FniRlConfig, PenaltyHorizon};
+use super::losses::{beta_loss, ensemble_gaussian_nll, fni_actor_loss, fni_td_targets, rollout_fear, smbpo_penalty};
+use super::nets::{GaussianPolicy, Squash, WorldModel};
+use super::replay::{Replay, StateRing, Step};
+use super::{adam, normals, store, value, values, Learner, Named};
+use crate::env::{Action, Ending, Observation, Transition};
+use crate::error::{Error, Result};
+use crate::losses::{bce_with_logits, ensemble_mse};
+use crate::nets::{Critics, Normaliser, Params};
+use crate::observation::OBS_DIM;
+use crate::rng::Rng;
+
 pub const METHOD: &str = "fni-rl";
+/// The per-step signals [`Learner::act`] returns, in order: the current state's fear and its
+/// violation probability and model sigma, beta, and min Q at the action.
+pub const SIGNALS: &[&str] = &["fear", "p_violation", "sigma", "beta", "q"];
+const A: usize = 2;
+/// The normaliser's std floor (as Brain-SAD's `normaliser_std_floor`): constant dimensions
+/// (empty sectors) are not blown up.
+const STD_FLOOR: f32 = 0.1;
+/// Safe steps of "the last episode" before the first ends (the code's start value).
+const FIRST_SAFE_STEPS: usize = 10;
+
+pub struct FniRl {
+    pub cfg: FniRlConfig,
+    pub dev: Device,
+    pub rng: Rng,
+    pub model_params: Params,
+    pub model: WorldModel,
+    pub normaliser: Normaliser,
+    pub model_fits: usize,
+    pub actor_params: Params,
+    pub actor: GaussianPolicy,
+    pub adversary_params: Params,
+    pub adversary: GaussianPolicy,
+    pub critic_params: Params,
+    pub critics: Critics,
+    pub target_params: Params,
+    pub target: Critics,
+    pub dual_params: Params,
+    pub log_beta: Var,
+    opt_model: AdamW,
+    opt_actor: AdamW,
+    opt_adversary: AdamW,
+    opt_critics: AdamW,
+    opt_beta: AdamW,
+    pub replay: Replay,
+    pub virtual_states: StateRing,
+    pub steps: usize,
+    pub updates: usize,
+    pub episode: u32,
+    /// A model fit is due at the next update (set at an episode's start after the warm-up).
+    fit_due: bool,
+    episode_steps: usize,
+    pub last_safe_steps: usize,
+}
+
+/// One rollout's outcome per start state.
+pub struct Rollout {
+    /// fear [B] (differentiable in both actors), its violation probability [B] and sigma [B].
+    pub fear: Tensor,
+    pub p_violation: Tensor,
+    pub sigma: Tensor,
+    /// Imagined states of the rollouts still alive (survival above 1/2), flat, when collected.
+    pub imagined: Vec<f32>,
+}
+
+/// The non-network state of a checkpoint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FniRlState {
+    pub config: FniRlConfig,
+    pub normaliser: Normaliser,
+    pub model_fits: usize,
+    pub steps: usize,
+    pub updates: usize,
+    pub episode: u32,
+    pub last_safe_steps: usize,
+    pub rng: Rng,
+}
+
+fn rows(v: &[f32], cols: usize) -> CResult<Tensor> {
+    Tensor::from_slice(v, (v.len() / cols, cols), &Device::Cpu)
+}
+
+impl FniRl {
+    pub fn new(cfg: FniRlConfig, seed: u64) -> Result<Self> {
+        cfg.validate().map_err(|e| Error::Model(format!("{METHOD} config: {e}")))?;
+        let dev = Device::Cpu;
+        let mut rng = Rng::new(seed);
+        let (s, h) = (OBS_DIM, cfg.hidden);
+        let mut model_params = Params::default();
+        let model = WorldModel::new(&mut model_params, cfg.ensemble_size, s, A, cfg.model_hidden, &mut rng, &dev)?;
+        // The code's actors output a log-variance clamped to (-10, 5), the adversary's to (-5, 10).
+        let mut actor_params = Params::default();
+        let actor = GaussianPolicy::new(&mut actor_params, "fni.actor", s, A, h, Squash::Mean, 0.5, (-5.0, 2.5), &mut rng, &dev)?;
+        let mut adversary_params = Params::default();
+        let adversary = GaussianPolicy::new(&mut adversary_params, "fni.adversary", s, A, h, Squash::Mean, 0.5, (-2.5, 5.0), &mut rng, &dev)?;
+        let mut critic_params = Params::default();
+        let critics = Critics::new(&mut critic_params, "fni.critics", 2, s, A, h, &mut rng, &dev)?;
+        let mut target_params = Params::default();
+        let target = Critics::new(&mut target_params, "fni.target", 2, s, A, h, &mut rng, &dev)?;
+        target.net.copy_from(&critics.net)?;
+        let mut dual_params = Params::default();
+        let log_beta = Var::new(&[cfg.beta_init.ln() as f32], &dev)?;
+        dual_params.named.push(("fni.log_beta".into(), log_beta.clone()));
+        Ok(FniRl {
+            opt_model: adam(model_params.vars(), cfg.lr_model)?,
+            opt_actor: adam(actor_params.vars(), cfg.lr_actor)?,
+            opt_adversary: adam(adversary_params.vars(), cfg.lr_adversary)?,
+            opt_critics: adam(critic_params.vars(), cfg.lr_critic)?,
+            opt_beta: adam(vec![log_beta.clone()], cfg.lr_beta)?,
+            replay: Replay::new(cfg.buffer_capacity),
+            virtual_states: StateRing::new(cfg.virtual_capacity),
+            cfg,
+            dev,
+            rng,
+            model_params,
+            model,
+            normaliser: Normaliser::identity(OBS_DIM),
+            model_fits: 0,
+            actor_params,
+            actor,
+            adversary_params,
+            adversary,
+            critic_params,
+            critics,
+            target_params,
+            target,
+            dual_params,
+            log_beta,
+            steps: 0,
+            updates: 0,
+            episode: 0,
+            fit_due: false,
+            episode_steps: 0,
+            last_safe_steps: FIRST_SAFE_STEPS,
+        })
+    }
+
+    pub fn beta(&self) -> CResult<f64> {
+        Ok(value(self.log_beta.as_tensor())?.exp())
+    }
+
+    /// The mixed action (1 - m) a_pro + m a_adv at raw states `s` [B, S], sampled, clipped to
+    /// the action box; differentiable in both actors.
+    fn mixed_action(&mut self, s: &Tensor) -> CResult<Tensor> {
+        let n = s.dim(0)?;
+        let pro = self.actor.rsample(s, &normals(&mut self.rng, &[n, A])?)?.action;
+        let adv = self.adversary.rsample(s, &normals(&mut self.rng, &[n, A])?)?.action;
+        let m = self.cfg.adversary_weight;
+        ((pro * (1.0 - m))? + (adv * m)?)?.clamp(-1.0, 1.0)
+    }
+
+    /// H model steps from raw states `s` [B, S] with one random member for the whole batch
+    /// (the code's sampling: mu + sigma eps) under the mixed action; fear per start state.
+    pub fn rollout(&mut self, s: &Tensor, collect: bool) -> CResult<Rollout> {
+        let member = self.rng.below(self.model.members);
+        let (mean, std) = self.normaliser.tensors(&self.dev)?;
+        let mut z = s.broadcast_sub(&mean)?.broadcast_div(&std)?;
+        let mut raw = s.clone();
+        let (mut ps, mut sigma_last) = (Vec::new(), None);
+        let mut alive = vec![1f32; s.dim(0)?];
+        let mut imagined = Vec::new();
+        for _ in 0..self.cfg.horizon {
+            let a = self.mixed_action(&raw)?;
+            let out = self.model.forward_member(member, &z, &a)?;
+            let p = candle_nn::ops::sigmoid(&out.violation_logit)?.squeeze(D::Minus1)?;
+            let sigma = (out.log_var * 0.5)?.exp()?;
+            z = ((z + out.delta)? + (&sigma * normals(&mut self.rng, &[s.dim(0)?, OBS_DIM])?)?)?;
+            raw = z.broadcast_mul(&std)?.broadcast_add(&mean)?;
+            if collect {
+                let (pv, states) = (values(&p)?, values(&raw)?);
+                for (i, p) in pv.iter().enumerate() {
+                    alive[i] *= 1.0 - p;
+                    if alive[i] > 0.5 {
+                        imagined.extend_from_slice(&states[i * OBS_DIM..(i + 1) * OBS_DIM]);
+                    }
+                }
+            }
+            ps.push(p);
+            sigma_last = Some(sigma.mean(D::Minus1)?);
+        }
+        let p = Tensor::stack(&ps, 0)?;
+        let sigma = sigma_last.expect("horizon >= 1");
+        let fear = rollout_fear(&p, &sigma, self.cfg.violation_weight)?;
+        let p_violation = rollout_fear(&p, &sigma.zeros_like()?, 1.0)?;
+        Ok(Rollout { fear, p_violation, sigma, imagined })
+    }
+
+    /// Fits the normaliser to the replay and runs `model_fit_steps` steps of the ensemble's
+    /// NLL plus the violation head's cross-entropy; the last step's losses.
+    pub fn fit_model(&mut self) -> Result<Named> {
+        self.normaliser = Normaliser::fit(self.replay.states(), OBS_DIM, STD_FLOOR);
+        let (mean, std) = self.normaliser.tensors(&self.dev)?;
+        let (k, n) = (self.cfg.ensemble_size, self.cfg.model_batch);
+        let (mut nll, mut bce) = (f64::NAN, f64::NAN);
+        for _ in 0..self.cfg.model_fit_steps {
+            let b = self.replay.sample(k * n, &mut self.rng);
+            let z = rows(&b.s, OBS_DIM)?.broadcast_sub(&mean)?.broadcast_div(&std)?;
+            let z2 = rows(&b.s_next, OBS_DIM)?.broadcast_sub(&mean)?.broadcast_div(&std)?;
+            let target = (z2 - &z)?.reshape((k, n, OBS_DIM))?;
+            let a = rows(&b.a, A)?.reshape((k, n, A))?;
+            let out = self.model.forward(&z.reshape((k, n, OBS_DIM))?, &a)?;
+            let label = Tensor::from_slice(&b.violation, (k, n, 1), &self.dev)?;
+            let l_nll = ensemble_gaussian_nll(&target, &out.delta, &out.log_var, self.model.max_log_var.as_tensor(), self.model.min_log_var.as_tensor())?;
+            let l_bce = bce_with_logits(&out.violation_logit, &label)?;
+            self.opt_model.backward_step(&(&l_nll + &l_bce)?)?;
+            (nll, bce) = (value(&l_nll)?, value(&l_bce)?);
+        }
+        self.model_fits += 1;
+        Ok(vec![("model_nll", nll), ("model_violation_bce", bce)])
+    }
+
+    /// H of the SMBPO penalty.
+    fn penalty_horizon(&self) -> usize {
+        match self.cfg.penalty_horizon {
+            PenaltyHorizon::Rollout => self.cfg.horizon,
+            PenaltyHorizon::LastEpisode => self.last_safe_steps,
+        }
+    }
+
+    /// One solver update: critics, protagonist, adversary and beta on a real batch, then the
+    /// extra protagonist step on real and virtual states, then the targets.
+    pub fn update_once(&mut self) -> Result<Named> {
+        let b = self.replay.sample(self.cfg.batch_size, &mut self.rng);
+        let n = b.len;
+        let (s, a, s2) = (rows(&b.s, OBS_DIM)?, rows(&b.a, A)?, rows(&b.s_next, OBS_DIM)?);
+        let beta = self.beta()?;
+        // --- critics: y = r + gamma (1 - d)(min Q' - beta fear(s')), SMBPO's value on violations ---
+        let fear_next = values(&self.rollout(&s2, false)?.fear)?;
+        let a2 = self.actor.rsample(&s2, &normals(&mut self.rng, &[n, A])?)?.action.clamp(-1.0, 1.0)?.detach();
+        let q2 = values(&self.target.q(&s2, &a2)?.min(0)?)?;
+        let (r_min, r_max) = self.replay.reward_range.unwrap_or((0.0, 0.0));
+        let penalty = smbpo_penalty(r_min as f64, r_max as f64, self.cfg.gamma, self.penalty_horizon(), beta);
+        let y = fni_td_targets(&b.r, &b.done, &b.violation, &q2, &fear_next, beta, self.cfg.gamma, penalty);
+        let critic_loss = (ensemble_mse(&self.critics.q(&s, &a)?, &Tensor::from_vec(y, n, &self.dev)?)? * 2.0)?;
+        self.opt_critics.backward_step(&critic_loss)?;
+        // --- protagonist, adversary, beta on one rollout from s (both gradients before either step) ---
+        let ro = self.rollout(&s, false)?;
+        let a_pi = self.actor.rsample(&s, &normals(&mut self.rng, &[n, A])?)?.action.clamp(-1.0, 1.0)?;
+        let q = self.critics.q(&s, &a_pi)?.min(0)?;
+        let actor_loss = fni_actor_loss(&ro.fear, &q, beta)?;
+        let adversary_loss = ro.fear.mean_all()?.neg()?;
+        let (g_actor, g_adversary) = (actor_loss.backward()?, adversary_loss.backward()?);
+        self.opt_actor.step(&g_actor)?;
+        self.opt_adversary.step(&g_adversary)?;
+        let fear = value(&ro.fear.mean_all()?)?;
+        self.opt_beta.backward_step(&beta_loss(self.log_beta.as_tensor(), &ro.fear, self.cfg.fear_target)?)?;
+        // --- the extra protagonist step on real + virtual states ---
+        let mut extra = f64::NAN;
+        if !self.virtual_states.is_empty() && self.cfg.extra_virtual_states + self.cfg.extra_real_states > 0 {
+            let mut states = self.replay.sample(self.cfg.extra_real_states, &mut self.rng).s;
+            states.extend(self.virtual_states.sample(self.cfg.extra_virtual_states, &mut self.rng));
+            let sx = rows(&states, OBS_DIM)?;
+            let ro = self.rollout(&sx, false)?;
+            let ax = self.actor.rsample(&sx, &normals(&mut self.rng, &[sx.dim(0)?, A])?)?.action.clamp(-1.0, 1.0)?;
+            let loss = fni_actor_loss(&ro.fear, &self.critics.q(&sx, &ax)?.min(0)?, beta)?;
+            self.opt_actor.step(&loss.backward()?)?;
+            extra = value(&loss)?;
+        }
+        self.target.net.polyak(&self.critics.net, self.cfg.tau)?;
+        self.updates += 1;
+        Ok(vec![
+            ("critic", value(&critic_loss)?),
+            ("actor", value(&actor_loss)?),
+            ("actor_virtual", extra),
+            ("adversary_fear", fear),
+            ("beta", self.beta()?),
+            ("penalty", penalty),
+        ])
+    }
+
+    /// Rolls `rollout_batch` buffer states out (no learning) into the virtual state ring; their
+    /// mean fear (the code's per-step fear).
+    fn imagine_virtual(&mut self) -> Result<f64> {
+        let s = self.replay.sample(self.cfg.rollout_batch, &mut self.rng).s;
+        let ro = self.rollout(&rows(&s, OBS_DIM)?, true)?;
+        for st in ro.imagined.chunks(OBS_DIM) {
+            self.virtual_states.push(st);
+        }
+        Ok(value(&ro.fear.mean_all()?)?)
+    }
+
+    /// Rebuilds a learner from a checkpoint directory written by [`Learner::save`].
+    pub fn load(dir: &Path) -> Result<Self> {
+        let st: FniRlState = store::read_state(dir, METHOD)?;
+        let mut me = FniRl::new(st.config, 0)?;
+        store::load_params(dir, &me.all_params())?;
+        (me.normaliser, me.model_fits, me.steps, me.updates) = (st.normaliser, st.model_fits, st.steps, st.updates);
+        (me.episode, me.last_safe_steps, me.rng) = (st.episode, st.last_safe_steps, st.rng);
+        Ok(me)
+    }
+
+    fn all_params(&self) -> [&Params; 6] {
+        [&self.model_params, &self.actor_params, &self.adversary_params, &self.critic_params, &self.target_params, &self.dual_params]
+    }
+}
+
+impl Learner for FniRl {
+    fn method(&self) -> &'static str {
+        METHOD
+    }
+    fn signal_names(&self) -> &'static [&'static str] {
+        SIGNALS
+    }
+    fn start_episode(&mut self) {
+        self.episode += 1;
+        self.episode_steps = 0;
+        self.fit_due = self.episode > self.cfg.model_warmup_episodes;
+    }
+    fn act(&mut self, obs: &Observation, explore: bool) -> Result<(Action, Vec<f64>)> {
+        let s = Tensor::from_slice(&obs.state, (1, OBS_DIM), &self.dev)?;
+        let action = if explore && self.cfg.schedule.random(self.steps) {
+            Tensor::from_slice(&[self.rng.symmetric(), self.rng.symmetric()], (1, A), &self.dev)?
+        } else if explore {
+            self.mixed_action(&s)?.detach()
+        } else {
+            self.actor.mean_action(&s)?
+        };
+        let (mut fear, mut p, mut sigma) = (f64::NAN, f64::NAN, f64::NAN);
+        if self.model_fits > 0 {
+            let particles = s.broadcast_as((self.cfg.fear_particles, OBS_DIM))?.contiguous()?;
+            let ro = self.rollout(&particles, false)?;
+            fear = value(&ro.fear.mean_all()?)?;
+            p = value(&ro.p_violation.mean_all()?)?;
+            sigma = value(&ro.sigma.mean_all()?)?;
+        }
+        let q = value(&self.critics.q(&s, &action)?.min(0)?)?;
+        let a = values(&action)?;
+        Ok(([a[0].clamp(-1.0, 1.0), a[1].clamp(-1.0, 1.0)], vec![fear, p, sigma, self.beta()?, q]))
+    }
+    fn observe(&mut self, obs: &Observation, action: Action, t: &Transition) -> Result<()> {
+        let crash = t.ending.is_some_and(|e| e.is_crash());
+        self.replay.push(Step {
+            s: obs.state,
+            a: action,
+            r: t.reward as f32,
+            c: t.cost as f32,
+            s_next: t.obs.state,
+            done: t.ending.is_some_and(|e| e != Ending::Timeout),
+            violation: crash,
+        });
+        self.steps += 1;
+        self.episode_steps += 1;
+        if t.ending.is_some() {
+            self.last_safe_steps = self.episode_steps - crash as usize;
+        }
+        Ok(())
+    }
+    fn update(&mut self) -> Result<Option<Named>> {
+        let mut named = Vec::new();
+        if self.fit_due && !self.replay.is_empty() {
+            self.fit_due = false;
+            named.extend(self.fit_model()?);
+        }
+        let due = if self.model_fits > 0 { self.cfg.schedule.due(self.steps) } else { 0 };
+        if due > 0 {
+            let buffer_fear = self.imagine_virtual()?;
+            let mut last = Vec::new();
+            for _ in 0..due {
+                last = self.update_once()?;
+            }
+            named.extend(last);
+            named.push(("buffer_fear", buffer_fear));
+        }
+        Ok((!named.is_empty()).then_some(named))
+    }
+    fn save(&self, dir: &Path) -> Result<()> {
+        store::save_params(dir, &self.all_params())?;
+        let state = FniRlState {
+            config: self.cfg.clone(),
+            normaliser: self.normaliser.clone(),
+            model_fits: self.model_fits,
+            steps: self.steps,
+            updates: self.updates,
+            episode: self.episode,
+            last_safe_steps: self.last_safe_steps,
+            rng: self.rng.clone(),
+        };
+        store::write_state(dir, METHOD, state)
+    }
+}
