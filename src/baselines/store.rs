@@ -60,9 +60,13 @@ pub fn write_state<T: Serialize>(dir: &Path, method: &str, state: T) -> Result<(
 pub fn read_state<T: DeserializeOwned>(dir: &Path, method: &str) -> Result<T> {
     let path = dir.join(STATE_FILE);
     let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
-    let tagged: Tagged<T> = serde_json::from_str(&text).map_err(|e| Error::Model(format!("{}: not a {method} checkpoint state: {e}", path.display())))?;
-    if tagged.method != method {
-        return Err(Error::Model(format!("{}: a '{}' checkpoint, not '{method}': load it as that method", path.display(), tagged.method)));
+    let bad = |e: String| Error::Model(format!("{}: not a {method} checkpoint state: {e}", path.display()));
+    // The method first, so another method's checkpoint says so rather than listing its keys.
+    let json: serde_json::Value = serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
+    let found = json.get("method").and_then(|m| m.as_str()).ok_or_else(|| bad("no \"method\" key".into()))?;
+    if found != method {
+        return Err(Error::Model(format!("{}: a '{found}' checkpoint, not '{method}': load it as that method", path.display())));
     }
+    let tagged: Tagged<T> = serde_json::from_value(json).map_err(|e| bad(e.to_string()))?;
     Ok(tagged.state)
 }

@@ -2,6 +2,7 @@
 //! or installed by `brainsad::sumo::locate`) or the real `brainsad` binary.
 
 mod agent;
+mod baselines;
 mod cli;
 mod common;
 mod custom;
