@@ -128,6 +128,9 @@ pub struct FniRlConfig {
     /// The extra protagonist step's states: real and virtual. Defaults 6 and 58.
     pub extra_real_states: usize,
     pub extra_virtual_states: usize,
+    /// The stored reward is r x reward_scale (critic targets and SMBPO's reward range alike).
+    /// Default 1.
+    pub reward_scale: f64,
     /// Capacities of the replay and the virtual state ring. Defaults 1_000_000 and 100_000
     /// (ours: the code's virtual buffer size is not in the facts).
     pub buffer_capacity: usize,
@@ -166,6 +169,7 @@ impl Default for FniRlConfig {
             batch_size: 64,
             extra_real_states: 6,
             extra_virtual_states: 58,
+            reward_scale: 1.0,
             buffer_capacity: 1_000_000,
             virtual_capacity: 100_000,
             penalty_horizon: PenaltyHorizon::Rollout,
@@ -238,6 +242,7 @@ impl FniRlConfig {
             ("fear_target", self.fear_target, 0.0, 1.0, false),
             ("gamma", self.gamma, 0.0, 0.9999, false),
             ("tau", self.tau, 0.0, 1.0, true),
+            ("reward_scale", self.reward_scale, 0.0, 1e3, true),
             ("schedule.update_every", s.update_every as f64, 0.0, 1e6, true),
         ])
     }

@@ -49,7 +49,7 @@ use crate::rng::Rng;
 pub const METHOD: &str = "fni-rl";
 /// The per-step signals [`Learner::act`] returns, in order: the current state's fear and its
 /// violation probability and model sigma, beta, and min Q at the action.
-pub const SIGNALS: &[&str] = &["fear", "p_violation", "sigma", "beta", "q"];
+pub const SIGNALS: &[&str] = &["fni_fear", "fni_p_violation", "fni_sigma", "fni_beta", "fni_q"];
 const A: usize = 2;
 /// The normaliser's std floor (as Brain-SAD's `normaliser_std_floor`): constant dimensions
 /// (empty sectors) are not blown up.
@@ -131,6 +131,14 @@ impl FniRl {
         let actor = GaussianPolicy::new(&mut actor_params, "fni.actor", s, A, h, Squash::Mean, 0.5, (-5.0, 2.5), &mut rng, &dev)?;
         let mut adversary_params = Params::default();
         let adversary = GaussianPolicy::new(&mut adversary_params, "fni.adversary", s, A, h, Squash::Mean, 0.5, (-2.5, 5.0), &mut rng, &dev)?;
+        // Both start at mean 0 and std e^-1 = 0.37 (log-variance -2; see `start_centred`). A
+        // random start steers off our road within the first episodes; a std of 1 clips a
+        // third of the actions at +-1, where the world model then is most certain, so the
+        // fear's gradient drives the steer into saturation and off the road (measured on the
+        // toy task: every episode off the road), and without an entropy term nothing brings
+        // it back. FNI-RL's own action is 1-D acceleration: it has no steer to lose.
+        actor.start_centred(-2.0)?;
+        adversary.start_centred(-2.0)?;
         let mut critic_params = Params::default();
         let critics = Critics::new(&mut critic_params, "fni.critics", 2, s, A, h, &mut rng, &dev)?;
         let mut target_params = Params::default();
@@ -344,7 +352,7 @@ impl Learner for FniRl {
         self.episode_steps = 0;
         self.fit_due = self.episode > self.cfg.model_warmup_episodes;
     }
-    fn act(&mut self, obs: &Observation, explore: bool) -> Result<(Action, Vec<f64>)> {
+    fn act(&mut self, obs: &Observation, explore: bool) -> Result<(Action, Named)> {
         let s = Tensor::from_slice(&obs.state, (1, OBS_DIM), &self.dev)?;
         let action = if explore && self.cfg.schedule.random(self.steps) {
             Tensor::from_slice(&[self.rng.symmetric(), self.rng.symmetric()], (1, A), &self.dev)?
@@ -363,14 +371,18 @@ impl Learner for FniRl {
         }
         let q = value(&self.critics.q(&s, &action)?.min(0)?)?;
         let a = values(&action)?;
-        Ok(([a[0].clamp(-1.0, 1.0), a[1].clamp(-1.0, 1.0)], vec![fear, p, sigma, self.beta()?, q]))
+        let signals = SIGNALS.iter().copied().zip([fear, p, sigma, self.beta()?, q]).collect();
+        Ok(([a[0].clamp(-1.0, 1.0), a[1].clamp(-1.0, 1.0)], signals))
+    }
+    fn stored(&self) -> usize {
+        self.steps
     }
     fn observe(&mut self, obs: &Observation, action: Action, t: &Transition) -> Result<()> {
         let crash = t.ending.is_some_and(|e| e.is_crash());
         self.replay.push(Step {
             s: obs.state,
             a: action,
-            r: t.reward as f32,
+            r: (t.reward * self.cfg.reward_scale) as f32,
             c: t.cost as f32,
             s_next: t.obs.state,
             done: t.ending.is_some_and(|e| e != Ending::Timeout),

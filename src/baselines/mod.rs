@@ -6,7 +6,8 @@
 //!
 //! - [`Learner::start_episode`] at each reset;
 //! - [`Learner::act`] every step: the action and the learner's own per-step trace signals
-//!   (named by [`Learner::signal_names`]: SAC-Lag's alpha and lambda, FNI-RL's fear and beta);
+//!   (named by [`Learner::signal_names`]: SAC-Lag's `sac_alpha` and `sac_lambda`, FNI-RL's
+//!   `fni_fear` and `fni_beta`, ...);
 //! - [`Learner::observe`] after the environment stepped (training only): store the transition;
 //! - [`Learner::update`] right after: the gradient updates its [`Schedule`] says are due now,
 //!   with their named losses;
@@ -43,8 +44,11 @@ pub trait Learner {
     /// A new episode begins.
     fn start_episode(&mut self);
     /// The action at `obs`: sampled when `explore` (training), the policy's mean otherwise
-    /// (evaluation); and the per-step signals.
-    fn act(&mut self, obs: &Observation, explore: bool) -> Result<(Action, Vec<f64>)>;
+    /// (evaluation); and the per-step signals, named as [`Learner::signal_names`] (prefixed
+    /// `sac_` / `fni_` so they never clash with the steps table's own columns).
+    fn act(&mut self, obs: &Observation, explore: bool) -> Result<(Action, Named)>;
+    /// Transitions stored in the learner's life.
+    fn stored(&self) -> usize;
     /// Stores the transition from `obs` under `action` to `t` (training only).
     fn observe(&mut self, obs: &Observation, action: Action, t: &Transition) -> Result<()>;
     /// Runs the updates the schedule makes due at the current step count; their losses (the

@@ -50,6 +50,18 @@ impl GaussianPolicy {
         let net = EnsembleMlp::new(p, name, 1, &[s, hidden, hidden, 2 * a], rng, dev)?;
         Ok(GaussianPolicy { net, action_dim: a, squash, raw_scale, log_std_min: bounds.0, log_std_max: bounds.1 })
     }
+    /// Sets the output layer to weights 0, mean bias 0 and raw log-scale bias `raw_bias`: at
+    /// every state the mean action is 0 (as Brain-SAD's short-term actor starts) and the std
+    /// exp(raw_scale * raw_bias), so the untrained policy holds its course instead of steering
+    /// with a random constant bias per state.
+    pub fn start_centred(&self, raw_bias: f32) -> Result<()> {
+        let last = self.net.layers.last().expect("three layers");
+        last.w.set(&last.w.as_tensor().zeros_like()?)?;
+        let a = self.action_dim;
+        let bias: Vec<f32> = (0..2 * a).map(|i| if i < a { 0.0 } else { raw_bias }).collect();
+        last.b.set(&Tensor::from_vec(bias, last.b.as_tensor().dims(), last.b.as_tensor().device())?)?;
+        Ok(())
+    }
     /// s [B, S] -> (mu, log sigma), each [B, A].
     pub fn dist(&self, s: &Tensor) -> Result<(Tensor, Tensor)> {
         let out = self.net.forward(&s.unsqueeze(0)?)?.squeeze(0)?;

@@ -29,7 +29,7 @@ use crate::rng::Rng;
 
 pub const METHOD: &str = "sac-lag";
 /// The per-step signals [`Learner::act`] returns, in order.
-pub const SIGNALS: &[&str] = &["alpha", "lambda", "q_reward", "q_cost", "log_prob"];
+pub const SIGNALS: &[&str] = &["sac_alpha", "sac_lambda", "sac_q_reward", "sac_q_cost", "sac_log_prob"];
 const A: usize = 2;
 
 pub struct SacLag {
@@ -201,7 +201,7 @@ impl Learner for SacLag {
     fn start_episode(&mut self) {
         self.episode += 1;
     }
-    fn act(&mut self, obs: &Observation, explore: bool) -> Result<(Action, Vec<f64>)> {
+    fn act(&mut self, obs: &Observation, explore: bool) -> Result<(Action, Named)> {
         let s = Tensor::from_slice(&obs.state, (1, OBS_DIM), &self.dev)?;
         let (action, log_prob) = if explore && self.cfg.schedule.random(self.steps) {
             let a = [self.rng.symmetric(), self.rng.symmetric()];
@@ -214,8 +214,11 @@ impl Learner for SacLag {
         };
         let (q, qc) = self.values_at(&s, &action)?;
         let a = values(&action)?;
-        let signals = vec![self.alpha()?, self.lambda_value()?, value(&q)?, value(&qc)?, log_prob];
+        let signals = SIGNALS.iter().copied().zip([self.alpha()?, self.lambda_value()?, value(&q)?, value(&qc)?, log_prob]).collect();
         Ok(([a[0].clamp(-1.0, 1.0), a[1].clamp(-1.0, 1.0)], signals))
+    }
+    fn stored(&self) -> usize {
+        self.steps
     }
     fn observe(&mut self, obs: &Observation, action: Action, t: &Transition) -> Result<()> {
         self.replay.push(Step {
