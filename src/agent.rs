@@ -519,3 +519,34 @@ impl Agent {
         Ok((action, trace))
     }
 }
+
+/// Brain-SAD in the episode loop: the online step acts, every transition is stored, and the
+/// offline update runs on [`Agent::schedule`].
+impl crate::episode::Policy for Agent {
+    fn start_episode(&mut self) {
+        Agent::start_episode(self);
+    }
+    fn act(&mut self, obs: &Observation, limits: &crate::episode::EgoLimits) -> crate::Result<crate::episode::Decision> {
+        let (action, trace) = Agent::act(self, obs, limits.max_brake)?;
+        Ok(crate::episode::Decision { action, trace: Some(trace), signals: Vec::new() })
+    }
+    fn schedule(&self) -> Option<crate::episode::UpdateSchedule> {
+        Some(Agent::schedule(self))
+    }
+    fn remember(&mut self, prev: &Observation, d: &crate::episode::Decision, t: &crate::env::Transition, limits: &crate::episode::EgoLimits) -> crate::Result<usize> {
+        let trace = d.trace.as_ref().ok_or_else(|| crate::Error::Model("Brain-SAD remembers only its own decisions".into()))?;
+        Ok(Agent::remember(self, prev, trace, t, limits.max_brake)?)
+    }
+    fn update(&mut self) -> crate::Result<crate::agent_offline::LossTrace> {
+        Ok(self.timed_update()?)
+    }
+    fn freeze(&mut self) {
+        Agent::freeze(self);
+    }
+    fn profile(&self) -> Option<&Profile> {
+        Some(&self.profile)
+    }
+    fn save(&self, dir: &std::path::Path) -> crate::Result<()> {
+        Agent::save(self, dir)
+    }
+}

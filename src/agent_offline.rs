@@ -13,6 +13,7 @@ use candle_nn::Optimizer;
 use crate::agent::{Agent, StepTrace, ACTION_DIM};
 use crate::buffer::{Batch, Row, Rows, NO_BOUND};
 use crate::env::{Ending, Observation, Transition};
+use crate::episode::UpdateSchedule;
 use crate::fear::signals_after;
 use crate::losses::{bce_with_logits, ensemble_mse, gate_loss, gaussian_nll, mean_sq_dist, td_targets};
 use crate::nets::Normaliser;
@@ -34,8 +35,30 @@ pub struct LossTrace {
     /// Eq (19): short-term critic and actor.
     pub short_critic: f64,
     pub short_actor: f64,
-    /// Eq (20)'s weighted sum (without the actor term, stepped on its own).
+    /// Eq (20)'s weighted sum (without the actor term, stepped on its own); a baseline's
+    /// total loss.
     pub total: f64,
+    /// A baseline's own named losses (logged as `losses/<name>`); empty for Brain-SAD.
+    pub extra: Vec<(&'static str, f64)>,
+}
+
+impl LossTrace {
+    /// Update `update` with every Brain-SAD part NaN (what a baseline starts from).
+    pub fn empty(update: usize) -> Self {
+        let nan = f64::NAN;
+        LossTrace {
+            update,
+            model_nll: nan,
+            model_bce: nan,
+            gate: nan,
+            reward_critic: nan,
+            cost_critic: nan,
+            short_critic: nan,
+            short_actor: nan,
+            total: 0.0,
+            extra: Vec::new(),
+        }
+    }
 }
 
 /// What one offline update trains on.
@@ -55,8 +78,23 @@ fn value(t: &Tensor) -> Result<f64> {
 }
 
 impl Agent {
-    /// Stores the transition made by `act`; runs an offline update when one is due.
+    /// Stores the transition made by `act`, then runs an offline update when the schedule
+    /// says one is due (the episode loop's two learning steps, for callers outside it).
     pub fn observe(&mut self, prev: &Observation, trace: &StepTrace, t: &Transition, max_brake: f64) -> Result<Option<LossTrace>> {
+        let stored = self.remember(prev, trace, t, max_brake)?;
+        if self.schedule().due(stored) {
+            return Ok(Some(self.timed_update()?));
+        }
+        Ok(None)
+    }
+
+    /// When the offline update runs (`offline_every` steps after `warmup_steps`).
+    pub fn schedule(&self) -> UpdateSchedule {
+        UpdateSchedule { warmup_steps: self.cfg.warmup_steps, every: self.cfg.offline_every }
+    }
+
+    /// Stores the transition made by `act`; returns the transitions stored in the agent's life.
+    pub fn remember(&mut self, prev: &Observation, trace: &StepTrace, t: &Transition, max_brake: f64) -> Result<usize> {
         let start = std::time::Instant::now();
         let bound_next = self.bound_of(&t.obs, max_brake).map(|b| b as f32).unwrap_or(NO_BOUND);
         self.buffer.push(Row {
@@ -82,13 +120,16 @@ impl Agent {
             self.buffer.end_episode(e.is_crash(), self.cfg.collision_horizon);
             self.episode += 1;
         }
-        let start = self.profile.lap(crate::profile::Phase::Buffer, start);
-        if self.steps >= self.cfg.warmup_steps && self.steps % self.cfg.offline_every.max(1) == 0 {
-            let loss = self.offline_update()?;
-            self.profile.lap(crate::profile::Phase::Offline, start);
-            return Ok(Some(loss));
-        }
-        Ok(None)
+        self.profile.lap(crate::profile::Phase::Buffer, start);
+        Ok(self.steps)
+    }
+
+    /// [`Agent::offline_update`], timed into the profile.
+    pub fn timed_update(&mut self) -> Result<LossTrace> {
+        let start = std::time::Instant::now();
+        let loss = self.offline_update()?;
+        self.profile.lap(crate::profile::Phase::Offline, start);
+        Ok(loss)
     }
 
     fn tensor(&self, v: &[f32], cols: usize) -> Result<Tensor> {
@@ -124,17 +165,7 @@ impl Agent {
     pub fn update_on(&mut self, batches: &OfflineBatches) -> Result<LossTrace> {
         let cfg = self.cfg.clone();
         let stage = self.training_stage();
-        let mut trace = LossTrace {
-            update: self.updates,
-            model_nll: f64::NAN,
-            model_bce: f64::NAN,
-            gate: f64::NAN,
-            reward_critic: f64::NAN,
-            cost_critic: f64::NAN,
-            short_critic: f64::NAN,
-            short_actor: f64::NAN,
-            total: 0.0,
-        };
+        let mut trace = LossTrace::empty(self.updates);
         // Eq (16): every member on the same batch; targets in normalised units.
         let b = &batches.all;
         if b.len == 0 {

@@ -12,6 +12,8 @@ use std::time::Instant;
 use clap::Args;
 
 use crate::env::Environment;
+use crate::episode::{run_episodes, Episodes, Mode, Quiet};
+use crate::profile::{Phase, Profile};
 use crate::error::{Error, Result};
 use crate::prepare::{self, CustomEgo, EgoSource, PreparedScene};
 use crate::scripted::{Idm, Scripted};
@@ -121,22 +123,15 @@ pub fn run(sumo_flag: Option<&Path>, args: &BenchEnvArgs) -> Result<()> {
     let mut env = SumoEnv::new(&sumo, scene.clone(), EnvOptions { record_poses: !args.sensing_only, ..EnvOptions::default() })?;
     let mut policy = Scripted::Idm { idm: Idm::default(), max_accel: env.max_accel(), max_brake: env.max_brake() };
 
-    // (0) our environment: full observations (ego, sensing radius, every vehicle's pose).
+    // (0) our environment: full observations (ego, sensing radius, every vehicle's pose),
+    // timed per episode over its environment steps (the loop's `Environment` phase).
     let mut episodes = Vec::new();
     for e in 0..args.episodes {
         let seed = args.seed + e as u64;
-        let mut obs = env.reset(seed)?;
-        let mut steps = 0;
-        let t = Instant::now();
-        loop {
-            let tr = env.step(policy.act(&obs))?;
-            steps += 1;
-            if tr.ending.is_some() {
-                break;
-            }
-            obs = tr.obs;
-        }
-        episodes.push(Episode { seed, steps, seconds: t.elapsed().as_secs_f64() });
+        let mut profile = Profile::new();
+        let plan = Episodes { count: 1, seed, mode: Mode::Act };
+        let stats = run_episodes(&mut policy, &mut env, plan, &mut Quiet, &mut profile)?;
+        episodes.push(Episode { seed, steps: stats[0].steps, seconds: profile.seconds(Phase::Environment) });
     }
     drop(env);
     let our_steps: u32 = episodes.iter().map(|e| e.steps).sum();

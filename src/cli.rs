@@ -233,7 +233,7 @@ fn rollout(sumo_flag: Option<&std::path::Path>, args: RolloutArgs) -> Result<()>
         None => None,
     };
     let out = file.as_mut().map(|f| f as &mut dyn std::io::Write);
-    let summaries = crate::rollout::rollout(&mut env, &mut policy, args.seed, args.episodes, out, |s| {
+    let summaries = crate::episode::csv::rollout(&mut env, &mut policy, args.seed, args.episodes, out, |s| {
         println!(
             "episode {} seed {}: {} after {} steps ({:.1} s), reward {:.2}, cost {:.2}",
             s.episode,

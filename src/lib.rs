@@ -3,7 +3,7 @@
 //! This crate owns the SUMO side of the project: finding or installing SUMO ([`sumo`]), scene
 //! definitions ([`scene`]) and their compilation ([`prepare`]), the road network ([`network`]),
 //! the observation of eq (1) ([`observation`]), reward and cost ([`reward`]), the environment
-//! ([`env`], [`sumo_env`]), scripted policies and rollouts ([`scripted`], [`rollout`]), the
+//! ([`env`], [`sumo_env`]), scripted policies and rollouts ([`scripted`], [`episode`]), the
 //! environment benchmark ([`bench_env`]) and the command line ([`cli`]). The TraCI protocol lives
 //! in the `traci` workspace crate.
 
@@ -20,6 +20,7 @@ pub mod claim;
 pub mod cli;
 pub mod curves;
 pub mod env;
+pub mod episode;
 pub mod error;
 pub mod fear;
 pub mod geometry;
@@ -36,7 +37,6 @@ pub mod provenance;
 pub mod report;
 pub mod reward;
 pub mod rng;
-pub mod rollout;
 pub mod run_one;
 pub mod run;
 pub mod scene;

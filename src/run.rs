@@ -13,7 +13,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::agent::{Agent, StepTrace};
+use crate::agent::Agent;
 use crate::claim::ClaimState;
 use crate::agent_offline::LossTrace;
 use crate::env::{Environment, Observation, Transition};
@@ -27,7 +27,7 @@ use crate::sumo_env::{EnvOptions, SumoEnv};
 use crate::tables::TableWriter;
 use crate::trace::{RecordingMeta, TraceTargets, TraceWriter, TRACE_FILE};
 use crate::profile::{Phase, Profile, RunProfile};
-use crate::train::{evaluate, train, EpisodeStats, Observer};
+use crate::episode::{run_episodes, Decision, EpisodeStats, Episodes, Mode, Observer, Policy};
 
 pub const DONE: &str = "DONE";
 pub const FAILED: &str = "FAILED";
@@ -158,12 +158,12 @@ struct RunObserver<'a> {
 }
 
 impl Observer for RunObserver<'_> {
-    fn step(&mut self, episode: u32, step: u32, _obs: &Observation, trace: &StepTrace, t: &Transition) -> Result<()> {
+    fn step(&mut self, episode: u32, step: u32, _obs: &Observation, d: &Decision, t: &Transition) -> Result<()> {
         let start = Instant::now();
-        self.tables.step(episode, step, trace.action, t, Some(trace));
+        self.tables.step(episode, step, d, t);
         let start = self.profile.lap(Phase::Tables, start);
         if let Some(w) = self.trace.as_mut() {
-            w.step(episode, step, trace.action, t, Some(trace))?;
+            w.step(episode, step, d, t)?;
             self.profile.lap(Phase::Trace, start);
         }
         Ok(())
@@ -275,31 +275,21 @@ pub fn execute(run: &RunSpec, dir: &Path, sumo: &Sumo, progress: Progress, stop:
     } else {
         None
     };
-    let mut profile = Profile::new();
-    let train_seconds: f64;
-    match &run.method {
-        Method::BrainSad { .. } => {
-            let mut agent = Agent::new(run.agent.clone(), run.seed)?;
-            let t = Instant::now();
-            train(&mut agent, &mut env, run.episodes, ep0, &mut obs)?;
-            train_seconds = t.elapsed().as_secs_f64();
-            profile = agent.profile.clone();
-            let _ = writeln!(obs.log, "training: {train_seconds:.3} s");
-            agent.save(&dir.join("checkpoint"))?;
-            if let Some(eval) = eval_obs.as_mut() {
-                evaluate(&mut agent, &mut env, run.eval_episodes, eval_seed, eval)?;
-            }
-        }
-        Method::Scripted { policy } => {
-            let idm = Idm { yield_oncoming: policy == "cautious", ..Idm::default() };
-            let mut p = Scripted::Idm { idm, max_accel: env.max_accel(), max_brake: env.max_brake() };
-            let t = Instant::now();
-            drive_scripted(&mut env, &mut p, run.episodes, ep0, &mut obs)?;
-            train_seconds = t.elapsed().as_secs_f64();
-            if let Some(eval) = eval_obs.as_mut() {
-                drive_scripted(&mut env, &mut p, run.eval_episodes, eval_seed, eval)?;
-            }
-        }
+    // Training round, then evaluation of the frozen policy: one loop for every method.
+    let mut policy = build_policy(run, &env)?;
+    let mut loop_profile = Profile::new();
+    let t = Instant::now();
+    run_episodes(policy.as_mut(), &mut env, Episodes { count: run.episodes, seed: ep0, mode: Mode::Learn }, &mut obs, &mut loop_profile)?;
+    let train_seconds = t.elapsed().as_secs_f64();
+    let mut profile = policy.profile().cloned().unwrap_or_default();
+    profile.merge(&loop_profile);
+    if policy.schedule().is_some() {
+        let _ = writeln!(obs.log, "training: {train_seconds:.3} s");
+    }
+    policy.save(&dir.join("checkpoint"))?;
+    if let Some(eval) = eval_obs.as_mut() {
+        policy.freeze();
+        run_episodes(policy.as_mut(), &mut env, Episodes { count: run.eval_episodes, seed: eval_seed, mode: Mode::Act }, eval, &mut Profile::new())?;
     }
     if let Some(w) = obs.trace.take() {
         // (After the training round: in the run's wall time, not in its phases.)
@@ -321,50 +311,15 @@ pub fn execute(run: &RunSpec, dir: &Path, sumo: &Sumo, progress: Progress, stop:
     write_marker(dir, DONE, &now())
 }
 
-/// The scripted drivers through the same tables as the agent (no fear, gate or losses).
-fn drive_scripted(env: &mut SumoEnv, policy: &mut Scripted, episodes: u32, seed: u64, obs_rec: &mut RunObserver) -> Result<()> {
-    for e in 0..episodes {
-        let t0 = Instant::now();
-        let mut obs = env.reset(seed + e as u64)?;
-        obs_rec.profile.lap(Phase::Reset, t0);
-        let (mut steps, mut reward, mut cost) = (0u32, 0.0, 0.0);
-        let mut start = None;
-        loop {
-            let a = policy.act(&obs);
-            let t0 = Instant::now();
-            let t = env.step(a)?;
-            let t0 = obs_rec.profile.lap(Phase::Environment, t0);
-            steps += 1;
-            reward += t.reward;
-            cost += t.cost;
-            start.get_or_insert(t.info.time);
-            obs_rec.tables.step(e, steps, a, &t, None);
-            let t0 = obs_rec.profile.lap(Phase::Tables, t0);
-            if let Some(w) = obs_rec.trace.as_mut() {
-                w.step(e, steps, a, &t, None)?;
-                obs_rec.profile.lap(Phase::Trace, t0);
-            }
-            if let Some(ending) = t.ending {
-                let s = EpisodeStats {
-                    short_share: None,
-                    episode: e,
-                    seed: seed + e as u64,
-                    steps,
-                    ending,
-                    total_reward: reward,
-                    total_cost: cost,
-                    long_steps: 0,
-                    mean_fear: f64::NAN,
-                    start_time: start.unwrap_or(0.0),
-                    end_time: t.info.time,
-                };
-                obs_rec.episode(&s)?;
-                break;
-            }
-            obs = t.obs;
+/// The policy a run's method names, ready for the episode loop. Every method is built here.
+fn build_policy(run: &RunSpec, env: &SumoEnv) -> Result<Box<dyn Policy>> {
+    Ok(match &run.method {
+        Method::BrainSad { .. } => Box::new(Agent::new(run.agent.clone(), run.seed)?),
+        Method::Scripted { policy } => {
+            let idm = Idm { yield_oncoming: policy == "cautious", ..Idm::default() };
+            Box::new(Scripted::Idm { idm, max_accel: env.max_accel(), max_brake: env.max_brake() })
         }
-    }
-    Ok(())
+    })
 }
 
 /// Every run directory below `root` (those holding a config.yaml), sorted.

@@ -110,6 +110,13 @@ impl Scripted {
     }
 }
 
+/// A scripted driver in the episode loop: it acts and never learns.
+impl crate::episode::Policy for Scripted {
+    fn act(&mut self, obs: &Observation, _limits: &crate::episode::EgoLimits) -> crate::Result<crate::episode::Decision> {
+        Ok(crate::episode::Decision::action(Scripted::act(self, obs)))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

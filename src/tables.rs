@@ -8,11 +8,11 @@ use std::path::{Path, PathBuf};
 
 use polars::prelude::*;
 
-use crate::agent::StepTrace;
-use crate::env::{Action, Transition};
+use crate::env::Transition;
+use crate::episode::Decision;
 use crate::error::{Error, Result};
 use crate::observation::{N_SECTORS, SECTORS};
-use crate::train::EpisodeStats;
+use crate::episode::EpisodeStats;
 
 pub const EPISODES_FILE: &str = "episodes.parquet";
 pub const STEPS_DIR: &str = "steps";
@@ -54,6 +54,9 @@ struct StepColumns {
     lambda: Vec<Option<f64>>,
     eta: Vec<Option<f64>>,
     weight_entropy: Vec<Option<f64>>,
+    /// A policy's own named signals ([`Decision::signals`]), one column each, None on the
+    /// steps that did not report it.
+    signals: Vec<(&'static str, Vec<Option<f64>>)>,
 }
 
 /// Records a run's steps and episodes into `dir`.
@@ -74,7 +77,8 @@ impl TableWriter {
         &self.episodes
     }
 
-    pub fn step(&mut self, episode: u32, step: u32, action: Action, t: &Transition, trace: Option<&StepTrace>) {
+    pub fn step(&mut self, episode: u32, step: u32, d: &Decision, t: &Transition) {
+        let (action, trace) = (d.action, d.trace.as_ref());
         let c = &mut self.steps;
         let i = &t.info;
         c.episode.push(episode);
@@ -107,6 +111,20 @@ impl TableWriter {
         c.lambda.push(trace.map(|x| x.lambda));
         c.eta.push(trace.map(|x| x.eta));
         c.weight_entropy.push(trace.filter(|x| x.long).map(|x| x.weight_entropy));
+        let rows = c.episode.len();
+        for (name, v) in &d.signals {
+            let i = match c.signals.iter().position(|(n, _)| n == name) {
+                Some(i) => i,
+                None => {
+                    c.signals.push((name, vec![None; rows - 1]));
+                    c.signals.len() - 1
+                }
+            };
+            c.signals[i].1.push(Some(*v));
+        }
+        for (_, col) in &mut c.signals {
+            col.resize(rows, None);
+        }
     }
 
     /// Writes the finished episode's steps and the episodes table.
@@ -144,6 +162,9 @@ impl TableWriter {
         for (k, (d, v)) in c.sector_dist.into_iter().zip(c.sector_closing).enumerate() {
             columns.push(Column::new(format!("{}_dist", SECTORS[k]).into(), d));
             columns.push(Column::new(format!("{}_closing", SECTORS[k]).into(), v));
+        }
+        for (name, v) in c.signals {
+            columns.push(Column::new(name.into(), v));
         }
         let mut df = DataFrame::new(height, columns).map_err(|e| polars_err(&self.dir, e))?;
         let path = self.dir.join(STEPS_DIR).join(format!("ep-{:04}.parquet", stats.episode));

@@ -23,6 +23,8 @@ pub struct StepRecord {
     pub run_step: u64,
     pub time: f64,
     pub trace: Option<StepTrace>,
+    /// The policy's own named signals (`Decision::signals`), logged as `signals/<name>`.
+    pub signals: Vec<(&'static str, f64)>,
     pub action: [f32; 2],
     pub reward: f64,
     pub cumulative: f64,
@@ -73,18 +75,18 @@ fn box_strip(p: &Pose) -> Vec<[f32; 2]> {
 /// The scalar series of an episode, gathered to be sent as columns (one chunk per series,
 /// far cheaper than a log call per value): path -> (row, value).
 #[derive(Default)]
-struct Columns(std::collections::BTreeMap<&'static str, Vec<(usize, f64)>>);
+struct Columns(std::collections::BTreeMap<String, Vec<(usize, f64)>>);
 
 impl Columns {
-    fn push(&mut self, path: &'static str, row: usize, v: f64) {
-        self.0.entry(path).or_default().push((row, v));
+    fn push(&mut self, path: impl Into<String>, row: usize, v: f64) {
+        self.0.entry(path.into()).or_default().push((row, v));
     }
     fn send(self, rec: &RecordingStream, steps: &[StepRecord], episode: Option<u32>) -> Result<()> {
         for (path, rows) in self.0 {
             let idx: Vec<usize> = rows.iter().map(|(i, _)| *i).collect();
             let times = time_columns(steps, &idx, episode);
             let values = Scalars::new(rows.iter().map(|(_, v)| *v)).columns_of_unit_batches().map_err(rr)?;
-            rec.send_columns(path, times, values).map_err(rr)?;
+            rec.send_columns(path.as_str(), times, values).map_err(rr)?;
         }
         Ok(())
     }
@@ -175,6 +177,9 @@ pub fn log_episode(rec: &RecordingStream, episode: u32, steps: &[StepRecord], li
             }
             last_long = Some(t.long);
         }
+        for (name, v) in &s.signals {
+            cols.push(format!("signals/{name}"), i, *v);
+        }
         if let Some(l) = &s.losses {
             for (p, v) in [
                 ("losses/model_nll", l.model_nll),
@@ -187,6 +192,11 @@ pub fn log_episode(rec: &RecordingStream, episode: u32, steps: &[StepRecord], li
             ] {
                 if v.is_finite() {
                     cols.push(p, i, v);
+                }
+            }
+            for (name, v) in &l.extra {
+                if v.is_finite() {
+                    cols.push(format!("losses/{name}"), i, *v);
                 }
             }
         }

@@ -20,7 +20,6 @@ use rerun::blueprint::BlueprintActivation;
 use rerun::{Color, LineStrips2D, RecordingStream, SeriesLines};
 use serde::{Deserialize, Serialize};
 
-use crate::agent::StepTrace;
 use crate::agent_offline::LossTrace;
 use crate::env::{Ending, Transition};
 use crate::error::{Error, Result};
@@ -166,7 +165,7 @@ impl TraceWriter {
         })
     }
 
-    pub fn step(&mut self, _episode: u32, step: u32, action: [f32; 2], t: &Transition, trace: Option<&StepTrace>) -> Result<()> {
+    pub fn step(&mut self, _episode: u32, step: u32, d: &crate::episode::Decision, t: &Transition) -> Result<()> {
         self.cumulative.0 += t.reward;
         self.cumulative.1 += t.cost;
         let ego = t.info.ego;
@@ -189,8 +188,9 @@ impl TraceWriter {
             step,
             run_step: self.run_step,
             time: t.info.time,
-            trace: trace.cloned(),
-            action,
+            trace: d.trace.clone(),
+            signals: d.signals.clone(),
+            action: d.action,
             reward: t.reward,
             cumulative: self.cumulative.0,
             cost: t.cost,

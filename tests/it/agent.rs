@@ -4,7 +4,8 @@
 use brainsad::agent::Agent;
 use brainsad::agent_config::AgentConfig;
 use brainsad::env::{Ending, Environment};
-use brainsad::train::{train, Observer, Quiet};
+use brainsad::episode::{Observer, Quiet};
+use brainsad::train::train;
 
 use crate::toy::ToyEnv;
 
@@ -28,7 +29,8 @@ struct ToyLog {
 }
 
 impl Observer for ToyLog {
-    fn step(&mut self, _: u32, _: u32, obs: &brainsad::env::Observation, trace: &brainsad::agent::StepTrace, _: &brainsad::env::Transition) -> brainsad::Result<()> {
+    fn step(&mut self, _: u32, _: u32, obs: &brainsad::env::Observation, decision: &brainsad::episode::Decision, _: &brainsad::env::Transition) -> brainsad::Result<()> {
+        let trace = decision.trace.as_ref().expect("Brain-SAD's trace");
         if self.steps == 0 {
             // An obstacle episode shows the obstacle in the front sector from the first step.
             self.obstacle = obs.neighbours[1].id.is_some();
@@ -37,7 +39,7 @@ impl Observer for ToyLog {
         self.steps += 1;
         Ok(())
     }
-    fn episode(&mut self, s: &brainsad::train::EpisodeStats) -> brainsad::Result<()> {
+    fn episode(&mut self, s: &brainsad::episode::EpisodeStats) -> brainsad::Result<()> {
         self.episodes.push((self.obstacle, s.ending, self.steer / self.steps as f64, s.short_share.unwrap_or(0.0)));
         self.steer = 0.0;
         self.steps = 0;
@@ -278,7 +280,8 @@ fn the_parts_train_in_section_3_4s_order() {
     let mut agent = Agent::new(cfg, 61).unwrap();
     struct Losses(Vec<brainsad::agent_offline::LossTrace>, Vec<bool>);
     impl Observer for Losses {
-        fn step(&mut self, _: u32, _: u32, _: &brainsad::env::Observation, t: &brainsad::agent::StepTrace, _: &brainsad::env::Transition) -> brainsad::Result<()> {
+        fn step(&mut self, _: u32, _: u32, _: &brainsad::env::Observation, decision: &brainsad::episode::Decision, _: &brainsad::env::Transition) -> brainsad::Result<()> {
+            let t = decision.trace.as_ref().expect("Brain-SAD's trace");
             if t.long {
                 self.1.push(t.actor_loss.is_some());
             }
@@ -306,7 +309,8 @@ fn evaluation_is_frozen_and_acts_with_the_mean() {
     use brainsad::train::evaluate;
     struct Seen(Vec<([f32; brainsad::observation::OBS_DIM], [f32; 2], bool)>);
     impl Observer for Seen {
-        fn step(&mut self, _: u32, _: u32, obs: &brainsad::env::Observation, t: &brainsad::agent::StepTrace, _: &brainsad::env::Transition) -> brainsad::Result<()> {
+        fn step(&mut self, _: u32, _: u32, obs: &brainsad::env::Observation, decision: &brainsad::episode::Decision, _: &brainsad::env::Transition) -> brainsad::Result<()> {
+            let t = decision.trace.as_ref().expect("Brain-SAD's trace");
             self.0.push((obs.state, t.action, t.long));
             Ok(())
         }
@@ -335,7 +339,8 @@ struct BoundCheck {
 }
 
 impl Observer for BoundCheck {
-    fn step(&mut self, _: u32, _: u32, obs: &brainsad::env::Observation, trace: &brainsad::agent::StepTrace, _: &brainsad::env::Transition) -> brainsad::Result<()> {
+    fn step(&mut self, _: u32, _: u32, obs: &brainsad::env::Observation, decision: &brainsad::episode::Decision, _: &brainsad::env::Transition) -> brainsad::Result<()> {
+        let trace = decision.trace.as_ref().expect("Brain-SAD's trace");
         assert!(!trace.long, "combo 8 never selects the long-term policy");
         // The bound recomputed from the physical neighbour data, independently of the agent.
         let n = &obs.neighbours[1];
@@ -373,7 +378,8 @@ fn weights(agent: &Agent) -> Vec<Vec<f32>> {
 
 struct Actions(Vec<[f32; 2]>);
 impl Observer for Actions {
-    fn step(&mut self, _: u32, _: u32, _: &brainsad::env::Observation, trace: &brainsad::agent::StepTrace, _: &brainsad::env::Transition) -> brainsad::Result<()> {
+    fn step(&mut self, _: u32, _: u32, _: &brainsad::env::Observation, decision: &brainsad::episode::Decision, _: &brainsad::env::Transition) -> brainsad::Result<()> {
+        let trace = decision.trace.as_ref().expect("Brain-SAD's trace");
         self.0.push(trace.action);
         Ok(())
     }
@@ -459,7 +465,8 @@ fn the_agent_drives_real_sumo_without_saturating() {
         short: Vec<u32>,
     }
     impl Observer for Check {
-        fn step(&mut self, _: u32, step: u32, _: &brainsad::env::Observation, t: &brainsad::agent::StepTrace, _: &brainsad::env::Transition) -> brainsad::Result<()> {
+        fn step(&mut self, _: u32, step: u32, _: &brainsad::env::Observation, decision: &brainsad::episode::Decision, _: &brainsad::env::Transition) -> brainsad::Result<()> {
+            let t = decision.trace.as_ref().expect("Brain-SAD's trace");
             self.steps += 1;
             self.saturated += (t.action[0].abs() > 0.97 && t.action[1] > 0.97) as usize;
             self.fear_ok &= (t.fear - (0.5 * t.p_col + 0.5 * t.deviation / (1.0 + t.deviation))).abs() < 1e-9;

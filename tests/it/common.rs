@@ -4,8 +4,8 @@ use std::sync::OnceLock;
 
 use brainsad::env::{Ending, Environment};
 use brainsad::prepare::{self, CustomEgo};
-use brainsad::rollout::rollout;
-use brainsad::train::EpisodeStats;
+use brainsad::episode::csv::rollout;
+use brainsad::episode::EpisodeStats;
 use brainsad::scripted::{Idm, Scripted};
 use brainsad::sumo::{self, Sumo};
 use brainsad::sumo_env::{EnvOptions, SumoEnv};

@@ -7,7 +7,7 @@ use brainsad::prepare::{self, CustomEgo};
 use brainsad::scripted::Scripted;
 use brainsad::sumo_env::{EnvOptions, SumoEnv};
 use brainsad::tables::TableWriter;
-use brainsad::train::EpisodeStats;
+use brainsad::episode::EpisodeStats;
 
 use crate::common::*;
 
@@ -27,7 +27,7 @@ fn drive(name: &str, policy: impl Fn(&SumoEnv) -> Scripted, episodes: u32) -> Me
             let a = p.act(&obs);
             let t = env.step(a).unwrap();
             steps += 1;
-            tables.step(e, steps, a, &t, None);
+            tables.step(e, steps, &brainsad::episode::Decision::action(a), &t);
             if let Some(ending) = t.ending {
                 let stats = EpisodeStats { short_share: None, episode: e, seed: 100 + e as u64, steps, ending, total_reward: 0.0, total_cost: 0.0, long_steps: 0, mean_fear: f64::NAN, start_time: 0.0, end_time: t.info.time };
                 tables.end_episode(&stats).unwrap();

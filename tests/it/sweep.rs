@@ -209,8 +209,8 @@ fn fixture_run(d: &Path, r: &brainsad::spec::RunSpec, k: f64, commit: &str, vers
     prov.git_commit = commit.into();
     prov.git_dirty = false;
     prov.write(d).unwrap();
-    let eps: Vec<brainsad::train::EpisodeStats> = (0..2)
-        .map(|e| brainsad::train::EpisodeStats {
+    let eps: Vec<brainsad::episode::EpisodeStats> = (0..2)
+        .map(|e| brainsad::episode::EpisodeStats {
             short_share: None,
             episode: e,
             seed: e as u64,
