@@ -10,12 +10,12 @@ use candle_core::{Device, Tensor};
 use clap::Args;
 
 use crate::agent::{Agent, ACTION_DIM};
-use crate::agent_config::AgentConfig;
-use crate::buffer::{Row, NO_BOUND};
+use crate::agent::config::AgentConfig;
+use crate::agent::buffer::{Row, NO_BOUND};
 use crate::env::Observation;
 use crate::error::Result;
 use crate::observation::{Neighbour, OBS_DIM};
-use crate::posterior::{advantages, fear_cost, fit_eta, posterior_weights};
+use crate::agent::posterior::{advantages, fear_cost, fit_eta, posterior_weights};
 use crate::rng::Rng;
 
 #[derive(Args, Debug)]
@@ -108,7 +108,7 @@ pub fn run(args: &BenchAgentArgs) -> Result<()> {
 
     // The online step's parts.
     let sample = time(args.reps, || {
-        let (mu, ls) = agent.actor.dist(&st)?;
+        let (mu, ls) = agent.long.actor.dist(&st)?;
         let eps = Tensor::randn(0f32, 1.0, (n, ACTION_DIM), &dev)?;
         (mu.broadcast_add(&(ls.exp()?.broadcast_mul(&eps))?))?.tanh()?.sum_all()?.to_scalar::<f32>()?;
         Ok(())
@@ -119,8 +119,8 @@ pub fn run(args: &BenchAgentArgs) -> Result<()> {
         + (l - 1) as f64 * mlp_flops(k * n, &[OBS_DIM, h, h, 2 * ACTION_DIM]);
     let s_rep = st.broadcast_as((n, OBS_DIM))?.contiguous()?;
     let critics = time(args.reps, || {
-        agent.reward_critics.mean_q(&s_rep, &cands)?.sum_all()?.to_scalar::<f32>()?;
-        agent.cost_critics.mean_q(&s_rep, &cands)?.sum_all()?.to_scalar::<f32>()?;
+        agent.long.reward_critics.mean_q(&s_rep, &cands)?.sum_all()?.to_scalar::<f32>()?;
+        agent.long.cost_critics.mean_q(&s_rep, &cands)?.sum_all()?.to_scalar::<f32>()?;
         Ok(())
     })?;
     let q: Vec<f64> = (0..n).map(|i| (i as f64 * 0.37).sin()).collect();

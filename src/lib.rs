@@ -8,30 +8,21 @@
 //! in the `traci` workspace crate.
 
 pub mod agent;
-pub mod agent_config;
-pub mod agent_offline;
 pub mod bench_agent;
 pub mod bench_env;
 pub mod bench_learning;
 pub mod bench_train;
-pub mod checkpoint;
-pub mod buffer;
 pub mod claim;
 pub mod cli;
 pub mod curves;
 pub mod env;
 pub mod episode;
 pub mod error;
-pub mod fear;
 pub mod geometry;
-pub mod losses;
 pub mod metrics;
-pub mod nets;
 pub mod network;
 pub mod observation;
-pub mod posterior;
 pub mod profile;
-pub mod projection;
 pub mod prepare;
 pub mod provenance;
 pub mod report;

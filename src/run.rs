@@ -15,7 +15,7 @@ use serde::Serialize;
 
 use crate::agent::Agent;
 use crate::claim::ClaimState;
-use crate::agent_offline::LossTrace;
+use crate::agent::offline::LossTrace;
 use crate::env::{Environment, Observation, Transition};
 use crate::error::{Error, Result};
 use crate::prepare::{prepare, CustomEgo};

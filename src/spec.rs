@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-use crate::agent_config::AgentConfig;
+use crate::agent::config::AgentConfig;
 use crate::error::{Error, Result};
 use crate::spec_check;
 
@@ -556,7 +556,7 @@ mod tests {
         for (i, (name, _)) in COMBO_OVERLAYS.iter().enumerate() {
             let from_file = resolve_agent(Path::new("x"), "", name, &[]).unwrap();
             assert_eq!(from_file, AgentConfig::combo(i + 1).unwrap(), "{name}");
-            assert_eq!(*name, crate::agent_config::COMBOS[i]);
+            assert_eq!(*name, crate::agent::config::COMBOS[i]);
         }
     }
 

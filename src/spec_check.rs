@@ -5,7 +5,7 @@
 
 use serde_yaml::{Mapping, Value};
 
-use crate::agent_config::AgentConfig;
+use crate::agent::config::AgentConfig;
 
 /// Spec files larger than this are refused (a spec lists scenes and methods; 1 MiB is
 /// thousands of lines).

@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use polars::prelude::*;
 
 use crate::env::Transition;
+use crate::agent::PolicyStep;
 use crate::episode::Decision;
 use crate::error::{Error, Result};
 use crate::observation::{N_SECTORS, SECTORS};
@@ -104,13 +105,16 @@ impl TableWriter {
         c.ne.push(trace.map(|x| x.ne));
         c.serotonin.push(trace.map(|x| x.serotonin));
         c.gate.push(trace.map(|x| x.gate));
-        c.long.push(trace.map(|x| x.long));
-        c.risk_steer.push(trace.and_then(|x| x.risk_action).map(|a| a[0] as f64));
-        c.risk_accel.push(trace.and_then(|x| x.risk_action).map(|a| a[1] as f64));
-        c.brake_bound.push(trace.and_then(|x| x.brake_bound));
+        c.long.push(trace.map(|x| x.is_long()));
+        c.risk_steer.push(trace.and_then(|x| x.risk_action()).map(|a| a[0] as f64));
+        c.risk_accel.push(trace.and_then(|x| x.risk_action()).map(|a| a[1] as f64));
+        c.brake_bound.push(trace.and_then(|x| x.brake_bound()));
         c.lambda.push(trace.map(|x| x.lambda));
         c.eta.push(trace.map(|x| x.eta));
-        c.weight_entropy.push(trace.filter(|x| x.long).map(|x| x.weight_entropy));
+        c.weight_entropy.push(trace.and_then(|x| match &x.policy {
+            PolicyStep::Long { weight_entropy, .. } => Some(*weight_entropy),
+            PolicyStep::Short { .. } => None,
+        }));
         let rows = c.episode.len();
         for (name, v) in &d.signals {
             let i = match c.signals.iter().position(|(n, _)| n == name) {

@@ -12,7 +12,7 @@ use std::time::Instant;
 
 pub use policy::{Decision, EgoLimits, Policy, UpdateSchedule};
 
-use crate::agent_offline::LossTrace;
+use crate::agent::offline::LossTrace;
 use crate::env::{Ending, Environment, Observation, Transition};
 use crate::error::{Error, Result};
 use crate::profile::{Phase, Profile};
@@ -150,7 +150,7 @@ impl Tally {
         if let Some(tr) = &d.trace {
             let b = self.brain_sad.get_or_insert((0, 0, 0.0));
             b.0 += 1;
-            b.1 += tr.long as u32;
+            b.1 += tr.is_long() as u32;
             b.2 += tr.fear;
         }
     }

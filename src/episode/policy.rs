@@ -7,7 +7,7 @@
 use std::path::Path;
 
 use crate::agent::StepTrace;
-use crate::agent_offline::LossTrace;
+use crate::agent::offline::LossTrace;
 use crate::env::{Action, Environment, Observation, Transition};
 use crate::error::Result;
 use crate::profile::Profile;

@@ -6,8 +6,8 @@
 
 use rerun::{BarChart, Color, LineStrips2D, Points2D, RecordingStream, Scalars, TextLog};
 
-use crate::agent::StepTrace;
-use crate::agent_offline::LossTrace;
+use crate::agent::{PolicyStep, StepTrace};
+use crate::agent::offline::LossTrace;
 use crate::env::Ending;
 use crate::error::Result;
 use crate::geometry::Pose;
@@ -150,32 +150,35 @@ pub fn log_episode(rec: &RecordingStream, episode: u32, steps: &[StepRecord], li
             cols.push("signals/ne", i, t.ne);
             cols.push("signals/serotonin", i, t.serotonin);
             cols.push("signals/gate", i, t.gate);
-            cols.push("signals/policy", i, t.long as u8 as f64);
+            let long = t.is_long();
+            cols.push("signals/policy", i, long as u8 as f64);
             cols.push("signals/lambda", i, t.lambda);
             cols.push("signals/eta", i, t.eta);
             // The threshold's line: two points per episode, at its first and last step.
             if i == 0 || i + 1 == steps.len() {
                 cols.push("signals/gate_threshold", i, 0.5);
             }
-            if let (Some(r), Some(a)) = (t.risk_action, t.safe_action) {
-                cols.push("actions/risk/steer", i, r[0] as f64);
-                cols.push("actions/risk/accel", i, r[1] as f64);
-                cols.push("actions/safe/steer", i, a[0] as f64);
-                cols.push("actions/safe/accel", i, a[1] as f64);
+            match &t.policy {
+                PolicyStep::Short { risk_action: r, safe_action: a, .. } => {
+                    cols.push("actions/risk/steer", i, r[0] as f64);
+                    cols.push("actions/risk/accel", i, r[1] as f64);
+                    cols.push("actions/safe/steer", i, a[0] as f64);
+                    cols.push("actions/safe/accel", i, a[1] as f64);
+                }
+                PolicyStep::Long { weights, weight_entropy, .. } => {
+                    rec.log("actions/candidate_weights", &BarChart::new(weights.clone())).map_err(rr)?;
+                    cols.push("actions/weight_entropy", i, *weight_entropy);
+                }
             }
-            if !t.weights.is_empty() {
-                rec.log("actions/candidate_weights", &BarChart::new(t.weights.clone())).map_err(rr)?;
-                cols.push("actions/weight_entropy", i, t.weight_entropy);
-            }
-            if last_long.is_some_and(|l| l != t.long) {
-                let text = format!("policy switch to {} at step {} (Fear {:.3}, g_PFC {:.3})", policy_name(t.long), s.step, t.fear, t.gate);
+            if last_long.is_some_and(|l| l != long) {
+                let text = format!("policy switch to {} at step {} (Fear {:.3}, g_PFC {:.3})", policy_name(long), s.step, t.fear, t.gate);
                 rec.log("events/policy_switch", &TextLog::new(text).with_level(rerun::TextLogLevel::INFO)).map_err(rr)?;
                 switches.push(here);
-                switch_labels.push(format!("→ {}", policy_name(t.long)));
+                switch_labels.push(format!("→ {}", policy_name(long)));
                 let marks = Points2D::new(switches.clone()).with_radii([1.5]).with_colors([Color::from_rgb(40, 160, 80)]).with_labels(switch_labels.clone());
                 rec.log("scene/markers/policy_switch", &marks).map_err(rr)?;
             }
-            last_long = Some(t.long);
+            last_long = Some(long);
         }
         for (name, v) in &s.signals {
             cols.push(format!("signals/{name}"), i, *v);

@@ -20,7 +20,7 @@ use rerun::blueprint::BlueprintActivation;
 use rerun::{Color, LineStrips2D, RecordingStream, SeriesLines};
 use serde::{Deserialize, Serialize};
 
-use crate::agent_offline::LossTrace;
+use crate::agent::offline::LossTrace;
 use crate::env::{Ending, Transition};
 use crate::error::{Error, Result};
 use crate::network::Network;
@@ -179,7 +179,7 @@ impl TraceWriter {
                     n.id.as_deref() == Some(id.as_str())
                         && n.dist < self.risk.0
                         && n.closing_speed > 0.0
-                        && crate::projection::ttc(n.dist, n.closing_speed) < self.risk.1
+                        && crate::agent::projection::ttc(n.dist, n.closing_speed) < self.risk.1
                 });
                 (*p, risky)
             })

@@ -2,7 +2,7 @@
 //! every network's loss falling on a fixed batch, and a short run against real SUMO.
 
 use brainsad::agent::Agent;
-use brainsad::agent_config::AgentConfig;
+use brainsad::agent::config::AgentConfig;
 use brainsad::env::{Ending, Environment};
 use brainsad::episode::{Observer, Quiet};
 use brainsad::train::train;
@@ -165,7 +165,7 @@ fn uniform_m_steps(attached: bool) -> ([f32; 4], [f32; 4]) {
     let dev = candle_core::Device::Cpu;
     let st = candle_core::Tensor::from_slice(&s, (1, s.len()), &dev).unwrap();
     let dist = |agent: &Agent| {
-        let (mu, ls) = agent.actor.dist(&st).unwrap();
+        let (mu, ls) = agent.long.actor.dist(&st).unwrap();
         let (m, l) = (mu.tanh().unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap(), ls.flatten_all().unwrap().to_vec1::<f32>().unwrap());
         [m[0], m[1], l[0], l[1]]
     };
@@ -175,7 +175,7 @@ fn uniform_m_steps(attached: bool) -> ([f32; 4], [f32; 4]) {
     let mut rng = brainsad::rng::Rng::new(5);
     for _ in 0..300 {
         let c = if attached {
-            let (mu, ls) = agent.actor.dist(&st).unwrap();
+            let (mu, ls) = agent.long.actor.dist(&st).unwrap();
             let eps = candle_core::Tensor::from_vec(rng.normals(n * 2), (n, 2), &dev).unwrap();
             (mu.broadcast_as((n, 2)).unwrap() + (ls.exp().unwrap().broadcast_as((n, 2)).unwrap() * eps).unwrap()).unwrap().tanh().unwrap()
         } else {
@@ -210,7 +210,7 @@ fn the_short_actor_gradient_is_taken_before_the_critic_moves() {
     let make = |lr_critic| {
         let mut cfg = small(AgentConfig::default());
         cfg.warmup_steps = usize::MAX;
-        cfg.ablation.gate = brainsad::agent_config::GateMode::Random;
+        cfg.ablation.gate = brainsad::agent::config::GateMode::Random;
         (cfg.gate_from_update, cfg.critics_from_update) = (0, 0);
         cfg.lr_critic = lr_critic;
         let mut agent = Agent::new(cfg, 31).unwrap();
@@ -222,9 +222,9 @@ fn the_short_actor_gradient_is_taken_before_the_critic_moves() {
     assert!(batches.short.len > 0);
     a.update_on(&batches).unwrap();
     b.update_on(&batches).unwrap();
-    let short = |x: &Agent| x.short_params.named.iter().map(|(_, v)| v.as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap()).collect::<Vec<_>>();
+    let short = |x: &Agent| x.short.actor_params.named.iter().map(|(_, v)| v.as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap()).collect::<Vec<_>>();
     assert_eq!(short(&a), short(&b));
-    let critic = |x: &Agent| x.critic_params.named[0].1.as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    let critic = |x: &Agent| x.long.critic_params.named[0].1.as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap();
     assert_ne!(critic(&a), critic(&b), "the critics did move differently");
 }
 
@@ -263,11 +263,11 @@ fn the_normaliser_is_fitted_once_and_frozen() {
     let mut agent = Agent::new(cfg, 51).unwrap();
     let mut env = ToyEnv::new();
     train(&mut agent, &mut env, 2, 600, &mut Quiet).unwrap();
-    let first = agent.normaliser.clone();
-    assert_ne!(first, brainsad::nets::Normaliser::identity(brainsad::observation::OBS_DIM), "fitted at the first update");
+    let first = agent.world.normaliser.clone();
+    assert_ne!(first, brainsad::agent::nets::Normaliser::identity(brainsad::observation::OBS_DIM), "fitted at the first update");
     assert!(first.std.iter().all(|s| *s >= 0.1), "floored: {:?}", first.std);
     train(&mut agent, &mut env, 4, 700, &mut Quiet).unwrap();
-    assert_eq!(agent.normaliser, first, "never refitted");
+    assert_eq!(agent.world.normaliser, first, "never refitted");
 }
 
 #[test]
@@ -276,23 +276,23 @@ fn the_parts_train_in_section_3_4s_order() {
     let mut cfg = small(AgentConfig::default());
     cfg.warmup_steps = 200; // a toy episode is at most 200 steps: eq 17 has a finished one
     (cfg.gate_from_update, cfg.critics_from_update, cfg.m_step_from_update) = (2, 4, 6);
-    cfg.ablation.gate = brainsad::agent_config::GateMode::Random;
+    cfg.ablation.gate = brainsad::agent::config::GateMode::Random;
     let mut agent = Agent::new(cfg, 61).unwrap();
-    struct Losses(Vec<brainsad::agent_offline::LossTrace>, Vec<bool>);
+    struct Losses(Vec<brainsad::agent::offline::LossTrace>, Vec<bool>);
     impl Observer for Losses {
         fn step(&mut self, _: u32, _: u32, _: &brainsad::env::Observation, decision: &brainsad::episode::Decision, _: &brainsad::env::Transition) -> brainsad::Result<()> {
             let t = decision.trace.as_ref().expect("Brain-SAD's trace");
-            if t.long {
-                self.1.push(t.actor_loss.is_some());
+            if t.is_long() {
+                self.1.push(t.actor_loss().is_some());
             }
             Ok(())
         }
-        fn offline(&mut self, l: &brainsad::agent_offline::LossTrace) -> brainsad::Result<()> {
+        fn offline(&mut self, l: &brainsad::agent::offline::LossTrace) -> brainsad::Result<()> {
             self.0.push(l.clone());
             Ok(())
         }
     }
-    agent.cfg.ablation.gate = brainsad::agent_config::GateMode::Learned;
+    agent.cfg.ablation.gate = brainsad::agent::config::GateMode::Learned;
     let mut obs = Losses(Vec::new(), Vec::new());
     train(&mut agent, &mut ToyEnv::new(), 3, 800, &mut obs).unwrap();
     let l = &obs.0;
@@ -311,14 +311,14 @@ fn evaluation_is_frozen_and_acts_with_the_mean() {
     impl Observer for Seen {
         fn step(&mut self, _: u32, _: u32, obs: &brainsad::env::Observation, decision: &brainsad::episode::Decision, _: &brainsad::env::Transition) -> brainsad::Result<()> {
             let t = decision.trace.as_ref().expect("Brain-SAD's trace");
-            self.0.push((obs.state, t.action, t.long));
+            self.0.push((obs.state, t.action, t.is_long()));
             Ok(())
         }
     }
     let mut agent = Agent::new(small(AgentConfig::default()), 71).unwrap();
     let mut env = ToyEnv::new();
     train(&mut agent, &mut env, 3, 900, &mut Quiet).unwrap();
-    let state = |a: &Agent| (weights(a), a.steps, a.buffer.len(), a.eta, a.lambda, a.updates);
+    let state = |a: &Agent| (weights(a), a.steps, a.buffer.len(), a.long.eta, a.long.lambda, a.updates);
     let before = state(&agent);
     let mut seen = Seen(Vec::new());
     evaluate(&mut agent, &mut env, 2, 50_000, &mut seen).unwrap();
@@ -328,7 +328,7 @@ fn evaluation_is_frozen_and_acts_with_the_mean() {
     assert!(!long.is_empty());
     for (s, a, _) in long {
         let st = candle_core::Tensor::from_slice(&s[..], (1, s.len()), &candle_core::Device::Cpu).unwrap();
-        let mu = agent.actor.dist(&st).unwrap().0.tanh().unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        let mu = agent.long.actor.dist(&st).unwrap().0.tanh().unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
         assert!((mu[0] - a[0]).abs() < 1e-6 && (mu[1] - a[1]).abs() < 1e-6, "{mu:?} vs {a:?}");
     }
 }
@@ -341,7 +341,7 @@ struct BoundCheck {
 impl Observer for BoundCheck {
     fn step(&mut self, _: u32, _: u32, obs: &brainsad::env::Observation, decision: &brainsad::episode::Decision, _: &brainsad::env::Transition) -> brainsad::Result<()> {
         let trace = decision.trace.as_ref().expect("Brain-SAD's trace");
-        assert!(!trace.long, "combo 8 never selects the long-term policy");
+        assert!(!trace.is_long(), "combo 8 never selects the long-term policy");
         // The bound recomputed from the physical neighbour data, independently of the agent.
         let n = &obs.neighbours[1];
         if n.id.is_some() && n.dist < 30.0 && n.closing_speed > 0.0 && n.dist / n.closing_speed < 3.0 {
@@ -368,7 +368,7 @@ fn combo_8_never_exceeds_the_braking_bound() {
 
 fn weights(agent: &Agent) -> Vec<Vec<f32>> {
     let mut out = Vec::new();
-    for p in [&agent.model_params, &agent.actor_params, &agent.critic_params, &agent.short_params, &agent.gate_params] {
+    for p in [&agent.world.params, &agent.long.actor_params, &agent.long.critic_params, &agent.short.critic_params, &agent.short.actor_params, &agent.gate.params] {
         for (_, v) in &p.named {
             out.push(v.as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap());
         }
@@ -409,13 +409,13 @@ fn every_network_loss_falls_on_a_fixed_batch() {
     let mut env = ToyEnv::new();
     let mut cfg = small(AgentConfig::default());
     cfg.warmup_steps = usize::MAX; // fill the buffer without training
-    cfg.ablation.gate = brainsad::agent_config::GateMode::Random; // both policies' rows
+    cfg.ablation.gate = brainsad::agent::config::GateMode::Random; // both policies' rows
     (cfg.gate_from_update, cfg.critics_from_update) = (0, 0); // every part from the first update
     let mut agent = Agent::new(cfg, 8).unwrap();
     train(&mut agent, &mut env, 6, 3000, &mut Quiet).unwrap();
-    agent.cfg.ablation.gate = brainsad::agent_config::GateMode::Learned;
-    agent.normaliser = brainsad::nets::Normaliser::fit(agent.buffer.states(), brainsad::observation::OBS_DIM, 0.1);
-    agent.fitted_at = agent.buffer.len();
+    agent.cfg.ablation.gate = brainsad::agent::config::GateMode::Learned;
+    agent.world.normaliser = brainsad::agent::nets::Normaliser::fit(agent.buffer.states(), brainsad::observation::OBS_DIM, 0.1);
+    agent.world.fitted_at = agent.buffer.len();
     let batches = agent.sample_batches();
     assert!(batches.long.len > 0 && batches.short.len > 0 && !batches.segment.is_empty());
     let first = agent.update_on(&batches).unwrap();
@@ -473,10 +473,10 @@ fn the_agent_drives_real_sumo_without_saturating() {
             if step == 1 {
                 self.short.push(0);
             }
-            *self.short.last_mut().unwrap() += !t.long as u32;
+            *self.short.last_mut().unwrap() += !t.is_long() as u32;
             Ok(())
         }
-        fn offline(&mut self, l: &brainsad::agent_offline::LossTrace) -> brainsad::Result<()> {
+        fn offline(&mut self, l: &brainsad::agent::offline::LossTrace) -> brainsad::Result<()> {
             assert!(l.total.is_finite() && l.model_nll.is_finite(), "{l:?}");
             self.losses += 1;
             Ok(())
@@ -501,8 +501,8 @@ fn a_checkpoint_restores_weights_and_state() {
     agent.save(&dir).unwrap();
     let mut loaded = Agent::load(&dir).unwrap();
     assert_eq!(weights(&agent), weights(&loaded));
-    assert_eq!((agent.lambda, agent.eta, agent.steps, agent.updates), (loaded.lambda, loaded.eta, loaded.steps, loaded.updates));
-    assert_eq!(agent.normaliser, loaded.normaliser);
+    assert_eq!((agent.long.lambda, agent.long.eta, agent.steps, agent.updates), (loaded.long.lambda, loaded.long.eta, loaded.steps, loaded.updates));
+    assert_eq!(agent.world.normaliser, loaded.world.normaliser);
     assert_eq!(agent.cfg, loaded.cfg);
     // Same state, same generator: the same imagination, Fear and gate on the next step.
     let obs = env.reset(99).unwrap();
@@ -510,7 +510,7 @@ fn a_checkpoint_restores_weights_and_state() {
     loaded.start_episode();
     let (_, t1) = agent.act(&obs, 6.0).unwrap();
     let (_, t2) = loaded.act(&obs, 6.0).unwrap();
-    assert_eq!((t1.fear, t1.gate, t1.long), (t2.fear, t2.gate, t2.long));
+    assert_eq!((t1.fear, t1.gate, t1.is_long()), (t2.fear, t2.gate, t2.is_long()));
     // A damaged checkpoint names the file.
     std::fs::write(dir.join("agent_state.json"), "{}").unwrap();
     let err = Agent::load(&dir).err().unwrap().to_string();

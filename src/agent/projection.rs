@@ -4,7 +4,7 @@
 //! minimum-shift projection of the risk action onto the box [-1, 1]^2 with the vertical
 //! component capped at b_req.
 
-use crate::agent_config::ProjectionMode;
+use crate::agent::config::ProjectionMode;
 
 /// Eq (12)'s epsilon.
 pub const EPS: f64 = 1e-3;

@@ -3,8 +3,8 @@
 
 use candle_core::{Result, Tensor, D};
 
-use crate::buffer::Row;
-use crate::fear::Signals;
+use crate::agent::buffer::Row;
+use crate::agent::fear::Signals;
 
 /// Eq (16)'s Gaussian term: mean over members, rows and dims of
 /// -log N(target; mu, sigma^2) = 0.5 ((target - mu) / sigma)^2 + log sigma + 0.5 log 2 pi.
@@ -84,7 +84,7 @@ pub fn mean_sq_dist(a: &Tensor, b: &Tensor) -> Result<Tensor> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::buffer::NO_BOUND;
+    use crate::agent::buffer::NO_BOUND;
     use crate::observation::OBS_DIM;
     use candle_core::Device;
 

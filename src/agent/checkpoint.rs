@@ -9,9 +9,9 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use crate::agent::Agent;
-use crate::agent_config::AgentConfig;
+use crate::agent::config::AgentConfig;
 use crate::error::{Error, Result};
-use crate::nets::Normaliser;
+use crate::agent::nets::Normaliser;
 use crate::rng::Rng;
 
 pub const WEIGHTS_FILE: &str = "weights.safetensors";
@@ -32,23 +32,11 @@ pub struct AgentState {
 }
 
 impl Agent {
-    fn all_params(&self) -> Vec<&crate::nets::Params> {
-        vec![
-            &self.model_params,
-            &self.actor_params,
-            &self.actor_target_params,
-            &self.critic_params,
-            &self.target_params,
-            &self.short_params,
-            &self.gate_params,
-        ]
-    }
-
     /// Writes `dir/weights.safetensors` and `dir/agent_state.json`.
     pub fn save(&self, dir: &Path) -> Result<()> {
         std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
         let mut tensors = HashMap::new();
-        for p in self.all_params() {
+        for p in self.params() {
             for (name, v) in &p.named {
                 tensors.insert(name.clone(), v.as_tensor().clone());
             }
@@ -57,10 +45,10 @@ impl Agent {
         candle_core::safetensors::save(&tensors, &weights).map_err(|e| Error::Model(format!("{}: {e}", weights.display())))?;
         let state = AgentState {
             config: self.cfg.clone(),
-            lambda: self.lambda,
-            eta: self.eta,
-            normaliser: self.normaliser.clone(),
-            fitted_at: self.fitted_at,
+            lambda: self.long.lambda,
+            eta: self.long.eta,
+            normaliser: self.world.normaliser.clone(),
+            fitted_at: self.world.fitted_at,
             steps: self.steps,
             updates: self.updates,
             episode: self.episode,
@@ -79,8 +67,8 @@ impl Agent {
             serde_json::from_str(&text).map_err(|e| Error::Model(format!("{}: not an agent state: {e}", path.display())))?;
         let mut agent = Agent::new(state.config.clone(), 0)?;
         let weights = dir.join(WEIGHTS_FILE);
-        let tensors = candle_core::safetensors::load(&weights, &agent.dev).map_err(|e| Error::Model(format!("{}: {e}", weights.display())))?;
-        for p in agent.all_params() {
+        let tensors = candle_core::safetensors::load(&weights, &candle_core::Device::Cpu).map_err(|e| Error::Model(format!("{}: {e}", weights.display())))?;
+        for p in agent.params() {
             for (name, v) in &p.named {
                 let t = tensors
                     .get(name)
@@ -88,15 +76,15 @@ impl Agent {
                 v.set(t).map_err(|e| Error::Model(format!("{}: '{name}': {e}", weights.display())))?;
             }
         }
-        agent.lambda = state.lambda;
-        agent.eta = state.eta;
-        agent.normaliser = state.normaliser;
-        agent.fitted_at = state.fitted_at;
+        agent.long.lambda = state.lambda;
+        agent.long.eta = state.eta;
+        agent.world.normaliser = state.normaliser;
+        agent.world.fitted_at = state.fitted_at;
         agent.steps = state.steps;
         agent.updates = state.updates;
         agent.episode = state.episode;
         agent.rng = state.rng;
-        agent.refresh_gate()?;
+        agent.gate.refresh()?;
         Ok(agent)
     }
 }

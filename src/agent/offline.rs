@@ -10,15 +10,10 @@
 use candle_core::{Result, Tensor};
 use candle_nn::Optimizer;
 
-use crate::agent::{Agent, StepTrace, ACTION_DIM};
-use crate::buffer::{Batch, Row, Rows, NO_BOUND};
+use super::buffer::{Batch, Row, Rows, NO_BOUND};
+use super::{Agent, StepTrace, Switches};
 use crate::env::{Ending, Observation, Transition};
 use crate::episode::UpdateSchedule;
-use crate::fear::signals_after;
-use crate::losses::{bce_with_logits, ensemble_mse, gate_loss, gaussian_nll, mean_sq_dist, td_targets};
-use crate::nets::Normaliser;
-use crate::observation::OBS_DIM;
-use crate::projection::project;
 
 /// The losses of one offline update (NaN where a part had no rows yet).
 #[derive(Debug, Clone, PartialEq)]
@@ -96,7 +91,7 @@ impl Agent {
     /// Stores the transition made by `act`; returns the transitions stored in the agent's life.
     pub fn remember(&mut self, prev: &Observation, trace: &StepTrace, t: &Transition, max_brake: f64) -> Result<usize> {
         let start = std::time::Instant::now();
-        let bound_next = self.bound_of(&t.obs, max_brake).map(|b| b as f32).unwrap_or(NO_BOUND);
+        let bound_next = super::short_term::bound_of(&t.obs, max_brake, &self.cfg).map(|b| b as f32).unwrap_or(NO_BOUND);
         self.buffer.push(Row {
             s: prev.state,
             a: trace.action,
@@ -104,7 +99,7 @@ impl Agent {
             r: t.reward as f32,
             c: t.cost as f32,
             fear: trace.fear as f32,
-            long: trace.long,
+            long: trace.is_long(),
             y: false,
             col: t.info.collision,
             done: matches!(t.ending, Some(e) if e != Ending::Timeout),
@@ -132,17 +127,10 @@ impl Agent {
         Ok(loss)
     }
 
-    fn tensor(&self, v: &[f32], cols: usize) -> Result<Tensor> {
-        Tensor::from_slice(v, (v.len() / cols, cols), &self.dev)
-    }
-
     /// Eq (20) once, on freshly sampled batches.
     pub fn offline_update(&mut self) -> Result<LossTrace> {
         // The model's normaliser: fitted once on the warm-up's rows, then frozen.
-        if self.fitted_at == 0 {
-            self.normaliser = Normaliser::fit(self.buffer.states(), OBS_DIM, self.cfg.normaliser_std_floor as f32);
-            self.fitted_at = self.buffer.len().max(1);
-        }
+        self.world.fit_normaliser_once(&self.buffer, self.cfg.normaliser_std_floor);
         let batches = self.sample_batches();
         self.update_on(&batches)
     }
@@ -161,109 +149,81 @@ impl Agent {
         }
     }
 
-    /// Eq (20) on given batches.
+    /// Eq (20) on given batches: each part's loss where it trains yet (Section 3.4's order),
+    /// one weighted sum, the gradient steps.
     pub fn update_on(&mut self, batches: &OfflineBatches) -> Result<LossTrace> {
         let cfg = self.cfg.clone();
+        let sw = Switches::of(&cfg);
         let stage = self.training_stage();
         let mut trace = LossTrace::empty(self.updates);
-        // Eq (16): every member on the same batch; targets in normalised units.
-        let b = &batches.all;
-        if b.len == 0 {
+        if batches.all.len == 0 {
             return Ok(trace);
         }
-        let (mean, std) = self.normaliser.tensors(&self.dev)?;
-        let z = self.tensor(&b.s, OBS_DIM)?.broadcast_sub(&mean)?.broadcast_div(&std)?;
-        let z_next = self.tensor(&b.s_next, OBS_DIM)?.broadcast_sub(&mean)?.broadcast_div(&std)?;
-        let net = &self.model.net;
-        let out = self.model.forward(&net.spread(&z)?, &net.spread(&self.tensor(&b.a, ACTION_DIM)?)?)?;
-        let nll = gaussian_nll(&net.spread(&(z_next - &z)?)?, &out.delta, &out.log_std)?;
-        let col = self.tensor(&b.col, 1)?;
-        let bce = bce_with_logits(&out.col_logit, &col.unsqueeze(0)?)?;
-        trace.model_nll = value(&nll)?;
-        trace.model_bce = value(&bce)?;
-        let mut total = ((nll + (bce * cfg.col_weight)?)? * cfg.w_model)?;
-
-        // Eq (17): the gate along a window of a stored episode (only when the gate is learned),
-        // its signals replayed from 0.5 over the episode's rows before the window.
-        if stage.gate && cfg.ablation.gate == crate::agent_config::GateMode::Learned {
-            let seg: Vec<&Row> = batches.segment.iter().collect();
-            if !seg.is_empty() {
-                let start = signals_after(&self.gate, batches.segment_prefix.iter().map(|f| *f as f64));
-                let g = gate_loss(&self.gate_tensors(), start, &seg, [cfg.gate_w_safe, cfg.gate_w_reward, cfg.gate_w_ne, cfg.gate_w_5ht])?;
-                trace.gate = value(&g)?;
-                total = (total + (g * cfg.w_gate)?)?;
-            }
-        }
-
-        // Eq (18): reward and cost critics on long-term rows, next actions from the policy.
-        let lb = &batches.long;
-        if stage.critics && lb.len > 0 {
-            let (s, a, s2) = (self.tensor(&lb.s, OBS_DIM)?, self.tensor(&lb.a, ACTION_DIM)?, self.tensor(&lb.s_next, OBS_DIM)?);
-            let (mu, ls) = self.actor.dist(&s2)?;
-            let eps = Tensor::from_vec(self.rng.normals(lb.len * ACTION_DIM), (lb.len, ACTION_DIM), &self.dev)?;
-            let a2 = (mu + (ls.exp()? * eps)?)?.tanh()?.detach();
-            let qr_next: Vec<f32> = self.reward_target.mean_q(&s2, &a2)?.to_vec1()?;
-            let qc_next: Vec<f32> = self.cost_target.mean_q(&s2, &a2)?.to_vec1()?;
-            let yr = Tensor::from_vec(td_targets(&lb.r, &lb.done, &qr_next, cfg.gamma), lb.len, &self.dev)?;
-            let yc = Tensor::from_vec(td_targets(&lb.c, &lb.done, &qc_next, cfg.gamma), lb.len, &self.dev)?;
-            let lr = ensemble_mse(&self.reward_critics.q(&s, &a)?, &yr)?;
-            let lc = ensemble_mse(&self.cost_critics.q(&s, &a)?, &yc)?;
-            trace.reward_critic = value(&lr)?;
-            trace.cost_critic = value(&lc)?;
-            total = (total + ((lr + lc)? * cfg.w_long_critic)?)?;
-        }
-
-        // Eq (19): the short-term critic on short-term rows; the next safe action is the
-        // short-term actor's, projected with s' 's stored bound.
-        let sb = &batches.short;
-        let mut actor_loss = None;
-        if stage.critics && sb.len > 0 {
-            let (s, a, s2) = (self.tensor(&sb.s, OBS_DIM)?, self.tensor(&sb.a, ACTION_DIM)?, self.tensor(&sb.s_next, OBS_DIM)?);
-            let raw_next = self.short_actor.forward(&s2)?.flatten_all()?.to_vec1::<f32>()?;
-            let mut safe_next = Vec::with_capacity(raw_next.len());
-            for (i, a) in raw_next.chunks(ACTION_DIM).enumerate() {
-                let bound = (sb.bound_next[i] < NO_BOUND).then_some(sb.bound_next[i] as f64);
-                let lateral = sb.s_next[i * OBS_DIM + crate::observation::LATERAL] as f64;
-                let mode = cfg.ablation.projection;
-                safe_next.extend(crate::projection::keep_on_road(project([a[0], a[1]], bound, mode), lateral, mode));
-            }
-            let a2 = self.tensor(&safe_next, ACTION_DIM)?;
-            let q_next: Vec<f32> = self.short_target.mean_q(&s2, &a2)?.to_vec1()?;
-            let y = Tensor::from_vec(td_targets(&sb.r, &sb.done, &q_next, cfg.gamma), sb.len, &self.dev)?;
-            let lq = ensemble_mse(&self.short_critic.q(&s, &a)?, &y)?;
-            trace.short_critic = value(&lq)?;
-            total = (total + (lq * cfg.w_short)?)?;
-            // Actor: -(1 - beta) Q(s, pi(s)) + beta ||pi(s) - a_safe||^2.
-            let a_hat = self.short_actor.forward(&s)?;
-            let q = self.short_critic.mean_q(&s, &a_hat)?.mean_all()?;
-            let imitation = mean_sq_dist(&a_hat, &a)?;
-            let la = ((q * -(1.0 - cfg.imitation_weight))? + (imitation * cfg.imitation_weight)?)?;
-            trace.short_actor = value(&la)?;
-            actor_loss = Some((la * cfg.w_short)?);
-        }
-
+        // Eq (16): the world model on every row.
+        let m = self.world.loss(&batches.all)?;
+        (trace.model_nll, trace.model_bce) = (value(&m.nll)?, value(&m.bce)?);
+        let model = (m.nll + (m.bce * cfg.col_weight)?)?;
+        // Eq (17): the gate along a window of a stored episode (only when the gate is learned).
+        let gate = if stage.gate && sw.learned_gate { self.gate.loss(&batches.segment, &batches.segment_prefix, &cfg)? } else { None };
+        trace.gate = gate.as_ref().map(value).transpose()?.unwrap_or(f64::NAN);
+        // Eq (18): the reward and cost critics on long-term rows.
+        let long = if stage.critics && batches.long.len > 0 {
+            let l = self.long.critic_loss(&batches.long, cfg.gamma, &mut self.rng)?;
+            (trace.reward_critic, trace.cost_critic) = (value(&l.reward)?, value(&l.cost)?);
+            Some((l.reward + l.cost)?)
+        } else {
+            None
+        };
+        // Eq (19): the short-term critic and actor on short-term rows.
+        let short = if stage.critics && batches.short.len > 0 {
+            let l = self.short.loss(&batches.short, &cfg, sw.projection)?;
+            (trace.short_critic, trace.short_actor) = (value(&l.critic)?, value(&l.actor)?);
+            Some(l)
+        } else {
+            None
+        };
+        let (short_critic, short_actor) = match short {
+            Some(l) => (Some(l.critic), Some((l.actor * cfg.w_short)?)),
+            None => (None, None),
+        };
+        // Eq (20): L = lambda_1 L_model + lambda_2 L_gate + lambda_3 L_long + lambda_4 L_short.
+        let total = weighted_sum([(Some(model), cfg.w_model), (gate, cfg.w_gate), (long, cfg.w_long_critic), (short_critic, cfg.w_short)])?;
         trace.total = value(&total)?;
         // Both gradient sets first, then the steps: the actor's critic-to-actor gradient is
         // taken against the critic as it was when the loss was computed.
         // Each optimiser steps only once its part trains (Adam counts its steps for the bias
         // correction: an idle part must not age).
         let grads = total.backward()?;
-        let actor_grads = actor_loss.map(|la| la.backward()).transpose()?;
-        self.opt_model.step(&grads)?;
+        let actor_grads = short_actor.map(|la| la.backward()).transpose()?;
+        self.world.opt.step(&grads)?;
         if trace.reward_critic.is_finite() || trace.short_critic.is_finite() {
-            self.opt_critics.step(&grads)?;
+            self.long.step_critics(&grads)?;
+            self.short.step_critic(&grads)?;
         }
         if trace.gate.is_finite() {
-            self.opt_gate.step(&grads)?;
+            self.gate.step(&grads)?;
         }
         if let Some(g) = actor_grads {
-            self.opt_short.step(&g)?;
+            self.short.step_actor(&g)?;
         }
-        for (t, s) in [(&self.reward_target, &self.reward_critics), (&self.cost_target, &self.cost_critics), (&self.short_target, &self.short_critic)] {
-            t.net.polyak(&s.net, cfg.tau)?;
-        }
-        self.refresh_gate()?;
+        self.long.polyak_targets(cfg.tau)?;
+        self.short.polyak_target(cfg.tau)?;
         self.updates += 1;
         Ok(trace)
     }
+}
+
+/// sum_i w_i L_i over the losses present, added in the order given.
+fn weighted_sum<const N: usize>(terms: [(Option<Tensor>, f64); N]) -> Result<Tensor> {
+    let mut total: Option<Tensor> = None;
+    for (loss, w) in terms {
+        if let Some(l) = loss {
+            let term = (l * w)?;
+            total = Some(match total {
+                Some(t) => (t + term)?,
+                None => term,
+            });
+        }
+    }
+    total.ok_or_else(|| candle_core::Error::Msg("eq (20) with no loss".into()))
 }

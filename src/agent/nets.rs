@@ -1,5 +1,6 @@
-//! The networks of Brain-SAD in candle, one struct per block, built from a named parameter
-//! store with brainsad's own seeded initialisation (so a seed fixes the weights):
+//! The networks of Brain-SAD in candle, one struct per block, each built from a prefixed view
+//! of the seeded initial weights (`super::params::Vb`, so a seed fixes the weights) with its
+//! shape read from them; each block's `spec` states its architecture once:
 //! - [`EnsembleMlp`]: M independent MLPs evaluated as one batched matmul per layer over the
 //!   members (weights [M, in, out]); every network below is one, M = 1 for single networks.
 //! - [`EnvModel`] (eq 2): K members, (s, a) -> next-state delta mean, log std, collision logit,
@@ -9,24 +10,9 @@
 
 use candle_core::{DType, Device, Result, Tensor, Var, D};
 
+pub use super::params::Params;
+use super::params::{NetSpec, Vb};
 use crate::rng::Rng;
-
-/// Named trainable variables, in creation order (the checkpoint's keys).
-#[derive(Default)]
-pub struct Params {
-    pub named: Vec<(String, Var)>,
-}
-
-impl Params {
-    pub fn vars(&self) -> Vec<Var> {
-        self.named.iter().map(|(_, v)| v.clone()).collect()
-    }
-    fn add(&mut self, name: String, data: Vec<f32>, shape: &[usize], dev: &Device) -> Result<Var> {
-        let v = Var::from_tensor(&Tensor::from_vec(data, shape, dev)?)?;
-        self.named.push((name, v.clone()));
-        Ok(v)
-    }
-}
 
 /// One layer of M independent linear maps: x [M, B, in] -> x W + b, W [M, in, out], b [M, 1, out].
 pub struct EnsembleLinear {
@@ -35,15 +21,9 @@ pub struct EnsembleLinear {
 }
 
 impl EnsembleLinear {
-    /// Uniform(-1/sqrt(in), 1/sqrt(in)) weights and biases, PyTorch's default.
-    pub fn new(p: &mut Params, name: &str, m: usize, din: usize, dout: usize, rng: &mut Rng, dev: &Device) -> Result<Self> {
-        let bound = 1.0 / (din as f32).sqrt();
-        let w = (0..m * din * dout).map(|_| rng.symmetric() * bound).collect();
-        let b = (0..m * dout).map(|_| rng.symmetric() * bound).collect();
-        Ok(EnsembleLinear {
-            w: p.add(format!("{name}.weight"), w, &[m, din, dout], dev)?,
-            b: p.add(format!("{name}.bias"), b, &[m, 1, dout], dev)?,
-        })
+    /// `weight` and `bias` of `vb`, recorded in `p`.
+    pub fn new(vb: &Vb, p: &mut Params) -> Result<Self> {
+        Ok(EnsembleLinear { w: vb.var("weight", p)?, b: vb.var("bias", p)? })
     }
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
         x.matmul(self.w.as_tensor())?.broadcast_add(self.b.as_tensor())
@@ -57,14 +37,18 @@ pub struct EnsembleMlp {
 }
 
 impl EnsembleMlp {
-    /// `sizes` = [in, hidden..., out].
-    pub fn new(p: &mut Params, name: &str, members: usize, sizes: &[usize], rng: &mut Rng, dev: &Device) -> Result<Self> {
-        let layers = sizes
-            .windows(2)
-            .enumerate()
-            .map(|(i, w)| EnsembleLinear::new(p, &format!("{name}.l{i}"), members, w[0], w[1], rng, dev))
-            .collect::<Result<_>>()?;
-        Ok(EnsembleMlp { members, layers })
+    /// The layers `l0`, `l1`, ... of `vb`, recorded in `p`.
+    pub fn new(vb: &Vb, p: &mut Params) -> Result<Self> {
+        let mut layers = Vec::new();
+        while vb.contains(&format!("l{}.weight", layers.len())) {
+            layers.push(EnsembleLinear::new(&vb.pp(&format!("l{}", layers.len())), p)?);
+        }
+        let first = layers.first().ok_or_else(|| candle_core::Error::Msg(format!("no layers drawn for '{}'", vb.path("l0"))))?;
+        Ok(EnsembleMlp { members: first.w.dims()[0], layers })
+    }
+    /// Input and output widths.
+    pub fn widths(&self) -> (usize, usize) {
+        (self.layers[0].w.dims()[1], self.layers[self.layers.len() - 1].w.dims()[2])
     }
     /// x [M, B, in] -> [M, B, out].
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
@@ -150,8 +134,14 @@ pub const MODEL_LOG_STD_MIN: f64 = -5.0;
 pub const MODEL_LOG_STD_SPAN: f64 = 7.0;
 
 impl EnvModel {
-    pub fn new(p: &mut Params, k: usize, s: usize, a: usize, hidden: usize, rng: &mut Rng, dev: &Device) -> Result<Self> {
-        Ok(EnvModel { net: EnsembleMlp::new(p, "model", k, &[s + a, hidden, hidden, 2 * s + 1], rng, dev)?, state_dim: s })
+    /// K members: (s, a) -> (delta mean, log std, collision logit).
+    pub fn spec(k: usize, s: usize, a: usize, hidden: usize) -> NetSpec {
+        NetSpec { name: "model", members: k, sizes: vec![s + a, hidden, hidden, 2 * s + 1] }
+    }
+    pub fn new(vb: &Vb, p: &mut Params) -> Result<Self> {
+        let net = EnsembleMlp::new(vb, p)?;
+        let state_dim = (net.widths().1 - 1) / 2;
+        Ok(EnvModel { net, state_dim })
     }
     /// z [K, B, S] (normalised state), a [K, B, A].
     pub fn forward(&self, z: &Tensor, a: &Tensor) -> Result<ModelOut> {
@@ -188,8 +178,14 @@ pub struct Actor {
 }
 
 impl Actor {
-    pub fn new(p: &mut Params, name: &str, s: usize, a: usize, hidden: usize, log_std_min: f64, rng: &mut Rng, dev: &Device) -> Result<Self> {
-        Ok(Actor { net: EnsembleMlp::new(p, name, 1, &[s, hidden, hidden, 2 * a], rng, dev)?, action_dim: a, log_std_min })
+    /// s -> (mu, raw log std).
+    pub fn spec(name: &'static str, s: usize, a: usize, hidden: usize) -> NetSpec {
+        NetSpec { name, members: 1, sizes: vec![s, hidden, hidden, 2 * a] }
+    }
+    pub fn new(vb: &Vb, p: &mut Params, log_std_min: f64) -> Result<Self> {
+        let net = EnsembleMlp::new(vb, p)?;
+        let action_dim = net.widths().1 / 2;
+        Ok(Actor { net, action_dim, log_std_min })
     }
     /// s [B, S] (or [1, B, S] already spread) -> (mu, log_std), each [B, A].
     pub fn dist(&self, s: &Tensor) -> Result<(Tensor, Tensor)> {
@@ -234,8 +230,11 @@ pub struct ShortActor {
 }
 
 impl ShortActor {
-    pub fn new(p: &mut Params, s: usize, a: usize, hidden: usize, rng: &mut Rng, dev: &Device) -> Result<Self> {
-        let net = EnsembleMlp::new(p, "short_actor", 1, &[s, hidden, hidden, a], rng, dev)?;
+    pub fn spec(s: usize, a: usize, hidden: usize) -> NetSpec {
+        NetSpec { name: "short_actor", members: 1, sizes: vec![s, hidden, hidden, a] }
+    }
+    pub fn new(vb: &Vb, p: &mut Params) -> Result<Self> {
+        let net = EnsembleMlp::new(vb, p)?;
         let last = net.layers.last().expect("three layers");
         for v in [&last.w, &last.b] {
             v.set(&v.as_tensor().zeros_like()?)?;
@@ -254,8 +253,12 @@ pub struct Critics {
 }
 
 impl Critics {
-    pub fn new(p: &mut Params, name: &str, n: usize, s: usize, a: usize, hidden: usize, rng: &mut Rng, dev: &Device) -> Result<Self> {
-        Ok(Critics { net: EnsembleMlp::new(p, name, n, &[s + a, hidden, hidden, 1], rng, dev)? })
+    /// N_q members: (s, a) -> Q.
+    pub fn spec(name: &'static str, n: usize, s: usize, a: usize, hidden: usize) -> NetSpec {
+        NetSpec { name, members: n, sizes: vec![s + a, hidden, hidden, 1] }
+    }
+    pub fn new(vb: &Vb, p: &mut Params) -> Result<Self> {
+        Ok(Critics { net: EnsembleMlp::new(vb, p)? })
     }
     /// s [B, S], a [B, A] -> [N_q, B].
     pub fn q(&self, s: &Tensor, a: &Tensor) -> Result<Tensor> {
@@ -268,6 +271,33 @@ impl Critics {
     }
 }
 
+/// Samples tanh(mu + sigma eps): mu, log_std [B, A] -> [B, A], detached: a sampled action
+/// is data, not a function of the policy's parameters (eq 11 differentiates log pi(a_i | s)
+/// in theta at fixed a_i; through a_i the loss would push |a| towards 1 and always shrink
+/// the std).
+pub fn sample_tanh_gaussian(mu: &Tensor, log_std: &Tensor, rng: &mut Rng) -> Result<Tensor> {
+    let eps = normal_tensor(mu.dims(), rng, mu.device())?;
+    Ok((mu + (log_std.exp()? * eps)?)?.tanh()?.detach())
+}
+
+/// Standard normal draws of `shape` from `rng`.
+pub fn normal_tensor(shape: &[usize], rng: &mut Rng, dev: &Device) -> Result<Tensor> {
+    let n = shape.iter().product();
+    Tensor::from_vec(rng.normals(n), shape, dev)
+}
+
+/// Each row of `t` [M, D] repeated `per` times in a row: [M * per, D] (state-major, as the
+/// batched E-step and M-step lay out a state's candidates).
+pub fn repeat_rows(t: &Tensor, per: usize) -> Result<Tensor> {
+    let (m, d) = t.dims2()?;
+    t.unsqueeze(1)?.broadcast_as((m, per, d))?.reshape((m * per, d))
+}
+
+/// A tensor's values, flattened, as f32.
+pub fn vec_of(t: &Tensor) -> Result<Vec<f32>> {
+    t.flatten_all()?.to_dtype(DType::F32)?.to_vec1::<f32>()
+}
+
 /// A scalar tensor's value.
 pub fn scalar(t: &Tensor) -> Result<f32> {
     t.to_dtype(DType::F32)?.to_scalar::<f32>()
@@ -275,6 +305,7 @@ pub fn scalar(t: &Tensor) -> Result<f32> {
 
 #[cfg(test)]
 mod tests {
+    use super::super::params::InitialWeights;
     use super::*;
 
     #[test]
@@ -282,7 +313,8 @@ mod tests {
         let dev = Device::Cpu;
         let mut p = Params::default();
         let mut rng = Rng::new(1);
-        let l = EnsembleLinear::new(&mut p, "l", 2, 3, 1, &mut rng, &dev).unwrap();
+        let init = InitialWeights::draw(&[NetSpec { name: "l", members: 2, sizes: vec![3, 1] }], &mut rng, &dev).unwrap();
+        let l = EnsembleLinear::new(&init.vb().pp("l").pp("l0"), &mut p).unwrap();
         let x = Tensor::from_vec(vec![1f32, 0., 0., 0., 1., 0.], (2, 1, 3), &dev).unwrap();
         let y = l.forward(&x).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
         let w = l.w.as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap();
@@ -332,8 +364,10 @@ mod tests {
         let dev = Device::Cpu;
         let mut p = Params::default();
         let mut rng = Rng::new(2);
-        let a = EnsembleMlp::new(&mut p, "a", 1, &[2, 3, 1], &mut rng, &dev).unwrap();
-        let b = EnsembleMlp::new(&mut p, "b", 1, &[2, 3, 1], &mut rng, &dev).unwrap();
+        let spec = |name| NetSpec { name, members: 1, sizes: vec![2, 3, 1] };
+        let init = InitialWeights::draw(&[spec("a"), spec("b")], &mut rng, &dev).unwrap();
+        let a = EnsembleMlp::new(&init.vb().pp("a"), &mut p).unwrap();
+        let b = EnsembleMlp::new(&init.vb().pp("b"), &mut p).unwrap();
         let before = b.layers[0].w.as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap();
         let src = a.layers[0].w.as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap();
         b.polyak(&a, 0.25).unwrap();

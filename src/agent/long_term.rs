@@ -1,0 +1,227 @@
+//! The long-term policy part (Section 3.2): the tanh-Gaussian actor and its Polyak-averaged
+//! copy (pi_old of eq 11), the reward and cost critics with their targets, the duals lambda
+//! and eta, and their optimisers. Its online step is the E-step and M-step of eq (5)-(11); its
+//! offline loss is eq (18).
+
+use std::time::Instant;
+
+use candle_core::{Result, Tensor};
+use candle_nn::{AdamW, Optimizer};
+
+use super::config::AgentConfig;
+use super::nets::{gaussian_kl, mean_penalty, repeat_rows, sample_tanh_gaussian, tanh_gaussian_log_prob, vec_of, Actor, Critics};
+use super::params::{NetSpec, Params, Vb};
+use super::{adamw, Online, PolicyStep, Switches, ACTION_DIM};
+use crate::agent::buffer::{Batch, ReplayBuffer, Rows};
+use crate::agent::losses::{ensemble_mse, td_targets};
+use crate::agent::posterior::{advantages, fear_cost, fit_eta_batch, posterior_weights, update_lambda, weight_entropy};
+use crate::env::Action;
+use crate::observation::OBS_DIM;
+use crate::profile::Phase;
+use crate::rng::Rng;
+
+pub struct LongTermPolicy {
+    pub actor: Actor,
+    /// pi_old of eq (11)'s KL: a Polyak-averaged copy of the actor (with one M-step per
+    /// environment step, the KL to theta_{t-1} itself would have zero gradient).
+    pub actor_target: Actor,
+    pub reward_critics: Critics,
+    pub cost_critics: Critics,
+    pub reward_target: Critics,
+    pub cost_target: Critics,
+    pub actor_params: Params,
+    pub actor_target_params: Params,
+    /// The reward and cost critics (one optimiser).
+    pub critic_params: Params,
+    pub target_params: Params,
+    pub opt_actor: AdamW,
+    pub opt_critics: AdamW,
+    /// Eq (7)'s duals: the fear cost multiplier and the KL temperature.
+    pub lambda: f64,
+    pub eta: f64,
+}
+
+/// Eq (18)'s two critic losses.
+pub struct CriticLoss {
+    pub reward: Tensor,
+    pub cost: Tensor,
+}
+
+fn state_rows(s: &[f32]) -> Result<Tensor> {
+    Tensor::from_slice(s, (s.len() / OBS_DIM, OBS_DIM), &candle_core::Device::Cpu)
+}
+
+impl LongTermPolicy {
+    /// The networks this part draws.
+    pub fn nets(cfg: &AgentConfig) -> Vec<NetSpec> {
+        let (s, a, h, n) = (OBS_DIM, ACTION_DIM, cfg.hidden, cfg.critics);
+        vec![
+            Actor::spec("actor", s, a, h),
+            Actor::spec("actor_target", s, a, h),
+            Critics::spec("reward_critics", n, s, a, h),
+            Critics::spec("cost_critics", n, s, a, h),
+            Critics::spec("reward_target", n, s, a, h),
+            Critics::spec("cost_target", n, s, a, h),
+        ]
+    }
+
+    /// From `vb` = the root (parameters `actor.*`, `actor_target.*`, `reward_critics.*`, ...);
+    /// the targets start as copies of their sources.
+    pub fn new(cfg: &AgentConfig, vb: Vb) -> Result<Self> {
+        let (mut actor_params, mut actor_target_params) = (Params::default(), Params::default());
+        let actor = Actor::new(&vb.pp("actor"), &mut actor_params, cfg.actor_log_std_min)?;
+        let actor_target = Actor::new(&vb.pp("actor_target"), &mut actor_target_params, cfg.actor_log_std_min)?;
+        actor_target.net.copy_from(&actor.net)?;
+        let (mut critic_params, mut target_params) = (Params::default(), Params::default());
+        let reward_critics = Critics::new(&vb.pp("reward_critics"), &mut critic_params)?;
+        let cost_critics = Critics::new(&vb.pp("cost_critics"), &mut critic_params)?;
+        let reward_target = Critics::new(&vb.pp("reward_target"), &mut target_params)?;
+        let cost_target = Critics::new(&vb.pp("cost_target"), &mut target_params)?;
+        reward_target.net.copy_from(&reward_critics.net)?;
+        cost_target.net.copy_from(&cost_critics.net)?;
+        let opt_actor = adamw(actor_params.vars(), cfg.lr_actor)?;
+        let opt_critics = adamw(critic_params.vars(), cfg.lr_critic)?;
+        Ok(LongTermPolicy {
+            actor,
+            actor_target,
+            reward_critics,
+            cost_critics,
+            reward_target,
+            cost_target,
+            actor_params,
+            actor_target_params,
+            critic_params,
+            target_params,
+            opt_actor,
+            opt_critics,
+            lambda: cfg.lambda_init,
+            eta: cfg.eta_init,
+        })
+    }
+
+    /// Step 1 of the online step: `nc` candidates from the old long-term policy at `s`
+    /// (candidate 0 is the prior action), [N_c, A], detached.
+    pub fn sample_candidates(&self, s: &[f32], nc: usize, rng: &mut Rng) -> Result<Tensor> {
+        let (mu, ls) = self.actor.dist(&state_rows(s)?)?;
+        sample_tanh_gaussian(&mu.broadcast_as((nc, ACTION_DIM))?.contiguous()?, &ls.broadcast_as((nc, ACTION_DIM))?.contiguous()?, rng)
+    }
+
+    /// Eq (5)-(6) and the advantages of eq (9) for M states' candidates (M x N_c rows,
+    /// state-major): (Psi, Q_R - lambda Psi) per candidate.
+    pub fn advantages_of(&self, states: &[f32], candidates: &Tensor, fears: &[f64], cfg: &AgentConfig, sw: &Switches) -> Result<(Vec<f64>, Vec<f64>)> {
+        let n = candidates.dim(0)?;
+        let m = states.len() / OBS_DIM;
+        let s_rep = repeat_rows(&state_rows(states)?, n / m)?;
+        let q_r: Vec<f64> = vec_of(&self.reward_critics.mean_q(&s_rep, candidates)?)?.into_iter().map(f64::from).collect();
+        let q_c: Vec<f64> = vec_of(&self.cost_critics.mean_q(&s_rep, candidates)?)?.into_iter().map(f64::from).collect();
+        let psi: Vec<f64> = q_c.iter().zip(fears).map(|(c, f)| fear_cost(*c, *f, cfg.phi, cfg.gamma, sw.fear_in_cost)).collect();
+        let lambda = if sw.fear_cost_multiplier { self.lambda } else { 0.0 };
+        Ok((psi.clone(), advantages(&q_r, &psi, lambda)))
+    }
+
+    /// Eq (11)'s s_t ~ Buff: `online_batch` buffer states drawn uniformly, each with N_c fresh
+    /// candidates from the old policy, joining the current state. Their Fear is the one the
+    /// online step imagined at that state when it was visited (stored in the row), the same for
+    /// every candidate: imagining 16 x N_c more candidates a step cost 17 times the current
+    /// state's imagination (100 ms a step at the default sizes, `brainsad bench train`), and a
+    /// Fear shared by a state's candidates cancels in its weights (eq 9's softmax), so it moves
+    /// only lambda's E_q[Psi]. Returns (the states, their candidates, their Fear), the current
+    /// state's first.
+    fn e_step_batch(&self, s: &[f32], candidates: &Tensor, fears: &[f64], cfg: &AgentConfig, buffer: &ReplayBuffer, rng: &mut Rng) -> Result<(Vec<f32>, Tensor, Vec<f64>)> {
+        let batch = buffer.sample(cfg.online_batch, Rows::All, rng);
+        if batch.len == 0 {
+            return Ok((s.to_vec(), candidates.clone(), fears.to_vec()));
+        }
+        let nc = cfg.candidates;
+        let (mu, ls) = self.actor.dist(&state_rows(&batch.s)?)?;
+        let drawn_cands = sample_tanh_gaussian(&repeat_rows(&mu, nc)?, &repeat_rows(&ls, nc)?, rng)?;
+        let mut states = s.to_vec();
+        states.extend(batch.s);
+        let mut all_fears = fears.to_vec();
+        all_fears.extend(batch.fear.iter().flat_map(|f| std::iter::repeat_n(*f as f64, nc)));
+        Ok((states, Tensor::cat(&[candidates, &drawn_cands], 0)?, all_fears))
+    }
+
+    /// Eq (6)-(11) for the current state and candidates: the executed action and what the
+    /// step computed.
+    pub fn step(&mut self, s: &[f32], candidates: &Tensor, fears: &[f64], on: &mut Online) -> Result<(Action, PolicyStep)> {
+        let (cfg, sw) = (on.cfg, on.switches);
+        let nc = candidates.dim(0)?;
+        let t = Instant::now();
+        // The duals (eta, lambda) move with the M-step: not before the critics they read have
+        // trained (Section 3.4's order), and never in evaluation.
+        let learn = on.learning && on.stage.m_step;
+        // The E-step's states: the current one, and while learning buffer states too (eq 11).
+        let (states, cands, all_fears) =
+            if learn { self.e_step_batch(s, candidates, fears, cfg, on.buffer, on.rng)? } else { (s.to_vec(), candidates.clone(), fears.to_vec()) };
+        let (psi, adv) = self.advantages_of(&states, &cands, &all_fears, cfg, sw)?;
+        let per_state: Vec<&[f64]> = adv.chunks(nc).collect();
+        if sw.kl_weight.is_some() && learn {
+            self.eta = fit_eta_batch(&per_state, self.eta, cfg.eps_kl, cfg.eta_steps);
+        }
+        let w: Vec<f64> = per_state.iter().flat_map(|a| posterior_weights(a, self.eta)).collect();
+        if sw.fear_cost_multiplier && learn {
+            // E_q[Psi], the mean over the states.
+            let expected: f64 = w.iter().zip(&psi).map(|(w, p)| w * p).sum::<f64>() / per_state.len() as f64;
+            self.lambda = update_lambda(self.lambda, expected, cfg.eps_fear, cfg.lambda_lr);
+        }
+        let t = on.profile.lap(Phase::EStep, t);
+        // The M-step waits for the critics it reads (Section 3.4's order, `training_stage`).
+        let actor_loss = if learn { Some(self.m_step(&states, &cands, &w, sw.kl_weight.unwrap_or(0.0), cfg)?) } else { None };
+        let t = on.profile.lap(Phase::MStep, t);
+        let step = PolicyStep::Long { weight_entropy: weight_entropy(&w[..nc]), weights: w[..nc].to_vec(), actor_loss };
+        // The executed action: sampled from the updated policy theta_t (its mean when frozen).
+        let (mu, ls) = self.actor.dist(&state_rows(s)?)?;
+        let a = if on.learning { vec_of(&sample_tanh_gaussian(&mu, &ls, on.rng)?)? } else { vec_of(&mu.tanh()?)? };
+        on.profile.lap(Phase::LongAction, t);
+        Ok(([a[0], a[1]], step))
+    }
+
+    /// Eq (11), one gradient step: -(1/M) sum_s sum_i w_si log pi_theta(a_si | s) + beta_KL
+    /// KL(pi_theta || pi_old) at the M states `s` (back to back; `candidates` and `w` are M x N_c,
+    /// state-major, each state's weights summing to 1). Returns the loss before the step.
+    pub fn m_step(&mut self, s: &[f32], candidates: &Tensor, w: &[f64], kl_weight: f64, cfg: &AgentConfig) -> Result<f64> {
+        let n = candidates.dim(0)?;
+        let m = s.len() / OBS_DIM;
+        let st = state_rows(s)?;
+        let (mu, ls) = self.actor.dist(&st)?;
+        let wt = Tensor::from_vec(w.iter().map(|x| *x as f32).collect::<Vec<_>>(), n, st.device())?;
+        let logp = tanh_gaussian_log_prob(&repeat_rows(&mu, n / m)?, &repeat_rows(&ls, n / m)?, candidates)?;
+        let mut loss = (((logp * wt)?.sum_all()? / m as f64)?.neg()? + (mean_penalty(&mu)? * cfg.actor_mean_penalty)?)?;
+        if kl_weight > 0.0 {
+            let (mu_o, ls_o) = self.actor_target.dist(&st)?;
+            let kl = gaussian_kl(&mu, &ls, &mu_o.detach(), &ls_o.detach())?.mean_all()?;
+            loss = (loss + (kl * kl_weight)?)?;
+        }
+        let value = loss.to_scalar::<f32>()? as f64;
+        self.opt_actor.backward_step(&loss)?;
+        self.actor_target.net.polyak(&self.actor.net, cfg.tau)?;
+        Ok(value)
+    }
+
+    /// Eq (18) on long-term rows `lb`: TD errors of the reward and cost critics, the next
+    /// actions sampled from the current policy.
+    pub fn critic_loss(&self, lb: &Batch, gamma: f64, rng: &mut Rng) -> Result<CriticLoss> {
+        let dev = &candle_core::Device::Cpu;
+        let rows = |v: &[f32], cols: usize| Tensor::from_slice(v, (v.len() / cols, cols), dev);
+        let (s, a, s2) = (rows(&lb.s, OBS_DIM)?, rows(&lb.a, ACTION_DIM)?, rows(&lb.s_next, OBS_DIM)?);
+        let (mu, ls) = self.actor.dist(&s2)?;
+        let eps = Tensor::from_vec(rng.normals(lb.len * ACTION_DIM), (lb.len, ACTION_DIM), dev)?;
+        let a2 = (mu + (ls.exp()? * eps)?)?.tanh()?.detach();
+        let qr_next: Vec<f32> = self.reward_target.mean_q(&s2, &a2)?.to_vec1()?;
+        let qc_next: Vec<f32> = self.cost_target.mean_q(&s2, &a2)?.to_vec1()?;
+        let yr = Tensor::from_vec(td_targets(&lb.r, &lb.done, &qr_next, gamma), lb.len, dev)?;
+        let yc = Tensor::from_vec(td_targets(&lb.c, &lb.done, &qc_next, gamma), lb.len, dev)?;
+        Ok(CriticLoss { reward: ensemble_mse(&self.reward_critics.q(&s, &a)?, &yr)?, cost: ensemble_mse(&self.cost_critics.q(&s, &a)?, &yc)? })
+    }
+
+    /// Steps the critics' optimiser on `grads` and moves the targets towards the critics.
+    pub fn step_critics(&mut self, grads: &candle_core::backprop::GradStore) -> Result<()> {
+        self.opt_critics.step(grads)
+    }
+
+    pub fn polyak_targets(&self, tau: f64) -> Result<()> {
+        self.reward_target.net.polyak(&self.reward_critics.net, tau)?;
+        self.cost_target.net.polyak(&self.cost_critics.net, tau)
+    }
+}
