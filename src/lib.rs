@@ -1,46 +1,43 @@
-//! brainsad: the Brain-SAD safe-driving RL agent on SUMO.
+//! brainsad: the Brain-SAD safe-driving RL agent on SUMO, its baselines, experiments and
+//! reports. The TraCI protocol lives in the `traci` workspace crate.
 //!
-//! This crate owns the SUMO side of the project: finding or installing SUMO ([`sumo`]), scene
-//! definitions ([`scene`]) and their compilation ([`prepare`]), the road network ([`network`]),
-//! the observation of eq (1) ([`observation`]), reward and cost ([`reward`]), the environment
-//! ([`env`], [`sumo_env`]), scripted policies and rollouts ([`scripted`], [`episode`]), the
-//! environment benchmark ([`bench_env`]) and the command line ([`cli`]). The TraCI protocol lives
-//! in the `traci` workspace crate.
+//! # Map
+//! - [`scene`]: declarative scenes (YAML) and their compilation to SUMO files ([`scene::prepare`]).
+//! - [`env`]: the [`env::Environment`] trait and its SUMO implementation ([`env::sumo_env`]): the
+//!   observation of eq (1), reward and cost, the road network and geometry, finding or installing
+//!   SUMO ([`env::sumo`]), and the scripted drivers ([`env::scripted`]).
+//! - [`agent`]: Brain-SAD as four parts (world model, long-term policy, short-term policy, gate),
+//!   its online step, offline update (eq 16-20), checkpoints and training rounds.
+//! - [`episode`]: the [`episode::Policy`] trait every driver implements and the one episode loop
+//!   ([`episode::run_episodes`]) with its [`episode::Observer`] seam.
+//! - [`experiment`]: specs, plans and sweeps (local or Slurm), one run's directory, its tables,
+//!   metrics, Rerun recording and provenance.
+//! - [`report`]: the paper's Tables 1-5 and the training curves from a spec's finished runs.
+//! - [`bench`]: `brainsad bench env | agent | learning | train`.
+//! - [`cli`]: the command line (clap), the only place that sets process-wide state.
+//! - [`profile`] (time per phase), [`rng`] (the seeded generator), [`error`].
+//!
+//! # Data flow
+//! ```text
+//! spec (YAML) --experiment::spec--> plan of runs --experiment::sweep / run-->
+//!   scene --scene::prepare--> SUMO files --env::sumo_env--> Environment
+//!   Environment <--episode::run_episodes--> Policy (agent::Agent, env::scripted, baselines)
+//!        | observers
+//!        v
+//!   experiment::tables (Parquet) -> experiment::metrics (metrics.json) -> report (Tables 1-5)
+//!   experiment::trace (Rerun .rrd)  -> cli::view
+//! ```
 
 pub mod agent;
-pub mod bench_agent;
-pub mod bench_env;
-pub mod bench_learning;
-pub mod bench_train;
-pub mod claim;
+pub mod bench;
 pub mod cli;
-pub mod curves;
 pub mod env;
 pub mod episode;
 pub mod error;
-pub mod geometry;
-pub mod metrics;
-pub mod network;
-pub mod observation;
+pub mod experiment;
 pub mod profile;
-pub mod prepare;
-pub mod provenance;
 pub mod report;
-pub mod reward;
 pub mod rng;
-pub mod run_one;
-pub mod run;
 pub mod scene;
-pub mod scripted;
-pub mod slurm;
-pub mod spec;
-pub mod spec_check;
-pub mod sumo;
-pub mod sumo_env;
-pub mod sweep;
-pub mod tables;
-pub mod trace;
-pub mod train;
-pub mod view;
 
 pub use error::{Error, Result};

@@ -3,7 +3,7 @@
 //! flag and the braking bound of s' (eq 19's safe next action), with uniform sampling of
 //! batches (all rows, or only long / short rows) and of episode segments for eq (17).
 
-use crate::observation::OBS_DIM;
+use crate::env::observation::OBS_DIM;
 use crate::rng::Rng;
 
 /// A braking bound value meaning "no bound" (the vertical action is at most 1 anyway).

@@ -1,6 +1,6 @@
 //! The agent's configuration: every hyper-parameter with its documented default, and the
 //! ablation switches of the paper's combos 1-10 (READING-GUIDE.md, "ablation combos"), each a
-//! documented field read at exactly one place in the code (named next to it).
+//! documented field read at exactly one place in the code, `agent::Switches::of`.
 
 use serde::{Deserialize, Serialize};
 
@@ -35,18 +35,16 @@ pub enum ProjectionMode {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Ablation {
-    /// Policy selection. Read in `Agent::select_policy`.
+    /// Policy selection (`gate::Gate::select`; eq 17 trains only a learned gate).
     pub gate: GateMode,
     /// Psi = phi * Q_cost + (1 - phi) * Fear (true) or Psi = Q_cost (false, combo 4).
-    /// Read in `posterior::fear_cost`'s caller `Agent::long_term_step`.
     pub fear_in_cost: bool,
     /// The dynamic fear cost multiplier lambda (true) or lambda = 0 (false, combos 6-7).
-    /// Read in `Agent::long_term_step`.
     pub fear_cost_multiplier: bool,
     /// The KL trust region: eta fitted by the dual and the KL term of eq (11) (true), or a
-    /// fixed eta and no KL term (false, combo 7). Read in `Agent::trust_region`.
+    /// fixed eta and no KL term (false, combo 7).
     pub trust_region: bool,
-    /// Projection of the short-term action. Read in `Agent::short_term_step`.
+    /// Projection of the short-term action (online and in eq 19's next action).
     pub projection: ProjectionMode,
 }
 
@@ -88,7 +86,7 @@ pub struct AgentConfig {
     /// tau: target-network Polyak rate. Default 0.005.
     pub tau: f64,
     /// beta (eq 3): weight of collision risk against state deviation in Fear. Default 0.5.
-    /// Combo 2 sets 0, combo 3 sets 1. Read in `fear::fear_signal`'s caller `Agent::imagine`.
+    /// Combo 2 sets 0, combo 3 sets 1. Read in `fear::fear_signal`'s caller `WorldModel::imagine`.
     pub beta: f64,
     /// phi (eq 6): weight of Q_cost against Fear in Psi. Default 0.5.
     pub phi: f64,
@@ -307,7 +305,7 @@ impl AgentConfig {
 
     /// Is scene imagination needed at all? Not when neither the gate nor Psi reads Fear.
     pub fn needs_imagination(&self) -> bool {
-        self.ablation.gate == GateMode::Learned || self.ablation.fear_in_cost
+        crate::agent::Switches::of(self).imagination
     }
 }
 

@@ -16,7 +16,7 @@ use crate::agent::buffer::{Batch, ReplayBuffer, Rows};
 use crate::agent::losses::{ensemble_mse, td_targets};
 use crate::agent::posterior::{advantages, fear_cost, fit_eta_batch, posterior_weights, update_lambda, weight_entropy};
 use crate::env::Action;
-use crate::observation::OBS_DIM;
+use crate::env::observation::OBS_DIM;
 use crate::profile::Phase;
 use crate::rng::Rng;
 

@@ -85,7 +85,7 @@ pub fn mean_sq_dist(a: &Tensor, b: &Tensor) -> Result<Tensor> {
 mod tests {
     use super::*;
     use crate::agent::buffer::NO_BOUND;
-    use crate::observation::OBS_DIM;
+    use crate::env::observation::OBS_DIM;
     use candle_core::Device;
 
     fn t(v: &[f32]) -> Tensor {

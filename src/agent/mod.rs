@@ -31,6 +31,7 @@ pub mod params;
 pub mod posterior;
 pub mod projection;
 pub mod short_term;
+pub mod train;
 pub mod world_model;
 
 use std::time::Instant;

@@ -13,7 +13,7 @@ use crate::agent::buffer::{Batch, NO_BOUND};
 use crate::agent::losses::{ensemble_mse, mean_sq_dist, td_targets};
 use crate::agent::projection::{brake_bound, keep_on_road, project, risk_brake_demands, RiskInput};
 use crate::env::{Action, Observation};
-use crate::observation::{LATERAL, OBS_DIM};
+use crate::env::observation::{LATERAL, OBS_DIM};
 
 pub struct ShortTermPolicy {
     pub actor: ShortActor,

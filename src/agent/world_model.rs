@@ -12,7 +12,7 @@ use super::{adamw, Imagined, ACTION_DIM};
 use crate::agent::buffer::{Batch, ReplayBuffer};
 use crate::agent::fear::fear_signal;
 use crate::agent::losses::{bce_with_logits, gaussian_nll};
-use crate::observation::OBS_DIM;
+use crate::env::observation::OBS_DIM;
 use crate::rng::Rng;
 
 pub struct WorldModel {

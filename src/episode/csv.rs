@@ -7,7 +7,7 @@ use std::io::Write;
 use super::{Decision, EpisodeStats, Observer};
 use crate::env::{Action, Observation, Transition};
 use crate::error::{Error, Result};
-use crate::observation::{OBS_DIM, SECTORS};
+use crate::env::observation::{OBS_DIM, SECTORS};
 
 pub fn csv_header() -> String {
     let mut h: Vec<String> = vec!["episode".into(), "step".into()];

@@ -16,7 +16,7 @@ use crate::agent::offline::LossTrace;
 use crate::env::{Ending, Environment, Observation, Transition};
 use crate::error::{Error, Result};
 use crate::profile::{Phase, Profile};
-use crate::sumo_env::DT;
+use crate::env::sumo_env::DT;
 
 /// One finished episode.
 #[derive(Debug, Clone, PartialEq)]

@@ -37,7 +37,7 @@ pub struct Decision {
     pub trace: Option<StepTrace>,
     /// Any policy's own per-step signals by name (a baseline's fear, beta, lambda, ...):
     /// each becomes a steps-table column of that name and a series `signals/<name>` of the
-    /// recording. Names must differ from the steps table's own columns (`crate::tables`).
+    /// recording. Names must differ from the steps table's own columns (`crate::experiment::tables`).
     pub signals: Vec<(&'static str, f64)>,
 }
 

@@ -10,10 +10,10 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 use crate::error::{Error, Result};
-use crate::metrics::{Metrics, RunMetrics};
-use crate::provenance::Origin;
-use crate::run::{Status, FAILED, METRICS};
-use crate::sweep::PlannedRun;
+use crate::experiment::metrics::{Metrics, RunMetrics};
+use crate::experiment::provenance::Origin;
+use crate::experiment::run::{Status, FAILED, METRICS};
+use crate::experiment::sweep::PlannedRun;
 
 /// One done round of a cell.
 #[derive(Debug, Clone, Serialize)]
@@ -93,7 +93,7 @@ fn read_metrics(dir: &Path) -> Result<RunMetrics> {
 pub fn recompute(planned: &[PlannedRun]) -> Vec<(String, String)> {
     let mut failures = Vec::new();
     for r in planned.iter().filter(|r| r.status == Status::Done) {
-        let result = crate::metrics::of_run(&r.dir, r.run.eval_episodes > 0).and_then(|m| {
+        let result = crate::experiment::metrics::of_run(&r.dir, r.run.eval_episodes > 0).and_then(|m| {
             let p = r.dir.join(METRICS);
             let tmp = r.dir.join(".metrics.json.tmp");
             std::fs::write(&tmp, serde_json::to_string_pretty(&m).expect("serialises")).map_err(|e| Error::io(&tmp, e))?;
@@ -140,7 +140,7 @@ pub fn cells(planned: &[PlannedRun]) -> Result<Vec<Cell>> {
                     continue;
                 }
                 let m = read_metrics(&r.dir)?;
-                let commit = origin.commit.as_deref().map(crate::provenance::short).unwrap_or("unknown").to_string();
+                let commit = origin.commit.as_deref().map(crate::experiment::provenance::short).unwrap_or("unknown").to_string();
                 cell.commits.insert(if origin.dirty { format!("{commit}+dirty") } else { commit });
                 cell.done += 1;
                 cell.rounds.push(Round { round: r.round, seed: r.seed, dir: r.dir.clone(), train: m.train, eval: m.eval });

@@ -3,9 +3,10 @@
 //! metrics; ours are mean ± the 95% confidence interval over rounds (t), next to the paper's
 //! published values as their own column group; paired differences against FULL per scene on the
 //! shared seeds; training and evaluation apart; as Markdown, CSV and JSON, plus the training
-//! curves ([`crate::curves`]).
+//! curves ([`crate::report::curves`]).
 
 mod collect;
+pub mod curves;
 mod paper;
 mod render;
 mod stats;
@@ -15,7 +16,7 @@ use std::path::PathBuf;
 use clap::Args;
 
 use crate::error::{Error, Result};
-use crate::metrics::Metrics;
+use crate::experiment::metrics::Metrics;
 
 pub use collect::{Cell, Round};
 pub use render::{render, Rendered};
@@ -37,7 +38,7 @@ pub struct ReportArgs {
     pub recompute: bool,
     /// The runs' directory and a subset of them, as for `sweep` (--output DIR, --only ...).
     #[command(flatten)]
-    pub select: crate::sweep::Selection,
+    pub select: crate::experiment::sweep::Selection,
 }
 
 /// A metric as the report shows it.
@@ -92,15 +93,15 @@ pub fn report(args: &ReportArgs) -> Result<()> {
             return Err(Error::Usage(format!("--format {f}: expected md, csv and/or json, e.g. --format md,csv,json")));
         }
     }
-    let (results, mut planned) = crate::sweep::plan_runs(&args.spec, &args.select)?;
+    let (results, mut planned) = crate::experiment::sweep::plan_runs(&args.spec, &args.select)?;
     if args.recompute {
         let failures = collect::recompute(&planned);
-        let done = planned.iter().filter(|r| r.status == crate::run::Status::Done).count();
+        let done = planned.iter().filter(|r| r.status == crate::experiment::run::Status::Done).count();
         println!("recomputed the metrics of {} of {done} done runs", done - failures.len());
         for (slug, why) in &failures {
             eprintln!("brainsad: not recomputed {slug}: {why}");
         }
-        planned = crate::sweep::plan_runs(&args.spec, &args.select)?.1;
+        planned = crate::experiment::sweep::plan_runs(&args.spec, &args.select)?.1;
     }
     let out = args.out.clone().unwrap_or_else(|| results.join("report"));
     std::fs::create_dir_all(&out).map_err(|e| Error::io(&out, e))?;
@@ -120,7 +121,7 @@ pub fn report(args: &ReportArgs) -> Result<()> {
         std::fs::write(&p, text).map_err(|e| Error::io(&p, e))?;
     }
     // The figures of exactly these runs.
-    let figures = crate::curves::write_figures(&planned.iter().map(|r| r.dir.clone()).collect::<Vec<_>>(), &out)?;
+    let figures = crate::report::curves::write_figures(&planned.iter().map(|r| r.dir.clone()).collect::<Vec<_>>(), &out)?;
     println!("{}", r.summary);
     println!("report written to {} ({} files, {} figures, each as SVG and PNG)", out.display(), written.len(), figures);
     Ok(())

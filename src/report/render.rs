@@ -13,9 +13,9 @@ use super::collect::{cells, Cell};
 use super::paper::{holds, paper_row, Paper, TableDef, FULL, TABLES};
 use super::{metric_def, summarize, Summary};
 use crate::error::Result;
-use crate::metrics::{Metrics, METRICS_VERSION};
-use crate::provenance::{build_dirty, short, BUILD_COMMIT};
-use crate::sweep::PlannedRun;
+use crate::experiment::metrics::{Metrics, METRICS_VERSION};
+use crate::experiment::provenance::{build_dirty, short, BUILD_COMMIT};
+use crate::experiment::sweep::PlannedRun;
 
 /// The report in its three forms, and a one-line summary for the terminal.
 pub struct Rendered {
@@ -279,7 +279,7 @@ pub fn render(spec_path: &Path, results: &Path, planned: &[PlannedRun]) -> Resul
     let mut commits: std::collections::BTreeMap<String, usize> = Default::default();
     for c in &all {
         for r in &c.rounds {
-            let o = crate::provenance::Origin::of(&r.dir);
+            let o = crate::experiment::provenance::Origin::of(&r.dir);
             let k = format!("{}{}", o.commit.as_deref().map(short).unwrap_or("unknown"), if o.dirty { "+dirty" } else { "" });
             *commits.entry(k).or_default() += 1;
         }

@@ -5,7 +5,7 @@ use brainsad::agent::Agent;
 use brainsad::agent::config::AgentConfig;
 use brainsad::env::{Ending, Environment};
 use brainsad::episode::{Observer, Quiet};
-use brainsad::train::train;
+use brainsad::agent::train::train;
 
 use crate::toy::ToyEnv;
 
@@ -264,7 +264,7 @@ fn the_normaliser_is_fitted_once_and_frozen() {
     let mut env = ToyEnv::new();
     train(&mut agent, &mut env, 2, 600, &mut Quiet).unwrap();
     let first = agent.world.normaliser.clone();
-    assert_ne!(first, brainsad::agent::nets::Normaliser::identity(brainsad::observation::OBS_DIM), "fitted at the first update");
+    assert_ne!(first, brainsad::agent::nets::Normaliser::identity(brainsad::env::observation::OBS_DIM), "fitted at the first update");
     assert!(first.std.iter().all(|s| *s >= 0.1), "floored: {:?}", first.std);
     train(&mut agent, &mut env, 4, 700, &mut Quiet).unwrap();
     assert_eq!(agent.world.normaliser, first, "never refitted");
@@ -306,8 +306,8 @@ fn the_parts_train_in_section_3_4s_order() {
 
 #[test]
 fn evaluation_is_frozen_and_acts_with_the_mean() {
-    use brainsad::train::evaluate;
-    struct Seen(Vec<([f32; brainsad::observation::OBS_DIM], [f32; 2], bool)>);
+    use brainsad::agent::train::evaluate;
+    struct Seen(Vec<([f32; brainsad::env::observation::OBS_DIM], [f32; 2], bool)>);
     impl Observer for Seen {
         fn step(&mut self, _: u32, _: u32, obs: &brainsad::env::Observation, decision: &brainsad::episode::Decision, _: &brainsad::env::Transition) -> brainsad::Result<()> {
             let t = decision.trace.as_ref().expect("Brain-SAD's trace");
@@ -414,7 +414,7 @@ fn every_network_loss_falls_on_a_fixed_batch() {
     let mut agent = Agent::new(cfg, 8).unwrap();
     train(&mut agent, &mut env, 6, 3000, &mut Quiet).unwrap();
     agent.cfg.ablation.gate = brainsad::agent::config::GateMode::Learned;
-    agent.world.normaliser = brainsad::agent::nets::Normaliser::fit(agent.buffer.states(), brainsad::observation::OBS_DIM, 0.1);
+    agent.world.normaliser = brainsad::agent::nets::Normaliser::fit(agent.buffer.states(), brainsad::env::observation::OBS_DIM, 0.1);
     agent.world.fitted_at = agent.buffer.len();
     let batches = agent.sample_batches();
     assert!(batches.long.len > 0 && batches.short.len > 0 && !batches.segment.is_empty());
@@ -435,7 +435,7 @@ fn every_network_loss_falls_on_a_fixed_batch() {
         assert!(b < a, "{name}: {a} -> {b}");
     }
     // The M-step's weighted log-likelihood on fixed candidates and weights.
-    let s = batches.all.s[..brainsad::observation::OBS_DIM].to_vec();
+    let s = batches.all.s[..brainsad::env::observation::OBS_DIM].to_vec();
     let cands = candle_core::Tensor::from_vec(vec![0.5f32, 0.2, -0.3, 0.4, 0.1, -0.6], (3, 2), &candle_core::Device::Cpu).unwrap();
     let w = [0.7, 0.2, 0.1];
     let l0 = agent.m_step(&s, &cands, &w, 0.0).unwrap();

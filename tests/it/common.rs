@@ -3,12 +3,12 @@
 use std::sync::OnceLock;
 
 use brainsad::env::{Ending, Environment};
-use brainsad::prepare::{self, CustomEgo};
+use brainsad::scene::prepare::{self, CustomEgo};
 use brainsad::episode::csv::rollout;
 use brainsad::episode::EpisodeStats;
-use brainsad::scripted::{Idm, Scripted};
-use brainsad::sumo::{self, Sumo};
-use brainsad::sumo_env::{EnvOptions, SumoEnv};
+use brainsad::env::scripted::{Idm, Scripted};
+use brainsad::env::sumo::{self, Sumo};
+use brainsad::env::sumo_env::{EnvOptions, SumoEnv};
 
 pub fn sumo() -> &'static Sumo {
     static SUMO: OnceLock<Sumo> = OnceLock::new();

@@ -4,8 +4,8 @@
 use std::path::Path;
 
 use brainsad::env::{Ending, Environment};
-use brainsad::prepare::{prepare, CustomEgo};
-use brainsad::sumo_env::{EnvOptions, SumoEnv};
+use brainsad::scene::prepare::{prepare, CustomEgo};
+use brainsad::env::sumo_env::{EnvOptions, SumoEnv};
 
 use crate::common::*;
 

@@ -1,5 +1,5 @@
 //! brainsad's one integration-test binary. Every test here drives a real SUMO process (found
-//! or installed by `brainsad::sumo::locate`) or the real `brainsad` binary.
+//! or installed by `brainsad::env::sumo::locate`) or the real `brainsad` binary.
 
 mod agent;
 mod cli;

@@ -2,11 +2,11 @@
 //! the same seeds.
 
 use brainsad::env::Environment;
-use brainsad::metrics::Metrics;
-use brainsad::prepare::{self, CustomEgo};
-use brainsad::scripted::Scripted;
-use brainsad::sumo_env::{EnvOptions, SumoEnv};
-use brainsad::tables::TableWriter;
+use brainsad::experiment::metrics::Metrics;
+use brainsad::scene::prepare::{self, CustomEgo};
+use brainsad::env::scripted::Scripted;
+use brainsad::env::sumo_env::{EnvOptions, SumoEnv};
+use brainsad::experiment::tables::TableWriter;
 use brainsad::episode::EpisodeStats;
 
 use crate::common::*;
@@ -36,7 +36,7 @@ fn drive(name: &str, policy: impl Fn(&SumoEnv) -> Scripted, episodes: u32) -> Me
             obs = t.obs;
         }
     }
-    brainsad::metrics::of_run(&dir, false).unwrap().train
+    brainsad::experiment::metrics::of_run(&dir, false).unwrap().train
 }
 
 #[test]

@@ -3,7 +3,7 @@
 //! deterministic per seed.
 
 use brainsad::env::{Ending, Environment};
-use brainsad::scripted::Scripted;
+use brainsad::env::scripted::Scripted;
 
 use crate::common::*;
 
@@ -97,7 +97,7 @@ fn the_realised_lateral_move_per_step_is_the_commanded_one() {
         let lat_speed = env.scene().ego_lat_speed;
         let mut prev = env.step([0.0, 0.0]).unwrap().info.lateral_offset;
         for (steer, steps) in [(0.1f32, 5), (-0.1, 5), (0.5, 3), (-0.5, 3), (1.0, 4), (-1.0, 4)] {
-            let commanded = -(steer as f64) * lat_speed * brainsad::sumo_env::DT;
+            let commanded = -(steer as f64) * lat_speed * brainsad::env::sumo_env::DT;
             let mut moves = Vec::new();
             for _ in 0..steps {
                 let t = env.step([steer, 0.0]).unwrap();
@@ -120,8 +120,8 @@ fn the_realised_lateral_move_per_step_is_the_commanded_one() {
 /// prediction) they ran into its lane.
 #[test]
 fn the_predicted_ttc_follows_the_lanes_through_scene_b_junction() {
-    use brainsad::geometry::Pose;
-    use brainsad::observation::{predicted_ttc, Track, TtcPredictor};
+    use brainsad::env::geometry::Pose;
+    use brainsad::env::observation::{predicted_ttc, Track, TtcPredictor};
     let env = env("B");
     let net = env.network();
     // The ego: front 7 m before the junction on S2C_0 (x = 1.6, north) at 10 m/s.
@@ -151,7 +151,7 @@ fn the_predicted_ttc_follows_the_lanes_through_scene_b_junction() {
 /// prediction gave many of them one.
 #[test]
 fn oncoming_straight_through_cars_are_no_conflict_in_scene_b() {
-    use brainsad::observation::predicted_ttc;
+    use brainsad::env::observation::predicted_ttc;
     use traci::ids::{DOM_VEHICLE, VAR_LANE_ID};
     let mut env = env("B");
     let (mut seen_in_junction, mut straight_finite) = (0, 0);

@@ -108,7 +108,7 @@ fn a_bad_scene_is_failed_with_slurms_reason_and_the_good_run_is_done() {
     assert!(out.contains("1 runs done now, 0 already done, 1 failed"), "{out}");
     let job = job_id(&dir.join("out")).unwrap();
     assert!(out.contains("FAILED broken-scripted-idm-r0") && out.contains("not a SUMO network") && out.contains(&format!("slurm: job {job}_1 FAILED (NonZeroExitCode, exit 1:0)")), "{out}");
-    let runs = brainsad::run::find_runs(&dir.join("out"));
+    let runs = brainsad::experiment::run::find_runs(&dir.join("out"));
     let broken = runs.iter().find(|d| d.to_string_lossy().contains("broken")).unwrap();
     let failed = std::fs::read_to_string(broken.join("FAILED")).unwrap();
     assert!(failed.starts_with("class: deterministic\nattempts: 1\n") && failed.ends_with(&format!("slurm: job {job}_1 FAILED (NonZeroExitCode, exit 1:0)\n")), "{failed}");
@@ -146,7 +146,7 @@ fn a_task_killed_by_its_time_limit_is_timeout_and_the_retry_completes_it() {
     let child = bin().current_dir(&dir).args(&args).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
     let out_dir = dir.join("out");
     let failed = loop {
-        let f = brainsad::run::find_runs(&out_dir).first().and_then(|d| std::fs::read_to_string(d.join("FAILED")).ok());
+        let f = brainsad::experiment::run::find_runs(&out_dir).first().and_then(|d| std::fs::read_to_string(d.join("FAILED")).ok());
         if let Some(f) = f.filter(|f| f.contains("TIMEOUT")) {
             break f;
         }
@@ -160,7 +160,7 @@ fn a_task_killed_by_its_time_limit_is_timeout_and_the_retry_completes_it() {
     assert!(out.contains("retrying A-scripted-idm-r0: slurm: job") && out.contains("TIMEOUT"), "{out}");
     assert_eq!(submissions(&out_dir), 2, "the retry is a second array of the failed index only");
     assert!(out.contains("1 runs done now, 0 already done, 0 failed"), "{out}");
-    let run = &brainsad::run::find_runs(&out_dir)[0];
+    let run = &brainsad::experiment::run::find_runs(&out_dir)[0];
     assert!(run.join("DONE").is_file() && !run.join("FAILED").exists());
 }
 
@@ -181,7 +181,7 @@ fn scancel_from_outside_leaves_no_run_marked_done_that_is_not() {
     let child = bin().current_dir(&dir).args(&args).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
     let out_dir = dir.join("out");
     // Once the first task is making its run (its log has an episode), cancel the whole array.
-    let started = || brainsad::run::find_runs(&out_dir).iter().any(|d| std::fs::read_to_string(d.join("log.txt")).is_ok_and(|l| l.contains("episode 0 ")));
+    let started = || brainsad::experiment::run::find_runs(&out_dir).iter().any(|d| std::fs::read_to_string(d.join("log.txt")).is_ok_and(|l| l.contains("episode 0 ")));
     while !started() {
         std::thread::sleep(Duration::from_millis(50));
     }
@@ -196,7 +196,7 @@ fn scancel_from_outside_leaves_no_run_marked_done_that_is_not() {
         let d = dir.join(r["dir"].as_str().unwrap());
         if d.join("DONE").is_file() {
             // Marked done: complete, every episode and the metrics there.
-            let m: brainsad::metrics::RunMetrics = serde_json::from_str(&std::fs::read_to_string(d.join("metrics.json")).unwrap()).unwrap();
+            let m: brainsad::experiment::metrics::RunMetrics = serde_json::from_str(&std::fs::read_to_string(d.join("metrics.json")).unwrap()).unwrap();
             assert_eq!((m.train.episodes, m.eval.map(|e| e.episodes)), (3, Some(1)), "{}", d.display());
         } else {
             not_done += 1;
@@ -229,7 +229,7 @@ fn ctrl_c_cancels_exactly_our_jobs_and_leaves_their_runs_to_redo() {
     args.extend(["--array-parallelism", "1"]);
     let child = bin().current_dir(&dir).args(&args).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
     let out_dir = dir.join("out");
-    let started = || brainsad::run::find_runs(&out_dir).iter().any(|d| std::fs::read_to_string(d.join("log.txt")).is_ok_and(|l| l.contains("episode 0 ")));
+    let started = || brainsad::experiment::run::find_runs(&out_dir).iter().any(|d| std::fs::read_to_string(d.join("log.txt")).is_ok_and(|l| l.contains("episode 0 ")));
     while !started() {
         std::thread::sleep(Duration::from_millis(50));
     }
@@ -244,7 +244,7 @@ fn ctrl_c_cancels_exactly_our_jobs_and_leaves_their_runs_to_redo() {
     assert_eq!(state(&other).trim(), "PENDING", "not our job");
     let _ = Command::new("scancel").arg(&other).status();
     // Nothing failed, nothing marked done that is not: the next sweep makes them.
-    for d in brainsad::run::find_runs(&out_dir) {
+    for d in brainsad::experiment::run::find_runs(&out_dir) {
         assert!(!d.join("FAILED").exists(), "{}", d.display());
         assert!(!d.join("DONE").exists() || d.join("metrics.json").is_file());
     }

@@ -28,7 +28,7 @@ fn spec_expansion_snapshot() {
         "name: m\nscenes: [A, B]\nmethods: [combo-01, combo-08, scripted-idm]\nrounds: 2\nepisodes: 3\n\
          matrix:\n  exclude: [{scene: B, method: scripted-idm}]\n  include: [{scene: C, method: combo-05}]\n  variants:\n    - {name: base}\n    - {name: wide, agent: {hidden: 512}}\n",
     );
-    let (_, runs) = brainsad::spec::load(&p).unwrap();
+    let (_, runs) = brainsad::experiment::spec::load(&p).unwrap();
     let slugs: Vec<String> = runs.iter().map(|r| r.slug()).collect();
     let expected = "A-combo-01-full-base-r0 A-combo-01-full-base-r1 A-combo-01-full-wide-r0 A-combo-01-full-wide-r1 \
         A-combo-08-short-only-base-r0 A-combo-08-short-only-base-r1 A-combo-08-short-only-wide-r0 A-combo-08-short-only-wide-r1 \
@@ -43,7 +43,7 @@ fn spec_expansion_snapshot() {
     // Ids: content hashes, distinct per run, stable across loads.
     let ids: std::collections::HashSet<String> = runs.iter().map(|r| r.id()).collect();
     assert_eq!(ids.len(), runs.len());
-    assert_eq!(brainsad::spec::load(&p).unwrap().1[0].id(), runs[0].id());
+    assert_eq!(brainsad::experiment::spec::load(&p).unwrap().1[0].id(), runs[0].id());
 }
 
 #[test]
@@ -64,7 +64,7 @@ fn plan_of_the_smoke_spec() {
 
 pub(crate) fn metrics_of(dir: &Path) -> Vec<(String, String)> {
     let mut out = Vec::new();
-    for d in brainsad::run::find_runs(dir) {
+    for d in brainsad::experiment::run::find_runs(dir) {
         if let Ok(m) = std::fs::read_to_string(d.join("metrics.json")) {
             out.push((d.file_name().unwrap().to_string_lossy().to_string(), m));
         }
@@ -100,16 +100,16 @@ fn a_killed_sweep_resumes_without_redoing_completed_runs_and_agrees_with_a_clean
     }
     // Every run says which code made it; recomputing from the tables gives the same metrics.
     let before = metrics_of(&clean.join("results/smoke"));
-    let prov: brainsad::provenance::Provenance = serde_json::from_str(&std::fs::read_to_string(brainsad::run::find_runs(&clean.join("results/smoke"))[0].join("provenance.json")).unwrap()).unwrap();
-    assert_eq!(prov.git_commit, brainsad::provenance::BUILD_COMMIT);
+    let prov: brainsad::experiment::provenance::Provenance = serde_json::from_str(&std::fs::read_to_string(brainsad::experiment::run::find_runs(&clean.join("results/smoke"))[0].join("provenance.json")).unwrap()).unwrap();
+    assert_eq!(prov.git_commit, brainsad::experiment::provenance::BUILD_COMMIT);
     assert!(prov.cargo_lock_sha256.len() == 64 && prov.rustc.starts_with("rustc ") && prov.threads >= 1 && prov.command_line.iter().any(|a| a == "sweep"), "{prov:?}");
     let (code, out, err) = run_in(&clean, &["report", spec.to_str().unwrap(), "--recompute", "--format", "json"]);
     assert_eq!(code, 0, "{err}");
     assert!(out.contains("recomputed the metrics of 4 of 4 done runs"), "{out}");
-    let norm = |v: Vec<(String, String)>| v.into_iter().map(|(d, m)| (d, serde_json::from_str::<brainsad::metrics::RunMetrics>(&m).unwrap())).collect::<Vec<_>>();
+    let norm = |v: Vec<(String, String)>| v.into_iter().map(|(d, m)| (d, serde_json::from_str::<brainsad::experiment::metrics::RunMetrics>(&m).unwrap())).collect::<Vec<_>>();
     assert_eq!(norm(metrics_of(&clean.join("results/smoke"))), norm(before));
     // A run with older metrics is flagged by plan and left out of the report until recomputed.
-    let first = brainsad::run::find_runs(&clean.join("results/smoke"))[0].clone();
+    let first = brainsad::experiment::run::find_runs(&clean.join("results/smoke"))[0].clone();
     let text = std::fs::read_to_string(first.join("metrics.json")).unwrap().replace("\"version\": 2", "\"version\": 1");
     std::fs::write(first.join("metrics.json"), text).unwrap();
     let (_, out, _) = run_in(&clean, &["plan", spec.to_str().unwrap()]);
@@ -123,11 +123,11 @@ fn a_killed_sweep_resumes_without_redoing_completed_runs_and_agrees_with_a_clean
     assert_eq!(code, 1);
     assert!(err.contains("results: a directory") && err.contains("brainsad report experiments/quickstart.yaml"), "{err}");
     // Every run played its evaluation episodes after training, on seeds of their own.
-    for d in brainsad::run::find_runs(&clean.join("results/smoke")) {
-        let m: brainsad::metrics::RunMetrics = serde_json::from_str(&std::fs::read_to_string(d.join("metrics.json")).unwrap()).unwrap();
+    for d in brainsad::experiment::run::find_runs(&clean.join("results/smoke")) {
+        let m: brainsad::experiment::metrics::RunMetrics = serde_json::from_str(&std::fs::read_to_string(d.join("metrics.json")).unwrap()).unwrap();
         assert_eq!((m.train.episodes, m.eval.as_ref().map(|e| e.episodes)), (2, Some(2)), "{}", d.display());
-        let (_, eval_eps) = brainsad::tables::read_run(&d.join("eval")).unwrap();
-        let (_, train_eps) = brainsad::tables::read_run(&d).unwrap();
+        let (_, eval_eps) = brainsad::experiment::tables::read_run(&d.join("eval")).unwrap();
+        let (_, train_eps) = brainsad::experiment::tables::read_run(&d).unwrap();
         let seeds = |df: &polars::prelude::DataFrame| df.column("seed").unwrap().u64().unwrap().into_no_null_iter().collect::<Vec<_>>();
         assert!(seeds(&eval_eps).iter().all(|s| !seeds(&train_eps).contains(s)));
     }
@@ -141,14 +141,14 @@ fn a_killed_sweep_resumes_without_redoing_completed_runs_and_agrees_with_a_clean
     let killed = tempdir("sweep-killed");
     let mut child = bin().current_dir(&killed).args(["sweep", spec.to_str().unwrap(), "-j", "1"]).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
     let results = killed.join("results/smoke");
-    let done_count = || brainsad::run::find_runs(&results).iter().filter(|d| d.join("DONE").is_file()).count();
+    let done_count = || brainsad::experiment::run::find_runs(&results).iter().filter(|d| d.join("DONE").is_file()).count();
     while done_count() < 1 {
         assert!(child.try_wait().unwrap().is_none(), "the sweep ended before it could be killed");
         std::thread::sleep(std::time::Duration::from_millis(50));
     }
     Command::new("kill").args(["-9", &child.id().to_string()]).status().unwrap();
     let _ = child.wait();
-    let first_done: Vec<PathBuf> = brainsad::run::find_runs(&results).into_iter().filter(|d| d.join("DONE").is_file()).collect();
+    let first_done: Vec<PathBuf> = brainsad::experiment::run::find_runs(&results).into_iter().filter(|d| d.join("DONE").is_file()).collect();
     let stamps: Vec<String> = first_done.iter().map(|d| std::fs::read_to_string(d.join("DONE")).unwrap()).collect();
     let (code, out, _) = run_in(&killed, &["plan", spec.to_str().unwrap()]);
     assert_eq!(code, 0);
@@ -176,8 +176,8 @@ pub(crate) fn snapshot(name: &str, actual: &str) {
 }
 
 /// A finished run of the fixture: its tables (two episodes), metrics and provenance.
-fn fixture_run(d: &Path, r: &brainsad::spec::RunSpec, k: f64, commit: &str, version: u32) {
-    use brainsad::metrics::Metrics;
+fn fixture_run(d: &Path, r: &brainsad::experiment::spec::RunSpec, k: f64, commit: &str, version: u32) {
+    use brainsad::experiment::metrics::Metrics;
     std::fs::create_dir_all(d).unwrap();
     std::fs::write(d.join("config.yaml"), serde_yaml::to_string(r).unwrap()).unwrap();
     let m = Metrics {
@@ -203,9 +203,9 @@ fn fixture_run(d: &Path, r: &brainsad::spec::RunSpec, k: f64, commit: &str, vers
         short_share: if r.method.label().starts_with("combo") { Some(20.0 + k) } else { None },
     };
     let eval = Metrics { sr: 100.0 - k, ..m.clone() };
-    let both = brainsad::metrics::RunMetrics { version, train: m, eval: Some(eval) };
+    let both = brainsad::experiment::metrics::RunMetrics { version, train: m, eval: Some(eval) };
     std::fs::write(d.join("metrics.json"), serde_json::to_string(&both).unwrap()).unwrap();
-    let mut prov = brainsad::provenance::Provenance::start("Eclipse SUMO sumo Version 1.24.0", r.seed, "0..2".into());
+    let mut prov = brainsad::experiment::provenance::Provenance::start("Eclipse SUMO sumo Version 1.24.0", r.seed, "0..2".into());
     prov.git_commit = commit.into();
     prov.git_dirty = false;
     prov.write(d).unwrap();
@@ -224,19 +224,19 @@ fn fixture_run(d: &Path, r: &brainsad::spec::RunSpec, k: f64, commit: &str, vers
             end_time: 10.0,
         })
         .collect();
-    let mut df = brainsad::tables::episodes_frame(&eps).unwrap();
-    brainsad::tables::write_parquet(&mut df, &d.join("episodes.parquet")).unwrap();
+    let mut df = brainsad::experiment::tables::episodes_frame(&eps).unwrap();
+    brainsad::experiment::tables::write_parquet(&mut df, &d.join("episodes.parquet")).unwrap();
     std::fs::write(d.join("DONE"), "0").unwrap();
 }
 
 #[test]
 fn the_report_is_scoped_to_its_spec_and_counts_what_is_missing_snapshot() {
-    use brainsad::provenance::BUILD_COMMIT;
+    use brainsad::experiment::provenance::BUILD_COMMIT;
     let dir = tempdir("report-fixture");
     let results = dir.join("results");
     let spec_text = format!("name: fx\nscenes: [A, B]\nmethods: [combo-01, combo-08, scripted-idm]\nrounds: 3\nepisodes: 2\noutput: {}\n", results.display());
     let p = write_spec(&dir, &spec_text);
-    let (_, runs) = brainsad::spec::load(&p).unwrap();
+    let (_, runs) = brainsad::experiment::spec::load(&p).unwrap();
     for (i, r) in runs.iter().enumerate() {
         let d = results.join(r.dir_name());
         let (scene, method, round) = (r.scene.label(), r.method.label(), r.round);
@@ -250,21 +250,21 @@ fn the_report_is_scoped_to_its_spec_and_counts_what_is_missing_snapshot() {
             }
             ("B", "scripted-idm", 1) => {}
             ("B", "scripted-idm", 2) => fixture_run(&d, r, k, BUILD_COMMIT, 1),
-            ("B", "combo-01-full", 0) => fixture_run(&d, r, k, "0123456789abcdef", brainsad::metrics::METRICS_VERSION),
-            _ => fixture_run(&d, r, k, BUILD_COMMIT, brainsad::metrics::METRICS_VERSION),
+            ("B", "combo-01-full", 0) => fixture_run(&d, r, k, "0123456789abcdef", brainsad::experiment::metrics::METRICS_VERSION),
+            _ => fixture_run(&d, r, k, BUILD_COMMIT, brainsad::experiment::metrics::METRICS_VERSION),
         }
     }
     // Runs that are not this spec's are never counted: the quickstart's in the same directory,
     // and a copy of a planned run under another name.
     let other_spec = write_spec(&dir, "name: other\nscenes: [A]\nmethods: [combo-01]\nrounds: 5\nepisodes: 40\n");
-    for r in brainsad::spec::load(&other_spec).unwrap().1 {
-        fixture_run(&results.join(r.dir_name()), &r, 50.0, BUILD_COMMIT, brainsad::metrics::METRICS_VERSION);
+    for r in brainsad::experiment::spec::load(&other_spec).unwrap().1 {
+        fixture_run(&results.join(r.dir_name()), &r, 50.0, BUILD_COMMIT, brainsad::experiment::metrics::METRICS_VERSION);
     }
     let p = write_spec(&dir, &spec_text);
-    let (out, planned) = brainsad::sweep::plan_runs(&p, &Default::default()).unwrap();
+    let (out, planned) = brainsad::experiment::sweep::plan_runs(&p, &Default::default()).unwrap();
     assert_eq!(planned.len(), 18);
     let r = brainsad::report::render(&p, &out, &planned).unwrap();
-    let own = brainsad::provenance::short(BUILD_COMMIT);
+    let own = brainsad::experiment::provenance::short(BUILD_COMMIT);
     // (Whether the fixture's clean commit is "this binary's" depends on the build being clean.)
     let clean = |t: &str| t.replace(&dir.display().to_string(), "DIR").replace(" (this binary's)", "").replace(&format!("{own}+dirty"), "BINARY").replace(own, "BINARY");
     let md = clean(&r.markdown);
@@ -282,7 +282,7 @@ fn the_report_is_scoped_to_its_spec_and_counts_what_is_missing_snapshot() {
     // keeps no step tables, so no best-episode figures.
     let figs = dir.join("figures");
     std::fs::create_dir_all(&figs).unwrap();
-    let n = brainsad::curves::write_figures(&planned.iter().map(|r| r.dir.clone()).collect::<Vec<_>>(), &figs).unwrap();
+    let n = brainsad::report::curves::write_figures(&planned.iter().map(|r| r.dir.clone()).collect::<Vec<_>>(), &figs).unwrap();
     assert_eq!(n, 2);
     let svg = std::fs::read_to_string(figs.join("curves-A.svg")).unwrap();
     for label in ["of 3 rounds", "(a) TCT: episode time", "(b) SR, last 10 episodes", "episode", "combo-01-full", "combo-08-short-only", "scripted-idm", "reward"] {
@@ -306,7 +306,7 @@ fn a_failing_run_is_retried_recorded_and_the_sweep_goes_on() {
     assert!(out.contains("1 runs done now, 0 already done, 1 failed"), "{out}");
     assert!(out.contains("FAILED broken-scripted-idm-r0") && out.contains("not a SUMO network"), "{out}");
     assert!(err.contains("--rerun-failed"), "{err}");
-    let failed: Vec<_> = brainsad::run::find_runs(&dir.join("out")).into_iter().filter(|d| d.join("FAILED").is_file()).collect();
+    let failed: Vec<_> = brainsad::experiment::run::find_runs(&dir.join("out")).into_iter().filter(|d| d.join("FAILED").is_file()).collect();
     assert_eq!(failed.len(), 1);
     // A broken network fails the same way every time: not retried despite --retries 1, and
     // FAILED says so, with the log's last lines (ending with the error).

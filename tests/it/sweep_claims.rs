@@ -38,7 +38,7 @@ fn two_sweeps_of_one_spec_at_once_make_every_run_exactly_once() {
     }
     assert_eq!(done_now, 4, "every run made exactly once between the two sweeps");
     let results = dir.join("results/smoke");
-    let runs = brainsad::run::find_runs(&results);
+    let runs = brainsad::experiment::run::find_runs(&results);
     assert_eq!(runs.len(), 4);
     assert!(runs.iter().all(|d| d.join("DONE").is_file() && !d.join("FAILED").exists()), "{runs:?}");
     assert!(claims_in(&results).is_empty(), "claims are released");
@@ -62,7 +62,7 @@ fn a_live_claim_is_running_and_skipped_and_a_dead_one_is_redone() {
     let run_dir = dir.join(plan[0]["dir"].as_str().unwrap());
     assert!(run_dir.starts_with(dir.join("elsewhere")), "--output moves it: {}", run_dir.display());
     // Another process (this test) holds the run, mid-way through it.
-    let claim = brainsad::claim::acquire(&run_dir).unwrap().expect("unclaimed");
+    let claim = brainsad::experiment::claim::acquire(&run_dir).unwrap().expect("unclaimed");
     std::fs::create_dir_all(&run_dir).unwrap();
     std::fs::write(run_dir.join("partial"), "mine").unwrap();
     let (_, out, _) = run_in(&dir, &[&["plan", spec][..], &one].concat());
@@ -76,9 +76,9 @@ fn a_live_claim_is_running_and_skipped_and_a_dead_one_is_redone() {
     let mut gone = Command::new("true").spawn().unwrap();
     let pid = gone.id();
     gone.wait().unwrap();
-    let now = brainsad::claim::unix_now();
-    let dead = format!("host: {}\npid: {pid}\nstart: {now}\nheartbeat: {now}\n", brainsad::claim::this_host());
-    std::fs::write(brainsad::claim::claim_path(&run_dir), dead).unwrap();
+    let now = brainsad::experiment::claim::unix_now();
+    let dead = format!("host: {}\npid: {pid}\nstart: {now}\nheartbeat: {now}\n", brainsad::experiment::claim::this_host());
+    std::fs::write(brainsad::experiment::claim::claim_path(&run_dir), dead).unwrap();
     let (_, out, _) = run_in(&dir, &[&["plan", spec][..], &one].concat());
     assert!(out.lines().nth(1).unwrap().ends_with("stale"), "{out}");
     let (code, out, err) = run_in(&dir, &[&["sweep", spec][..], &one].concat());
@@ -111,7 +111,7 @@ fn ctrl_c_to_the_process_group_mid_episode_exits_130_and_keeps_completed_runs() 
         .spawn()
         .unwrap();
     let pgid = child.id();
-    let dirs = || brainsad::run::find_runs(&results);
+    let dirs = || brainsad::experiment::run::find_runs(&results);
     // Wait until the scripted run is done and the learning run has played an episode.
     let learning_started = || dirs().iter().any(|d| d.to_string_lossy().contains("combo-01") && std::fs::read_to_string(d.join("log.txt")).is_ok_and(|l| l.contains("episode 0 ")));
     while !learning_started() {
@@ -159,7 +159,7 @@ fn children_of(parent: u32) -> Vec<(u32, u32, String)> {
 /// Kills the sweep's SUMO once a run (not an old failed one) has finished an episode.
 fn kill_sumo_mid_run(sweep_pid: u32, results: &Path) {
     let started = || {
-        brainsad::run::find_runs(results)
+        brainsad::experiment::run::find_runs(results)
             .iter()
             .any(|d| !d.join("FAILED").exists() && std::fs::read_to_string(d.join("log.txt")).is_ok_and(|l| l.contains("episode 0 ")))
     };
@@ -184,7 +184,7 @@ fn a_sumo_crash_is_transient_retried_and_recorded_with_its_class() {
     let out = String::from_utf8_lossy(&o.stdout);
     assert_eq!(o.status.code(), Some(1), "{out}");
     assert!(out.contains("(transient failure, 1 attempt)"), "{out}");
-    let run = &brainsad::run::find_runs(&results)[0];
+    let run = &brainsad::experiment::run::find_runs(&results)[0];
     let failed = std::fs::read_to_string(run.join("FAILED")).unwrap();
     assert!(failed.starts_with("class: transient\nattempts: 1\n") && failed.contains("connection to SUMO lost"), "{failed}");
     // The log's last lines: the episodes before the crash, then the error.

@@ -14,9 +14,9 @@
 //! road within 15 steps.
 
 use brainsad::env::{Action, Ending, Environment, Observation, StepInfo, Transition};
-use brainsad::geometry::Pose;
-use brainsad::observation::{Neighbour, OBS_DIM, SPEED_SCALE};
-use brainsad::reward;
+use brainsad::env::geometry::Pose;
+use brainsad::env::observation::{Neighbour, OBS_DIM, SPEED_SCALE};
+use brainsad::env::reward;
 use brainsad::rng::Rng;
 
 pub const GOAL: f64 = 80.0;
@@ -59,11 +59,11 @@ impl ToyEnv {
                 bearing: 0.0,
                 closing_speed: self.v,
                 rel_heading: 0.0,
-                ttc: brainsad::observation::line_of_sight_ttc(gap.max(0.0), self.v),
+                ttc: brainsad::env::observation::line_of_sight_ttc(gap.max(0.0), self.v),
             };
         }
         let ego = Pose { x: self.x, y: self.y, heading: 0.0, length: CAR, width: 1.8, speed: self.v };
-        let state = brainsad::observation::state_vector(&neighbours, &ego, RADIUS, self.y / (HALF_ROAD - 0.5 * WIDTH));
+        let state = brainsad::env::observation::state_vector(&neighbours, &ego, RADIUS, self.y / (HALF_ROAD - 0.5 * WIDTH));
         assert_eq!(state.len(), OBS_DIM);
         let _ = SPEED_SCALE;
         Observation { state, neighbours, ego_speed: self.v, speed_limit: 15.0, to_junction: f64::INFINITY, in_junction: false }

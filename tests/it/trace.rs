@@ -21,7 +21,7 @@ fn smoke_runs(name: &str, methods: &str) -> Vec<PathBuf> {
     .unwrap();
     let o = bin().current_dir(&dir).args(["sweep", spec.to_str().unwrap(), "-j", "1"]).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    brainsad::run::find_runs(&dir.join("results/t"))
+    brainsad::experiment::run::find_runs(&dir.join("results/t"))
 }
 
 #[test]
@@ -29,13 +29,13 @@ fn a_run_writes_one_named_recording_per_recorded_episode() {
     let runs = smoke_runs("trace", "combo-01-full, scripted-idm");
     let agent_run = runs.iter().find(|d| d.to_string_lossy().contains("combo-01-full")).unwrap();
     let rrd = agent_run.join("trace.rrd");
-    let (_, episodes) = brainsad::tables::read_run(agent_run).unwrap();
+    let (_, episodes) = brainsad::experiment::tables::read_run(agent_run).unwrap();
     let ca = episodes.column("steps").unwrap().u32().unwrap().clone();
     let per_episode: Vec<u32> = (0..ca.len()).map(|i| ca.get(i).unwrap()).collect();
     let endings = episodes.column("ending").unwrap().str().unwrap().clone();
     // Episodes 0 and 2 are recorded (the first, every 2nd, the last); 1 is not. Each is a
     // recording of its own, named after the run, the episode and its ending.
-    let recs = brainsad::trace::recordings(&rrd).unwrap();
+    let recs = brainsad::experiment::trace::recordings(&rrd).unwrap();
     assert_eq!(recs.len(), 2, "{:?}", recs.iter().map(|r| &r.name).collect::<Vec<_>>());
     for (r, ep) in recs.iter().zip([0usize, 2]) {
         assert_eq!(r.name, format!("B · combo-01-full · r0 · ep {ep} · {}", endings.get(ep).unwrap()));
@@ -90,11 +90,11 @@ fn a_run_writes_one_named_recording_per_recorded_episode() {
     }
     assert!(recs.iter().any(|r| r.entities.keys().any(|k| k.starts_with("/losses/"))), "offline losses are logged");
     // The default blueprint came along, with the scene view's bounds.
-    let bp = brainsad::trace::blueprint_paths(&rrd).unwrap();
+    let bp = brainsad::experiment::trace::blueprint_paths(&rrd).unwrap();
     assert!(bp.contains("/viewport") && bp.iter().any(|p| p.ends_with("/VisualBounds2D")), "{bp:?}");
     // The scripted run records the scene and the ego but no agent signals.
     let scripted = runs.iter().find(|d| d.to_string_lossy().contains("scripted-idm")).unwrap();
-    let s2 = brainsad::trace::summarize(&scripted.join("trace.rrd")).unwrap();
+    let s2 = brainsad::experiment::trace::summarize(&scripted.join("trace.rrd")).unwrap();
     assert!(s2["/ego/speed"].rows > 0);
     assert!(s2.get("/signals/fear").is_none_or(|e| e.rows == 0), "a scripted run has no fear");
     // `brainsad view --print` lists them; without a viewer, `view` says how to install one.
@@ -112,7 +112,7 @@ fn a_run_writes_one_named_recording_per_recorded_episode() {
 
 /// The cached viewer of scripts/viewer-setup.sh, else one on PATH.
 fn viewer() -> Option<PathBuf> {
-    brainsad::view::viewer()
+    brainsad::cli::view::viewer()
 }
 
 /// Pixels of an RGB(A) PNG: (width, height, rgb triples).
@@ -145,7 +145,7 @@ fn the_real_viewer_renders_a_smoke_run_headless() {
     let (Some(viewer), true) = (viewer(), Path::new("/usr/bin/xvfb-run").exists()) else {
         eprintln!(
             "SKIPPED the_real_viewer_renders_a_smoke_run_headless: needs the Rerun viewer {} and xvfb-run with mesa's Vulkan driver; install them with scripts/viewer-setup.sh (as root for apt-get)",
-            brainsad::view::VIEWER_VERSION
+            brainsad::cli::view::VIEWER_VERSION
         );
         return;
     };

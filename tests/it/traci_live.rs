@@ -4,7 +4,7 @@
 use std::time::Duration;
 
 use brainsad::env::{Ending, Environment};
-use brainsad::scripted::Scripted;
+use brainsad::env::scripted::Scripted;
 use brainsad::Error;
 use traci::ids::{DOM_SIMULATION, VAR_COLLISIONS};
 use traci::{TraciError, Value};
@@ -128,7 +128,7 @@ fn fifty_parallel_starts_each_reach_their_own_sumo() {
     use std::sync::{Arc, Barrier};
     const N: usize = 50;
     let s = sumo();
-    let scene = brainsad::prepare::prepare("A", s, &brainsad::prepare::CustomEgo::default()).unwrap();
+    let scene = brainsad::scene::prepare::prepare("A", s, &brainsad::scene::prepare::CustomEgo::default()).unwrap();
     let args = Arc::new(scene.sumo_args(0));
     let envs: Arc<Vec<(String, String)>> = Arc::new(s.home.iter().map(|h| ("SUMO_HOME".to_string(), h.display().to_string())).collect());
     let log_dir = tempdir("fifty-starts");
@@ -166,7 +166,7 @@ fn fifty_parallel_starts_each_reach_their_own_sumo() {
 #[test]
 fn a_taken_port_is_retried_and_a_bad_config_is_not() {
     let s = sumo();
-    let scene = brainsad::prepare::prepare("A", s, &brainsad::prepare::CustomEgo::default()).unwrap();
+    let scene = brainsad::scene::prepare::prepare("A", s, &brainsad::scene::prepare::CustomEgo::default()).unwrap();
     let envs: Vec<(String, String)> = s.home.iter().map(|h| ("SUMO_HOME".to_string(), h.display().to_string())).collect();
     let log_dir = tempdir("taken-port");
     let taken = std::net::TcpListener::bind(("127.0.0.1", 0)).unwrap();

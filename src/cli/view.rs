@@ -28,7 +28,7 @@ pub struct ViewArgs {
 
 /// Where `install_hint` puts the viewer.
 pub fn viewer_venv() -> PathBuf {
-    crate::sumo::cache_dir().join(format!("rerun-sdk-{VIEWER_VERSION}"))
+    crate::env::sumo::cache_dir().join(format!("rerun-sdk-{VIEWER_VERSION}"))
 }
 
 /// The viewer: the cached rerun-sdk 0.36.3, else a `rerun` on PATH.
@@ -57,12 +57,12 @@ pub fn resolve(target: &Path) -> Result<Vec<PathBuf>> {
     if target.is_file() {
         return Ok(vec![target.to_path_buf()]);
     }
-    let own = target.join(crate::trace::TRACE_FILE);
+    let own = target.join(crate::experiment::trace::TRACE_FILE);
     if own.is_file() {
         return Ok(vec![own]);
     }
     let mut files: Vec<PathBuf> = if target.is_dir() {
-        crate::run::find_runs(target).into_iter().map(|d| d.join(crate::trace::TRACE_FILE)).filter(|f| f.is_file()).collect()
+        crate::experiment::run::find_runs(target).into_iter().map(|d| d.join(crate::experiment::trace::TRACE_FILE)).filter(|f| f.is_file()).collect()
     } else {
         Vec::new()
     };
@@ -82,7 +82,7 @@ fn listing(files: &[PathBuf]) -> Result<String> {
     let mut out = String::new();
     for file in files {
         let size = std::fs::metadata(file).map(|m| m.len()).unwrap_or(0);
-        let recs = crate::trace::recordings(file)?;
+        let recs = crate::experiment::trace::recordings(file)?;
         let _ = writeln!(out, "{} ({:.2} MB, {} recordings)", file.display(), size as f64 / 1e6, recs.len());
         for r in recs {
             let _ = writeln!(out, "  recording \"{}\"", r.name);
@@ -105,7 +105,7 @@ pub fn view(args: &ViewArgs) -> Result<()> {
         None => Vec::new(),
     };
     if args.print {
-        return crate::sweep::print_quietly(&listing(&files)?);
+        return crate::experiment::sweep::print_quietly(&listing(&files)?);
     }
     let Some(v) = viewer() else {
         let then = match files.first() {
@@ -127,7 +127,7 @@ pub fn view(args: &ViewArgs) -> Result<()> {
         ),
     }
     if args.live {
-        eprintln!("viewer listening on {}: run `brainsad sweep <spec> --live` now", crate::trace::DEFAULT_LIVE_URL);
+        eprintln!("viewer listening on {}: run `brainsad sweep <spec> --live` now", crate::experiment::trace::DEFAULT_LIVE_URL);
     }
     let status = std::process::Command::new(&v).args(&files).status().map_err(|e| Error::Usage(format!("{} failed to start: {e}", v.display())))?;
     if !status.success() {

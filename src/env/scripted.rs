@@ -77,7 +77,7 @@ impl Idm {
                 && at_junction
                 && n.dist < self.yield_radius
                 && own_approach > 1.0
-                && crate::observation::line_of_sight_ttc(n.dist, own_approach) < self.yield_ttc;
+                && crate::env::observation::line_of_sight_ttc(n.dist, own_approach) < self.yield_ttc;
             let relevant = in_lane || oncoming || n.ttc < self.yield_ttc;
             if relevant && best.is_none_or(|(g, _)| n.dist < g) {
                 best = Some((n.dist, n.closing_speed.max(0.0)));

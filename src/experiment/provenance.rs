@@ -1,7 +1,7 @@
 //! Which code made a run: the run's `provenance.json` (the commit the binary was built from and
 //! whether its tree was dirty, Cargo.lock's sha256, rustc, the metrics definition's version,
 //! SUMO's version, the thread count, the command line, seeds, host, times), written by
-//! [`crate::run::execute`]; and the notes `plan` and `report` print for a finished run made by
+//! [`crate::experiment::run::execute`]; and the notes `plan` and `report` print for a finished run made by
 //! another commit, a dirty tree or an older metrics definition.
 
 use std::path::Path;
@@ -9,7 +9,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::metrics::{RunMetrics, METRICS_VERSION};
+use crate::experiment::metrics::{RunMetrics, METRICS_VERSION};
 
 pub const PROVENANCE: &str = "provenance.json";
 
@@ -116,7 +116,7 @@ pub struct Origin {
 impl Origin {
     pub fn of(dir: &Path) -> Origin {
         let prov = Provenance::read(dir).ok();
-        let metrics_version = std::fs::read_to_string(dir.join(crate::run::METRICS)).ok().and_then(|t| serde_json::from_str::<RunMetrics>(&t).ok()).map(|m| m.version);
+        let metrics_version = std::fs::read_to_string(dir.join(crate::experiment::run::METRICS)).ok().and_then(|t| serde_json::from_str::<RunMetrics>(&t).ok()).map(|m| m.version);
         Origin { commit: prov.as_ref().map(|p| p.git_commit.clone()), dirty: prov.is_some_and(|p| p.git_dirty), metrics_version }
     }
 

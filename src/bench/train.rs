@@ -13,7 +13,7 @@ use clap::Args;
 
 use crate::error::{Error, Result};
 use crate::profile::{Phase, RunProfile};
-use crate::run::PROFILE;
+use crate::experiment::run::PROFILE;
 
 #[derive(Args, Debug)]
 pub struct BenchTrainArgs {
@@ -102,7 +102,7 @@ pub fn projection(p: &RunProfile, steps_per_episode: f64, runs: usize, jobs: usi
 
 pub fn run(args: &BenchTrainArgs, sumo_flag: Option<&Path>) -> Result<()> {
     let process = Instant::now();
-    let sumo = crate::sumo::locate(sumo_flag)?;
+    let sumo = crate::env::sumo::locate(sumo_flag)?;
     let tmp;
     let base = match &args.keep {
         Some(d) => d.clone(),
@@ -114,16 +114,16 @@ pub fn run(args: &BenchTrainArgs, sumo_flag: Option<&Path>) -> Result<()> {
     std::fs::create_dir_all(&base).map_err(|e| Error::io(&base, e))?;
     let spec_path = base.join("bench-train.yaml");
     std::fs::write(&spec_path, spec_text(args, &base.join("runs"))).map_err(|e| Error::io(&spec_path, e))?;
-    let (_, runs) = crate::spec::load(&spec_path)?;
+    let (_, runs) = crate::experiment::spec::load(&spec_path)?;
     let run = runs.into_iter().next().ok_or_else(|| Error::Usage("bench train: the spec expanded into no run".into()))?;
     let dir = base.join("runs").join(run.dir_name());
     let stop = AtomicBool::new(false);
     let progress = |done: u32, total: u32, sr: f64| eprintln!("bench train: episode {done}/{total}, SR so far {:.0}%", 100.0 * sr);
-    crate::run::execute(&run, &dir, &sumo, &progress, &stop, None)?;
+    crate::experiment::run::execute(&run, &dir, &sumo, &progress, &stop, None)?;
     let p = dir.join(PROFILE);
     let text = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
     let prof: RunProfile = serde_json::from_str(&text).map_err(|e| Error::scene(&p, e.to_string()))?;
-    let planned = match crate::spec::load(&args.project) {
+    let planned = match crate::experiment::spec::load(&args.project) {
         Ok((_, r)) => r.len(),
         Err(e) => {
             eprintln!("bench train: no projection for a spec: {e} (pass --project <spec.yaml>)");

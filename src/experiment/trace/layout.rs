@@ -12,7 +12,7 @@ use rerun::blueprint::{BarChartView, Blueprint, BlueprintPanel, SelectionPanel, 
 use rerun::log::LogMsg;
 use rerun::sink::{LogSink, SinkFlushError};
 
-use crate::network::Network;
+use crate::env::network::Network;
 
 /// The scene view's display name; the sink finds the view by it.
 pub const SCENE_VIEW: &str = "Scene (m, north up): ego red, neighbours blue, risk neighbours orange";
@@ -151,7 +151,7 @@ impl<S: LogSink> LogSink for Shared<S> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::network::{Edge, Lane};
+    use crate::env::network::{Edge, Lane};
 
     #[test]
     fn the_window_is_the_junction_lanes_plus_the_margin_with_y_negated() {

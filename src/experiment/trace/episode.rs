@@ -10,7 +10,7 @@ use crate::agent::{PolicyStep, StepTrace};
 use crate::agent::offline::LossTrace;
 use crate::env::Ending;
 use crate::error::Result;
-use crate::geometry::Pose;
+use crate::env::geometry::Pose;
 
 use super::layout::to_view;
 use super::rr;

@@ -13,8 +13,8 @@ use std::time::Duration;
 use clap::Args;
 
 use crate::error::{Error, Result};
-use crate::run::{self, Status};
-use crate::sweep::{self, Outcome, PlannedRun, RunPolicy, Selection};
+use crate::experiment::run::{self, Status};
+use crate::experiment::sweep::{self, Outcome, PlannedRun, RunPolicy, Selection};
 
 #[derive(Args, Debug)]
 pub struct RunArgs {
@@ -72,7 +72,7 @@ fn pick(args: &RunArgs, planned: Vec<PlannedRun>) -> Result<PlannedRun> {
 pub fn run(args: &RunArgs, sumo_flag: Option<&std::path::Path>) -> Result<()> {
     let (_, planned) = sweep::plan_runs(&args.spec, &args.select)?;
     let mut r = pick(args, planned)?;
-    let sumo = crate::sumo::locate(sumo_flag)?;
+    let sumo = crate::env::sumo::locate(sumo_flag)?;
     // Ctrl-C, and SIGTERM (Slurm's scancel, time limit and preemption): stop after the episode,
     // leaving the run to redo; never a DONE for an unfinished run.
     let stop = Arc::new(AtomicBool::new(false));
@@ -84,7 +84,7 @@ pub fn run(args: &RunArgs, sumo_flag: Option<&std::path::Path>) -> Result<()> {
         });
     }
     let slug = r.run.slug();
-    eprintln!("brainsad: run {slug} ({}) in {} on {}", r.id, r.dir.display(), crate::claim::this_host());
+    eprintln!("brainsad: run {slug} ({}) in {} on {}", r.id, r.dir.display(), crate::experiment::claim::this_host());
     let progress = |k: u32, n: u32, sr: f64| eprintln!("{slug}: episode {k}/{n}, success rate {:.0}%", 100.0 * sr);
     let retry_note = |attempt: u32, e: &Error| eprintln!("{slug}: retry {attempt} after: {e}");
     let policy = RunPolicy { retries: args.retries, rerun_failed: args.rerun_failed, live: None };
@@ -151,8 +151,8 @@ pub fn status(args: &StatusArgs) -> Result<()> {
         count(Status::Stale)
     );
     for r in planned.iter().filter(|r| r.status == Status::Running) {
-        let who = match crate::claim::state(&r.dir) {
-            crate::claim::ClaimState::Live(c) => format!(" on {} (pid {})", c.host, c.pid),
+        let who = match crate::experiment::claim::state(&r.dir) {
+            crate::experiment::claim::ClaimState::Live(c) => format!(" on {} (pid {})", c.host, c.pid),
             _ => String::new(),
         };
         text += &format!("  running {}{who}\n", r.run.slug());
@@ -161,7 +161,7 @@ pub fn status(args: &StatusArgs) -> Result<()> {
         let reason = std::fs::read_to_string(r.dir.join(run::FAILED)).map(|t| failed_reason(&t)).unwrap_or_default();
         text += &format!("  FAILED {}: {reason}\n", r.run.slug());
     }
-    if let Some(last) = crate::slurm::last_submission(&out) {
+    if let Some(last) = crate::experiment::slurm::last_submission(&out) {
         text += &format!("last Slurm submission: {last}\n");
     }
     print!("{text}");

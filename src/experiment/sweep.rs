@@ -12,8 +12,8 @@ use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use serde::Serialize;
 
 use crate::error::{Error, Result};
-use crate::run::{self, Status};
-use crate::spec::{self, RunSpec};
+use crate::experiment::run::{self, Status};
+use crate::experiment::spec::{self, RunSpec};
 
 #[derive(Args, Debug)]
 pub struct PlanArgs {
@@ -52,10 +52,10 @@ pub struct SweepArgs {
     #[arg(long, value_enum, default_value_t = Backend::Local)]
     pub backend: Backend,
     #[command(flatten)]
-    pub slurm: crate::slurm::SlurmArgs,
+    pub slurm: crate::experiment::slurm::SlurmArgs,
     /// Also stream every running run to a Rerun viewer as it trains, one recording per run
     /// (start the viewer first: `brainsad view --live`; default address: the viewer's own).
-    #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = crate::trace::DEFAULT_LIVE_URL)]
+    #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = crate::experiment::trace::DEFAULT_LIVE_URL)]
     pub live: Option<String>,
     #[command(flatten)]
     pub select: Selection,
@@ -190,7 +190,7 @@ pub fn plan_runs(spec_path: &Path, select: &Selection) -> Result<(PathBuf, Vec<P
         let cap = r.max_steps.unwrap_or_else(|| {
             crate::scene::builtin(&r.scene_arg).map(|s| s.max_steps).unwrap_or(600)
         }) as u64;
-        let notes = if run::status(&dir) == Status::Done { crate::provenance::Origin::of(&dir).notes() } else { Vec::new() };
+        let notes = if run::status(&dir) == Status::Done { crate::experiment::provenance::Origin::of(&dir).notes() } else { Vec::new() };
         planned.push(PlannedRun {
             id: r.id(),
             status: run::status(&dir),
@@ -236,7 +236,7 @@ pub fn plan(args: &PlanArgs) -> Result<()> {
     if flagged > 0 {
         text += &format!(
             "{flagged} done run(s) flagged (another commit than this binary's {}, a dirty tree, or older metrics): see the notes\n",
-            crate::provenance::short(crate::provenance::BUILD_COMMIT)
+            crate::experiment::provenance::short(crate::experiment::provenance::BUILD_COMMIT)
         );
     }
     let count = |s: Status| runs.iter().filter(|r| r.status == s).count();
@@ -288,14 +288,14 @@ pub enum Outcome {
 
 pub fn sweep(args: &SweepArgs, sumo_flag: Option<&Path>) -> Result<SweepSummary> {
     if args.backend == Backend::Slurm {
-        return crate::slurm::sweep(args, sumo_flag);
+        return crate::experiment::slurm::sweep(args, sumo_flag);
     }
-    crate::slurm::reject_slurm_flags(&args.slurm)?;
+    crate::experiment::slurm::reject_slurm_flags(&args.slurm)?;
     let (out, mut planned) = plan_runs(&args.spec, &args.select)?;
     if let Some(shard) = args.shard {
         planned = shard_of(planned, shard);
     }
-    let sumo = crate::sumo::locate(sumo_flag)?;
+    let sumo = crate::env::sumo::locate(sumo_flag)?;
     std::fs::create_dir_all(&out).map_err(|e| Error::io(&out, e))?;
     let todo: Vec<&PlannedRun> = planned
         .iter()
@@ -404,7 +404,7 @@ pub fn sweep(args: &SweepArgs, sumo_flag: Option<&Path>) -> Result<SweepSummary>
 }
 
 /// One run of the sweep with its progress bar.
-fn one_run(r: &PlannedRun, args: &SweepArgs, sumo: &crate::sumo::Sumo, bars: &MultiProgress, stop: &AtomicBool) -> Result<Outcome> {
+fn one_run(r: &PlannedRun, args: &SweepArgs, sumo: &crate::env::sumo::Sumo, bars: &MultiProgress, stop: &AtomicBool) -> Result<Outcome> {
     let bar = bars.add(ProgressBar::new(r.episodes as u64));
     bar.set_style(ProgressStyle::with_template("  {prefix:40} episode {pos}/{len} {msg}").expect("template"));
     bar.set_prefix(r.run.slug());
@@ -434,8 +434,8 @@ pub struct RunPolicy {
 /// `FAILED` again, makes it, retries transient failures up to `policy.retries` times, records
 /// a failure for good in `FAILED` (class, attempts, reason, the log's last lines), and releases
 /// the claim after `DONE` or `FAILED` is written (or on a stop, leaving the run to redo).
-pub fn make_run(r: &PlannedRun, policy: RunPolicy, sumo: &crate::sumo::Sumo, progress: run::Progress, retry_note: &dyn Fn(u32, &Error), stop: &AtomicBool) -> Result<Outcome> {
-    let Some(claim) = crate::claim::acquire(&r.dir)? else {
+pub fn make_run(r: &PlannedRun, policy: RunPolicy, sumo: &crate::env::sumo::Sumo, progress: run::Progress, retry_note: &dyn Fn(u32, &Error), stop: &AtomicBool) -> Result<Outcome> {
+    let Some(claim) = crate::experiment::claim::acquire(&r.dir)? else {
         return Ok(Outcome::RunningElsewhere);
     };
     // Another sweep may have finished (or failed) the run since the plan was made.

@@ -223,7 +223,7 @@ impl Network {
         for e in route {
             if !self.edges.contains_key(e) || e.starts_with(':') {
                 let mut known: Vec<&str> = self.edges.values().filter(|x| !x.internal).map(|x| x.id.as_str()).collect();
-                known.sort_by_key(|k| (crate::network::edit_distance(k, e), *k));
+                known.sort_by_key(|k| (crate::env::network::edit_distance(k, e), *k));
                 known.truncate(6);
                 return Err(format!("edge '{e}' is not in the network (nearest ids: {})", known.join(", ")));
             }

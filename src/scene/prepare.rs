@@ -17,7 +17,7 @@ use sha2::{Digest, Sha256};
 
 use crate::error::{Error, Result};
 use crate::scene::{self, SceneDef};
-use crate::sumo::{cache_dir, Sumo};
+use crate::env::sumo::{cache_dir, Sumo};
 
 /// How the ego enters the simulation.
 #[derive(Debug, Clone, PartialEq)]
@@ -272,7 +272,7 @@ impl RouteIndex {
     /// Up to `n` vehicle ids of the route files nearest to `id` by spelling (flows as `f.N`).
     fn nearest_ids(&self, id: &str, n: usize) -> Vec<String> {
         let mut ids: Vec<String> = self.vehicles.iter().map(|v| v.0.clone()).chain(self.flows.iter().map(|f| format!("{}.N", f.0))).collect();
-        ids.sort_by_key(|k| (crate::network::edit_distance(k, id), k.clone()));
+        ids.sort_by_key(|k| (crate::env::network::edit_distance(k, id), k.clone()));
         ids.dedup();
         ids.truncate(n);
         ids
@@ -319,7 +319,7 @@ pub fn prepare_custom(path: &Path, custom: &CustomEgo) -> Result<PreparedScene> 
     if !net_file.is_file() {
         return Err(Error::scene(path, format!("its network {} does not exist", net_file.display())));
     }
-    let net = crate::network::Network::load(&net_file)?;
+    let net = crate::env::network::Network::load(&net_file)?;
     let mut notices = Vec::new();
     if !net.unregulated.is_empty() {
         let mut ids = net.unregulated.clone();

@@ -13,8 +13,8 @@ use clap::Args;
 use polars::prelude::*;
 
 use crate::error::{Error, Result};
-use crate::run::{Status, EVAL_DIR};
-use crate::sweep::{plan_runs, PlannedRun, SweepArgs};
+use crate::experiment::run::{Status, EVAL_DIR};
+use crate::experiment::sweep::{plan_runs, PlannedRun, SweepArgs};
 
 #[derive(Args, Debug)]
 pub struct BenchLearningArgs {
@@ -58,7 +58,7 @@ fn get(df: &DataFrame, name: &str, i: usize) -> Option<f64> {
 
 /// The run's episodes grouped into windows of `size` episodes.
 pub fn windows(dir: &Path, size: u32) -> Result<Vec<Window>> {
-    let (steps, episodes) = crate::tables::read_run(dir)?;
+    let (steps, episodes) = crate::experiment::tables::read_run(dir)?;
     let w = lit(size.max(1));
     let e = episodes
         .lazy()
@@ -123,10 +123,10 @@ fn late_and_eval_sr(dir: &Path, n: u32) -> Result<(f64, Option<f64>)> {
             100.0 * v.iter().sum::<f64>() / v.len() as f64
         }
     };
-    let (_, eps) = crate::tables::read_run(dir)?;
+    let (_, eps) = crate::experiment::tables::read_run(dir)?;
     let late = eps.tail(Some(n as usize));
     let eval_dir = dir.join(EVAL_DIR);
-    let eval = if eval_dir.join(crate::tables::EPISODES_FILE).is_file() { Some(sr(&crate::tables::read_run(&eval_dir)?.1)) } else { None };
+    let eval = if eval_dir.join(crate::experiment::tables::EPISODES_FILE).is_file() { Some(sr(&crate::experiment::tables::read_run(&eval_dir)?.1)) } else { None };
     Ok((sr(&late), eval))
 }
 
@@ -198,8 +198,8 @@ pub fn tabulate(planned: &[PlannedRun], size: u32) -> Result<(String, String)> {
 
 pub fn run(args: &BenchLearningArgs, sumo_flag: Option<&Path>) -> Result<()> {
     if !args.no_run {
-        let sweep = SweepArgs { spec: args.spec.clone(), jobs: args.jobs, rerun_failed: false, fail_fast: false, retries: 1, live: None, shard: None, backend: crate::sweep::Backend::Local, slurm: Default::default(), select: Default::default() };
-        let s = crate::sweep::sweep(&sweep, sumo_flag)?;
+        let sweep = SweepArgs { spec: args.spec.clone(), jobs: args.jobs, rerun_failed: false, fail_fast: false, retries: 1, live: None, shard: None, backend: crate::experiment::sweep::Backend::Local, slurm: Default::default(), select: Default::default() };
+        let s = crate::experiment::sweep::sweep(&sweep, sumo_flag)?;
         if s.interrupted {
             return Err(Error::Interrupted);
         }

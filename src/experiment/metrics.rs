@@ -13,7 +13,7 @@ use std::collections::HashMap;
 use polars::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::observation::{line_of_sight_ttc, SECTORS};
+use crate::env::observation::{line_of_sight_ttc, SECTORS};
 
 /// The definition's version, written into every metrics.json: runs whose metrics are older are
 /// flagged by `plan` and left out of the report's cells until `report --recompute`.
@@ -324,10 +324,10 @@ pub fn compute(steps: &DataFrame, episodes: &DataFrame) -> PolarsResult<Metrics>
 /// The metrics of a run directory's tables, and of its `eval/` tables when `eval`.
 pub fn of_run(dir: &std::path::Path, eval: bool) -> crate::error::Result<RunMetrics> {
     let of = |d: &std::path::Path| -> crate::error::Result<Metrics> {
-        let (steps, episodes) = crate::tables::read_run(d)?;
+        let (steps, episodes) = crate::experiment::tables::read_run(d)?;
         compute(&steps, &episodes).map_err(|e| crate::error::Error::Usage(format!("metrics of {}: {e}", d.display())))
     };
-    Ok(RunMetrics { version: METRICS_VERSION, train: of(dir)?, eval: if eval { Some(of(&dir.join(crate::run::EVAL_DIR))?) } else { None } })
+    Ok(RunMetrics { version: METRICS_VERSION, train: of(dir)?, eval: if eval { Some(of(&dir.join(crate::experiment::run::EVAL_DIR))?) } else { None } })
 }
 
 /// Mean of the episodes' `short_share` column, %, when it has values.

@@ -16,12 +16,12 @@ use traci::{Batch, Client, ContextResult, Response, SubscriptionResult, Variable
 
 use crate::env::{Action, Ending, Environment, Observation, StepInfo, Transition};
 use crate::error::{Error, Result};
-use crate::geometry::{boxes_overlap, Pose};
-use crate::network::Network;
-use crate::observation::{sectors, state_vector, within_radius, Track, TtcPredictor, TTC_HORIZON};
-use crate::prepare::{EgoSource, PreparedScene};
-use crate::reward;
-use crate::sumo::Sumo;
+use crate::env::geometry::{boxes_overlap, Pose};
+use crate::env::network::Network;
+use crate::env::observation::{sectors, state_vector, within_radius, Track, TtcPredictor, TTC_HORIZON};
+use crate::scene::prepare::{EgoSource, PreparedScene};
+use crate::env::reward;
+use crate::env::sumo::Sumo;
 
 /// Step length, s.
 pub const DT: f64 = 0.1;
@@ -215,7 +215,7 @@ impl SumoEnv {
             if time > deadline {
                 let mut ids: Vec<String> =
                     self.client.get(DOM_VEHICLE, TRACI_ID_LIST, "")?.as_string_list().unwrap_or(&[]).to_vec();
-                ids.sort_by_key(|v| (crate::network::edit_distance(v, &self.ego_id), v.clone()));
+                ids.sort_by_key(|v| (crate::env::network::edit_distance(v, &self.ego_id), v.clone()));
                 let shown = if ids.is_empty() { "none".to_string() } else { ids.iter().take(10).cloned().collect::<Vec<_>>().join(", ") };
                 return Err(Error::Env(format!(
                     "the ego '{}' had not departed by {time:.1} s in scene '{}' (SUMO drops a vehicle it cannot insert within --max-depart-delay 1 s, and one that is not in the scenario never departs); vehicles in the simulation then ({}, nearest ids first): {shown}",

@@ -1,11 +1,22 @@
 //! The environment interface the agent and the rollouts talk to, and the values a step returns:
 //! observation (eq 1 plus the physical neighbour data eq 12 needs), reward, cost, the ending,
-//! and a per-step info record. [`crate::sumo_env::SumoEnv`] implements it against SUMO.
+//! and a per-step info record. [`sumo_env::SumoEnv`] implements it against SUMO ([`sumo`]
+//! finds or installs it), with the observation of [`observation`], the reward and cost of
+//! [`reward`], the lanes of [`network`] and the shapes of [`geometry`]; [`scripted`] holds the
+//! scripted drivers.
+
+pub mod geometry;
+pub mod network;
+pub mod observation;
+pub mod reward;
+pub mod scripted;
+pub mod sumo;
+pub mod sumo_env;
 
 use crate::error::Result;
-use crate::geometry::Pose;
-use crate::observation::{Neighbour, N_SECTORS, OBS_DIM};
-pub use crate::reward::Ending;
+use crate::env::geometry::Pose;
+use crate::env::observation::{Neighbour, N_SECTORS, OBS_DIM};
+pub use crate::env::reward::Ending;
 
 /// Action = (steer, vertical acceleration), each in [-1, 1]. Steer: negative = left.
 pub type Action = [f32; 2];

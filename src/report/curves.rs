@@ -22,8 +22,8 @@ use plotters::prelude::*;
 use polars::prelude::*;
 
 use crate::error::{Error, Result};
-use crate::run::{find_runs, status, Status, CONFIG};
-use crate::spec::RunSpec;
+use crate::experiment::run::{find_runs, status, Status, CONFIG};
+use crate::experiment::spec::RunSpec;
 
 /// Episodes in the trailing window of the SR and collision-rate curves.
 pub const WINDOW: usize = 10;
@@ -69,7 +69,7 @@ fn column(df: &DataFrame, p: &Path, name: &str) -> Result<Vec<f64>> {
 }
 
 fn read_round(dir: &Path, round: u32) -> Result<Round> {
-    let p = dir.join(crate::tables::EPISODES_FILE);
+    let p = dir.join(crate::experiment::tables::EPISODES_FILE);
     let df = read_parquet(&p)?;
     let ending: Vec<String> = df
         .column("ending")

@@ -14,7 +14,7 @@ use crate::agent::config::AgentConfig;
 use crate::agent::buffer::{Row, NO_BOUND};
 use crate::env::Observation;
 use crate::error::Result;
-use crate::observation::{Neighbour, OBS_DIM};
+use crate::env::observation::{Neighbour, OBS_DIM};
 use crate::agent::posterior::{advantages, fear_cost, fit_eta, posterior_weights};
 use crate::rng::Rng;
 
@@ -154,7 +154,7 @@ pub fn run(args: &BenchAgentArgs) -> Result<()> {
     println!("  offline update (eq 20):        {:8.2} ms   (target < 40 ms)", offline * 1e3);
 
     // PyTorch's figures for the same shapes, if its script has run on this machine.
-    let torch = crate::sumo::cache_dir().join("bench-torch.json");
+    let torch = crate::env::sumo::cache_dir().join("bench-torch.json");
     match std::fs::read_to_string(&torch) {
         Ok(text) => {
             let v: serde_json::Value = serde_json::from_str(&text).unwrap_or_default();

@@ -3,7 +3,7 @@
 //! episodes' tables after training (`eval/`, same layout), the metrics of both, the
 //! agent's checkpoint, a log, and last, atomically, the completion marker `DONE`. A run that
 //! failed for good gets `FAILED` with its failure class, reason and the log's last lines. A run
-//! with a live claim (`crate::claim`) is `running`; a directory with none of these is stale
+//! with a live claim (`crate::experiment::claim`) is `running`; a directory with none of these is stale
 //! (killed mid-run) and is redone.
 
 use std::io::Write;
@@ -14,18 +14,18 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::agent::Agent;
-use crate::claim::ClaimState;
+use crate::experiment::claim::ClaimState;
 use crate::agent::offline::LossTrace;
 use crate::env::{Environment, Observation, Transition};
 use crate::error::{Error, Result};
-use crate::prepare::{prepare, CustomEgo};
-use crate::provenance::{now, Provenance};
-use crate::scripted::{Idm, Scripted};
-use crate::spec::{Method, RunSpec, SceneRef};
-use crate::sumo::Sumo;
-use crate::sumo_env::{EnvOptions, SumoEnv};
-use crate::tables::TableWriter;
-use crate::trace::{RecordingMeta, TraceTargets, TraceWriter, TRACE_FILE};
+use crate::scene::prepare::{prepare, CustomEgo};
+use crate::experiment::provenance::{now, Provenance};
+use crate::env::scripted::{Idm, Scripted};
+use crate::experiment::spec::{Method, RunSpec, SceneRef};
+use crate::env::sumo::Sumo;
+use crate::env::sumo_env::{EnvOptions, SumoEnv};
+use crate::experiment::tables::TableWriter;
+use crate::experiment::trace::{RecordingMeta, TraceTargets, TraceWriter, TRACE_FILE};
 use crate::profile::{Phase, Profile, RunProfile};
 use crate::episode::{run_episodes, Decision, EpisodeStats, Episodes, Mode, Observer, Policy};
 
@@ -70,7 +70,7 @@ pub fn status(dir: &Path) -> Status {
     } else if dir.join(FAILED).is_file() {
         Status::Failed
     } else {
-        match crate::claim::state(dir) {
+        match crate::experiment::claim::state(dir) {
             ClaimState::Live(_) => Status::Running,
             ClaimState::Dead(_) => Status::Stale,
             ClaimState::Unclaimed if dir.is_dir() => Status::Stale,
@@ -303,7 +303,7 @@ pub fn execute(run: &RunSpec, dir: &Path, sumo: &Sumo, progress: Progress, stop:
     let steps = profile.count(Phase::Environment);
     let episodes = profile.count(Phase::Reset);
     let mut timing = RunProfile { steps, episodes, wall_seconds: 0.0, train_seconds, profile };
-    write_json(&dir.join(METRICS), &crate::metrics::of_run(dir, run.eval_episodes > 0)?)?;
+    write_json(&dir.join(METRICS), &crate::experiment::metrics::of_run(dir, run.eval_episodes > 0)?)?;
     timing.wall_seconds = wall.elapsed().as_secs_f64();
     write_json(&dir.join(PROFILE), &timing)?;
     prov.end = Some(now());

@@ -15,10 +15,10 @@ use crate::env::Environment;
 use crate::episode::{run_episodes, Episodes, Mode, Quiet};
 use crate::profile::{Phase, Profile};
 use crate::error::{Error, Result};
-use crate::prepare::{self, CustomEgo, EgoSource, PreparedScene};
-use crate::scripted::{Idm, Scripted};
-use crate::sumo::{self, Sumo};
-use crate::sumo_env::{EnvOptions, SumoEnv, DT};
+use crate::scene::prepare::{self, CustomEgo, EgoSource, PreparedScene};
+use crate::env::scripted::{Idm, Scripted};
+use crate::env::sumo::{self, Sumo};
+use crate::env::sumo_env::{EnvOptions, SumoEnv, DT};
 
 #[derive(Args, Debug)]
 pub struct BenchEnvArgs {
@@ -61,7 +61,7 @@ fn time_sumo_alone(sumo: &Sumo, scene: &PreparedScene, seed: u64, end: f64) -> R
 }
 
 /// The Python comparator, compiled into the binary (a moved or deleted checkout cannot break it).
-pub const PYTHON_COMPARATOR: &str = include_str!("../scripts/bench/python_traci_env.py");
+pub const PYTHON_COMPARATOR: &str = include_str!("../../scripts/bench/python_traci_env.py");
 
 /// Writes the shipped comparator into the cache (when missing or different) and returns its path.
 pub fn python_comparator_script() -> Result<std::path::PathBuf> {

@@ -12,7 +12,7 @@ use crate::env::Transition;
 use crate::agent::PolicyStep;
 use crate::episode::Decision;
 use crate::error::{Error, Result};
-use crate::observation::{N_SECTORS, SECTORS};
+use crate::env::observation::{N_SECTORS, SECTORS};
 use crate::episode::EpisodeStats;
 
 pub const EPISODES_FILE: &str = "episodes.parquet";
@@ -190,7 +190,7 @@ pub fn episodes_frame(eps: &[EpisodeStats]) -> PolarsResult<DataFrame> {
         Column::new("long_steps".into(), eps.iter().map(|e| e.long_steps).collect::<Vec<_>>()),
         Column::new("short_share".into(), eps.iter().map(|e| e.short_share).collect::<Vec<_>>()),
         Column::new("mean_fear".into(), eps.iter().map(|e| e.mean_fear).collect::<Vec<_>>()),
-        Column::new("duration".into(), eps.iter().map(|e| e.steps as f64 * crate::sumo_env::DT).collect::<Vec<_>>()),
+        Column::new("duration".into(), eps.iter().map(|e| e.steps as f64 * crate::env::sumo_env::DT).collect::<Vec<_>>()),
     ])
 }
 

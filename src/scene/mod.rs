@@ -4,6 +4,8 @@
 //!
 //! Unknown keys are rejected; every validation error names the scene file and the key path.
 
+pub mod prepare;
+
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -179,10 +181,10 @@ pub struct EgoDef {
 /// The scenes compiled into the binary (so `brainsad scene list` works from anywhere);
 /// experiments/scenes/ holds the same files.
 pub const BUILTIN: &[(&str, &str)] = &[
-    ("A", include_str!("../experiments/scenes/A.yaml")),
-    ("B", include_str!("../experiments/scenes/B.yaml")),
-    ("C", include_str!("../experiments/scenes/C.yaml")),
-    ("stress", include_str!("../experiments/scenes/stress.yaml")),
+    ("A", include_str!("../../experiments/scenes/A.yaml")),
+    ("B", include_str!("../../experiments/scenes/B.yaml")),
+    ("C", include_str!("../../experiments/scenes/C.yaml")),
+    ("stress", include_str!("../../experiments/scenes/stress.yaml")),
 ];
 
 /// Parses and validates a scene; `file` names the source in errors.

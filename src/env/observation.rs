@@ -19,7 +19,7 @@
 
 use std::f64::consts::PI;
 
-use crate::geometry::{box_gap, wrap_angle, OrientedBox, Polyline, Pose};
+use crate::env::geometry::{box_gap, wrap_angle, OrientedBox, Polyline, Pose};
 
 pub const OBS_DIM: usize = 27;
 /// Index of the ego's lateral position in the state.
@@ -95,7 +95,7 @@ impl Track {
     }
 
     /// Along `ahead`, the centre line ahead of the vehicle's front from the point of its lane
-    /// at its lane position ([`crate::network::Network::path_ahead`]), keeping the front's
+    /// at its lane position ([`crate::env::network::Network::path_ahead`]), keeping the front's
     /// current lateral offset from that line; straight on beyond its end. Straight when
     /// `ahead` has fewer than two distinct points.
     pub fn along(pose: &Pose, ahead: &[(f64, f64)]) -> Self {

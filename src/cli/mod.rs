@@ -1,17 +1,19 @@
 //! The command line: raw flags parsed by clap (stage one), then resolved into SUMO, scenes and
 //! policies (stage two), then the command runs. `main` only maps the result to an exit code.
 
+pub mod view;
+
 use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
 use crate::env::Environment;
 use crate::error::{Error, Result};
-use crate::prepare::{self, CustomEgo};
+use crate::scene::prepare::{self, CustomEgo};
 use crate::scene;
-use crate::scripted::{Idm, Scripted, SplitMix64};
-use crate::sumo::{self, Sumo};
-use crate::sumo_env::{EnvOptions, SumoEnv};
+use crate::env::scripted::{Idm, Scripted, SplitMix64};
+use crate::env::sumo::{self, Sumo};
+use crate::env::sumo_env::{EnvOptions, SumoEnv};
 
 #[derive(Parser, Debug)]
 #[command(name = "brainsad", version, about = "Brain-SAD safe-driving RL on SUMO: scenes, rollouts, benchmarks")]
@@ -32,17 +34,17 @@ pub enum Command {
     #[command(subcommand)]
     Scene(SceneCommand),
     /// The runs an experiment spec expands into, with their status.
-    Plan(crate::sweep::PlanArgs),
+    Plan(crate::experiment::sweep::PlanArgs),
     /// Run an experiment spec's runs (skipping completed ones), here or as a Slurm job array.
-    Sweep(crate::sweep::SweepArgs),
+    Sweep(crate::experiment::sweep::SweepArgs),
     /// Make exactly one run of a spec (--id RUN-ID or --index N), with a sweep's claims and markers.
-    Run(crate::run_one::RunArgs),
+    Run(crate::experiment::run_one::RunArgs),
     /// A spec's progress, read from its run directories (failures with their reasons).
-    Status(crate::run_one::StatusArgs),
+    Status(crate::experiment::run_one::StatusArgs),
     /// Tables 1-5, differences against FULL and training curves for one spec's runs.
     Report(crate::report::ReportArgs),
     /// Open a run's Rerun recording in the viewer (or --print its contents).
-    View(crate::view::ViewArgs),
+    View(crate::cli::view::ViewArgs),
     /// Benchmarks, reported as ratios against comparators measured in the same run.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -113,15 +115,15 @@ pub struct RolloutArgs {
 #[derive(Subcommand, Debug)]
 pub enum BenchCommand {
     /// Environment steps per second on scene C, against the Python TraCI client and SUMO alone.
-    Env(crate::bench_env::BenchEnvArgs),
+    Env(crate::bench::env::BenchEnvArgs),
     /// One online step and one offline update of the agent at default sizes on one thread.
-    Agent(crate::bench_agent::BenchAgentArgs),
+    Agent(crate::bench::agent::BenchAgentArgs),
     /// Does Brain-SAD learn? Trains the learning spec (FULL, long-only, short-only and the
     /// scripted drivers on scenes A and B, 3 seeds) and tabulates every run per window.
-    Learning(crate::bench_learning::BenchLearningArgs),
+    Learning(crate::bench::learning::BenchLearningArgs),
     /// One real training run with the time of each phase per step (agent parts, SUMO, each
     /// writer) and the projected wall time of 150-episode runs and of ablations.yaml.
-    Train(crate::bench_train::BenchTrainArgs),
+    Train(crate::bench::train::BenchTrainArgs),
 }
 
 /// Parses `--action "s,a"`.
@@ -171,9 +173,9 @@ pub fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Scene(SceneCommand::Rollout(args)) => rollout(sumo_flag, args),
-        Command::Plan(args) => crate::sweep::plan(&args),
+        Command::Plan(args) => crate::experiment::sweep::plan(&args),
         Command::Sweep(args) => {
-            let s = crate::sweep::sweep(&args, sumo_flag)?;
+            let s = crate::experiment::sweep::sweep(&args, sumo_flag)?;
             if s.interrupted {
                 return Err(Error::Interrupted);
             }
@@ -182,14 +184,14 @@ pub fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
-        Command::Run(args) => crate::run_one::run(&args, sumo_flag),
-        Command::Status(args) => crate::run_one::status(&args),
+        Command::Run(args) => crate::experiment::run_one::run(&args, sumo_flag),
+        Command::Status(args) => crate::experiment::run_one::status(&args),
         Command::Report(args) => crate::report::report(&args),
-        Command::View(args) => crate::view::view(&args),
-        Command::Bench(BenchCommand::Env(args)) => crate::bench_env::run(sumo_flag, &args),
-        Command::Bench(BenchCommand::Agent(args)) => crate::bench_agent::run(&args),
-        Command::Bench(BenchCommand::Learning(args)) => crate::bench_learning::run(&args, sumo_flag),
-        Command::Bench(BenchCommand::Train(args)) => crate::bench_train::run(&args, sumo_flag),
+        Command::View(args) => crate::cli::view::view(&args),
+        Command::Bench(BenchCommand::Env(args)) => crate::bench::env::run(sumo_flag, &args),
+        Command::Bench(BenchCommand::Agent(args)) => crate::bench::agent::run(&args),
+        Command::Bench(BenchCommand::Learning(args)) => crate::bench::learning::run(&args, sumo_flag),
+        Command::Bench(BenchCommand::Train(args)) => crate::bench::train::run(&args, sumo_flag),
     }
 }
 

@@ -19,8 +19,8 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::error::{Error, Result};
-use crate::run::{self, FailureClass, Status};
-use crate::sweep::{PlannedRun, SweepArgs, SweepSummary};
+use crate::experiment::run::{self, FailureClass, Status};
+use crate::experiment::sweep::{PlannedRun, SweepArgs, SweepSummary};
 
 /// Flags of the Slurm backend (`sweep --backend slurm`).
 #[derive(Args, Debug, Default, Clone)]
@@ -186,7 +186,7 @@ fn poll(job: &str) -> Result<Vec<TaskRow>> {
 
 /// The directory of a new submission's files, `<output>/.slurm/<unix seconds>-<attempt>`.
 fn submission_dir(out: &Path, attempt: u32) -> Result<PathBuf> {
-    let dir = out.join(".slurm").join(format!("{}-{attempt}", crate::claim::unix_now()));
+    let dir = out.join(".slurm").join(format!("{}-{attempt}", crate::experiment::claim::unix_now()));
     std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
     Ok(dir)
 }
@@ -197,7 +197,7 @@ pub fn last_submission(out: &Path) -> Option<String> {
     dirs.sort_by_key(|p| std::fs::metadata(p.join("job")).and_then(|m| m.modified()).ok());
     let dir = dirs.pop()?;
     let job = std::fs::read_to_string(dir.join("job")).ok()?;
-    let tasks = std::fs::read_to_string(dir.join("manifest.txt")).map(|t| crate::run_one::manifest_ids(&t).len()).unwrap_or(0);
+    let tasks = std::fs::read_to_string(dir.join("manifest.txt")).map(|t| crate::experiment::run_one::manifest_ids(&t).len()).unwrap_or(0);
     Some(format!("job {} ({tasks} tasks), files in {}", job.trim(), dir.display()))
 }
 
@@ -253,7 +253,7 @@ fn record(r: &PlannedRun, job: &str, task: usize, row: Option<&TaskRow>, log: &P
     let said = describe(job, task, row);
     let path = r.dir.join(run::FAILED);
     if let Ok(text) = std::fs::read_to_string(&path) {
-        let reason = crate::run_one::failed_reason(&text);
+        let reason = crate::experiment::run_one::failed_reason(&text);
         if !text.contains("\nslurm: ") {
             run::write_marker(&r.dir, run::FAILED, &format!("{text}slurm: {said}\n"))?;
         }
@@ -348,9 +348,9 @@ pub fn sweep(args: &SweepArgs, sumo_flag: Option<&Path>) -> Result<SweepSummary>
     if every >= Duration::from_secs(300) {
         return Err(Error::Flag(format!("--poll {}: keep it well under Slurm's MinJobAge (300 s), after which finished tasks vanish from squeue", every.as_secs())));
     }
-    let (out, mut planned) = crate::sweep::plan_runs(&args.spec, &args.select)?;
+    let (out, mut planned) = crate::experiment::sweep::plan_runs(&args.spec, &args.select)?;
     if let Some(shard) = args.shard {
-        planned = crate::sweep::shard_of(planned, shard);
+        planned = crate::experiment::sweep::shard_of(planned, shard);
     }
     std::fs::create_dir_all(&out).map_err(|e| Error::io(&out, e))?;
     let already_done = planned.iter().filter(|r| r.status == Status::Done).count();

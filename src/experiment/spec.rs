@@ -13,7 +13,7 @@ use sha2::{Digest, Sha256};
 
 use crate::agent::config::AgentConfig;
 use crate::error::{Error, Result};
-use crate::spec_check;
+use crate::experiment::spec_check;
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -58,7 +58,7 @@ pub struct Spec {
     pub output: Option<PathBuf>,
     /// Which episodes each run's Rerun recording holds.
     #[serde(default)]
-    pub trace: crate::trace::TraceConfig,
+    pub trace: crate::experiment::trace::TraceConfig,
 }
 
 fn one() -> u32 {
@@ -171,21 +171,21 @@ pub struct RunSpec {
     pub eval_episodes: u32,
     pub max_steps: Option<u32>,
     pub agent: AgentConfig,
-    pub trace: crate::trace::TraceConfig,
+    pub trace: crate::experiment::trace::TraceConfig,
 }
 
 /// The ablation overlays of ablations/, embedded.
 pub const COMBO_OVERLAYS: &[(&str, &str)] = &[
-    ("combo-01-full", include_str!("../ablations/combo-01-full.yaml")),
-    ("combo-02-fear-deviation-only", include_str!("../ablations/combo-02-fear-deviation-only.yaml")),
-    ("combo-03-fear-collision-only", include_str!("../ablations/combo-03-fear-collision-only.yaml")),
-    ("combo-04-no-imagination", include_str!("../ablations/combo-04-no-imagination.yaml")),
-    ("combo-05-long-only", include_str!("../ablations/combo-05-long-only.yaml")),
-    ("combo-06-long-no-fear-cost", include_str!("../ablations/combo-06-long-no-fear-cost.yaml")),
-    ("combo-07-long-no-trust-region", include_str!("../ablations/combo-07-long-no-trust-region.yaml")),
-    ("combo-08-short-only", include_str!("../ablations/combo-08-short-only.yaml")),
-    ("combo-09-short-no-brake-bound", include_str!("../ablations/combo-09-short-no-brake-bound.yaml")),
-    ("combo-10-no-fear-boundary", include_str!("../ablations/combo-10-no-fear-boundary.yaml")),
+    ("combo-01-full", include_str!("../../ablations/combo-01-full.yaml")),
+    ("combo-02-fear-deviation-only", include_str!("../../ablations/combo-02-fear-deviation-only.yaml")),
+    ("combo-03-fear-collision-only", include_str!("../../ablations/combo-03-fear-collision-only.yaml")),
+    ("combo-04-no-imagination", include_str!("../../ablations/combo-04-no-imagination.yaml")),
+    ("combo-05-long-only", include_str!("../../ablations/combo-05-long-only.yaml")),
+    ("combo-06-long-no-fear-cost", include_str!("../../ablations/combo-06-long-no-fear-cost.yaml")),
+    ("combo-07-long-no-trust-region", include_str!("../../ablations/combo-07-long-no-trust-region.yaml")),
+    ("combo-08-short-only", include_str!("../../ablations/combo-08-short-only.yaml")),
+    ("combo-09-short-no-brake-bound", include_str!("../../ablations/combo-09-short-no-brake-bound.yaml")),
+    ("combo-10-no-fear-boundary", include_str!("../../ablations/combo-10-no-fear-boundary.yaml")),
 ];
 pub const SCRIPTED: &[&str] = &["scripted-idm", "scripted-cautious"];
 

@@ -23,7 +23,7 @@ use serde::{Deserialize, Serialize};
 use crate::agent::offline::LossTrace;
 use crate::env::{Ending, Transition};
 use crate::error::{Error, Result};
-use crate::network::Network;
+use crate::env::network::Network;
 
 use episode::{log_episode, StepRecord, SERIES};
 use layout::{SceneSink, Shared};

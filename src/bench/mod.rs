@@ -1,0 +1,9 @@
+//! The benchmarks behind `brainsad bench`: the environment's step rate against SUMO alone and
+//! the Python TraCI client ([`env`]), the agent's online step and offline update against a
+//! plain matmul ([`agent`]), whether Brain-SAD learns ([`learning`]), and one real training run
+//! broken down by phase ([`train`], from the runs' `crate::profile`).
+
+pub mod agent;
+pub mod env;
+pub mod learning;
+pub mod train;

@@ -1,0 +1,17 @@
+//! Experiments: a declarative spec ([`spec`], checked by [`spec_check`]) expands into a plan of
+//! runs ([`sweep`]), each run executed in its own directory ([`run`], one run by id or index in
+//! [`run_one`], claimed by one process at a time through [`claim`], on this machine or as a
+//! Slurm job array, [`slurm`]); a run records its tables ([`tables`]), its Rerun recording
+//! ([`trace`]) and its provenance ([`provenance`]), and ends with its metrics ([`metrics`]).
+
+pub mod claim;
+pub mod metrics;
+pub mod provenance;
+pub mod run;
+pub mod run_one;
+pub mod slurm;
+pub mod spec;
+pub mod spec_check;
+pub mod sweep;
+pub mod tables;
+pub mod trace;
