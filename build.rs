@@ -1,4 +1,4 @@
-//! Embeds where the binary comes from (read by src/provenance.rs): the git commit and whether the
+//! Embeds where the binary comes from (read by src/experiment/provenance.rs): the git commit and whether the
 //! tree was dirty when it was built, Cargo.lock's sha256 and the rustc version. Outside a git
 //! checkout (a crates.io tarball) the commit reads "unknown".
 
