@@ -11,7 +11,8 @@ fn output(cmd: &str, args: &[&str]) -> Option<String> {
 
 fn main() {
     let commit = output("git", &["rev-parse", "HEAD"]).unwrap_or_else(|| "unknown".into());
-    let dirty = commit != "unknown" && output("git", &["status", "--porcelain", "--untracked-files=no"]).is_some_and(|s| !s.is_empty());
+    let dirty = commit != "unknown"
+        && output("git", &["status", "--porcelain", "--untracked-files=no"]).is_some_and(|s| !s.is_empty());
     let lock = std::fs::read("Cargo.lock").map(|b| sha256_hex(&b)).unwrap_or_else(|_| "unknown".into());
     let rustc = std::env::var("RUSTC").unwrap_or_else(|_| "rustc".into());
     let rustc_version = output(&rustc, &["--version"]).unwrap_or_else(|| "unknown".into());

@@ -61,7 +61,9 @@ impl fmt::Display for Error {
             Error::Io { path, source } => write!(f, "{}: {source}", path.display()),
             Error::Usage(m) | Error::Flag(m) => write!(f, "{m}"),
             Error::Spec { file, message } => write!(f, "{}: {message}", file.display()),
-            Error::SweepFailed { failed } => write!(f, "{failed} run(s) failed (see above); rerun them with --rerun-failed"),
+            Error::SweepFailed { failed } => {
+                write!(f, "{failed} run(s) failed (see above); rerun them with --rerun-failed")
+            }
             Error::Env(m) => write!(f, "environment: {m}"),
             Error::Model(m) => write!(f, "agent: {m}"),
             Error::Interrupted => write!(f, "interrupted"),

@@ -81,7 +81,18 @@ impl Phase {
 
     /// Part of the agent's compute (against the environment and the writers).
     pub fn is_agent(&self) -> bool {
-        matches!(self, Phase::Candidates | Phase::Imagination | Phase::Gate | Phase::EStep | Phase::MStep | Phase::LongAction | Phase::ShortTerm | Phase::Buffer | Phase::Offline)
+        matches!(
+            self,
+            Phase::Candidates
+                | Phase::Imagination
+                | Phase::Gate
+                | Phase::EStep
+                | Phase::MStep
+                | Phase::LongAction
+                | Phase::ShortTerm
+                | Phase::Buffer
+                | Phase::Offline
+        )
     }
 }
 

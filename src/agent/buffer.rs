@@ -84,7 +84,14 @@ pub struct ReplayBuffer {
 
 impl ReplayBuffer {
     pub fn new(capacity: usize) -> Self {
-        ReplayBuffer { rows: Vec::new(), capacity: capacity.max(1), written: 0, episode_starts: Vec::new(), current_start: None, long_count: 0 }
+        ReplayBuffer {
+            rows: Vec::new(),
+            capacity: capacity.max(1),
+            written: 0,
+            episode_starts: Vec::new(),
+            current_start: None,
+            long_count: 0,
+        }
     }
     pub fn len(&self) -> usize {
         self.rows.len()
@@ -266,7 +273,10 @@ mod tests {
             // the rows before the window, the window runs to the episode's end.
             let first = window[0].step as usize;
             assert_eq!(prefix.len(), first);
-            assert_eq!(window.iter().map(|r| (r.episode, r.step)).collect::<Vec<_>>(), (first as u32..3).map(|t| (2, t)).collect::<Vec<_>>());
+            assert_eq!(
+                window.iter().map(|r| (r.episode, r.step)).collect::<Vec<_>>(),
+                (first as u32..3).map(|t| (2, t)).collect::<Vec<_>>()
+            );
         }
         let long = b.sample(8, Rows::Long, &mut rng);
         assert_eq!(long.len, 8);

@@ -8,10 +8,10 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::agent::Agent;
 use crate::agent::config::AgentConfig;
-use crate::error::{Error, Result};
 use crate::agent::nets::Normaliser;
+use crate::agent::Agent;
+use crate::error::{Error, Result};
 use crate::rng::Rng;
 
 pub const WEIGHTS_FILE: &str = "weights.safetensors";
@@ -42,7 +42,8 @@ impl Agent {
             }
         }
         let weights = dir.join(WEIGHTS_FILE);
-        candle_core::safetensors::save(&tensors, &weights).map_err(|e| Error::Model(format!("{}: {e}", weights.display())))?;
+        candle_core::safetensors::save(&tensors, &weights)
+            .map_err(|e| Error::Model(format!("{}: {e}", weights.display())))?;
         let state = AgentState {
             config: self.cfg.clone(),
             lambda: self.long.lambda,
@@ -63,16 +64,17 @@ impl Agent {
     pub fn load(dir: &Path) -> Result<Self> {
         let path = dir.join(STATE_FILE);
         let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
-        let state: AgentState =
-            serde_json::from_str(&text).map_err(|e| Error::Model(format!("{}: not an agent state: {e}", path.display())))?;
+        let state: AgentState = serde_json::from_str(&text)
+            .map_err(|e| Error::Model(format!("{}: not an agent state: {e}", path.display())))?;
         let mut agent = Agent::new(state.config.clone(), 0)?;
         let weights = dir.join(WEIGHTS_FILE);
-        let tensors = candle_core::safetensors::load(&weights, &candle_core::Device::Cpu).map_err(|e| Error::Model(format!("{}: {e}", weights.display())))?;
+        let tensors = candle_core::safetensors::load(&weights, &candle_core::Device::Cpu)
+            .map_err(|e| Error::Model(format!("{}: {e}", weights.display())))?;
         for p in agent.params() {
             for (name, v) in &p.named {
-                let t = tensors
-                    .get(name)
-                    .ok_or_else(|| Error::Model(format!("{}: no tensor '{name}' (a checkpoint of another config?)", weights.display())))?;
+                let t = tensors.get(name).ok_or_else(|| {
+                    Error::Model(format!("{}: no tensor '{name}' (a checkpoint of another config?)", weights.display()))
+                })?;
                 v.set(t).map_err(|e| Error::Model(format!("{}: '{name}': {e}", weights.display())))?;
             }
         }

@@ -72,7 +72,8 @@ mod tests {
 
     #[test]
     fn gate_recursion_by_hand() {
-        let p = GateParams { eta_ne: 0.9, gamma_ne: 0.1, eta_5ht: 0.9, gamma_5ht: 0.1, w_5ht: 1.0, w_ne: 1.0, bias: 0.0 };
+        let p =
+            GateParams { eta_ne: 0.9, gamma_ne: 0.1, eta_5ht: 0.9, gamma_5ht: 0.1, w_5ht: 1.0, w_ne: 1.0, bias: 0.0 };
         // From 0.5 / 0.5 with Fear 0.8: NE = 0.45 + 0.08 = 0.53, 5HT = 0.45 + 0.02 = 0.47,
         // g = sigmoid(-0.06) = 1 / (1 + e^0.06) = 0.4850044...
         let (s, g) = gate_step(&p, Signals::default(), 0.8);

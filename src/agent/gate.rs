@@ -35,12 +35,21 @@ impl Gate {
         let (w0, b0) = (cfg.gate_w_init as f32, cfg.gate_bias_init as f32);
         let mut params = Params::default();
         let mut raw = Vec::new();
-        for (name, v) in [("eta_ne", e0), ("gamma_ne", g0), ("eta_5ht", e0), ("gamma_5ht", g0), ("w_5ht", w0), ("w_ne", w0), ("bias", b0)] {
+        for (name, v) in [
+            ("eta_ne", e0),
+            ("gamma_ne", g0),
+            ("eta_5ht", e0),
+            ("gamma_5ht", g0),
+            ("w_5ht", w0),
+            ("w_ne", w0),
+            ("bias", b0),
+        ] {
             raw.push(vb.scalar(name, v, &mut params)?);
         }
         let raw: [Var; 7] = raw.try_into().map_err(|_| candle_core::Error::Msg("gate".into()))?;
         let opt = adamw(params.vars(), cfg.lr_gate)?;
-        let values = GateParams { eta_ne: 0.0, gamma_ne: 0.0, eta_5ht: 0.0, gamma_5ht: 0.0, w_5ht: 1.0, w_ne: 1.0, bias: 0.0 };
+        let values =
+            GateParams { eta_ne: 0.0, gamma_ne: 0.0, eta_5ht: 0.0, gamma_5ht: 0.0, w_5ht: 1.0, w_ne: 1.0, bias: 0.0 };
         let mut gate = Gate { raw, params, values, signals: Signals::default(), opt };
         gate.refresh()?;
         Ok(gate)
@@ -48,8 +57,17 @@ impl Gate {
 
     /// Reads eq (4)'s parameters out of their raw variables.
     pub fn refresh(&mut self) -> Result<()> {
-        let v: Vec<f64> = self.raw.iter().map(|r| r.as_tensor().to_scalar::<f32>().map(|x| x as f64)).collect::<Result<_>>()?;
-        self.values = GateParams { eta_ne: sigmoid(v[0]), gamma_ne: sigmoid(v[1]), eta_5ht: sigmoid(v[2]), gamma_5ht: sigmoid(v[3]), w_5ht: v[4], w_ne: v[5], bias: v[6] };
+        let v: Vec<f64> =
+            self.raw.iter().map(|r| r.as_tensor().to_scalar::<f32>().map(|x| x as f64)).collect::<Result<_>>()?;
+        self.values = GateParams {
+            eta_ne: sigmoid(v[0]),
+            gamma_ne: sigmoid(v[1]),
+            eta_5ht: sigmoid(v[2]),
+            gamma_5ht: sigmoid(v[3]),
+            w_5ht: v[4],
+            w_ne: v[5],
+            bias: v[6],
+        };
         Ok(())
     }
 
@@ -94,7 +112,8 @@ impl Gate {
             return Ok(None);
         }
         let start = signals_after(&self.values, prefix.iter().map(|f| *f as f64));
-        gate_loss(&self.tensors(), start, &seg, [cfg.gate_w_safe, cfg.gate_w_reward, cfg.gate_w_ne, cfg.gate_w_5ht]).map(Some)
+        gate_loss(&self.tensors(), start, &seg, [cfg.gate_w_safe, cfg.gate_w_reward, cfg.gate_w_ne, cfg.gate_w_5ht])
+            .map(Some)
     }
 
     /// Steps the optimiser on `grads` and reads the new parameters out.

@@ -9,14 +9,16 @@ use candle_core::{Result, Tensor};
 use candle_nn::{AdamW, Optimizer};
 
 use super::config::AgentConfig;
-use super::nets::{gaussian_kl, mean_penalty, repeat_rows, sample_tanh_gaussian, tanh_gaussian_log_prob, vec_of, Actor, Critics};
+use super::nets::{
+    gaussian_kl, mean_penalty, repeat_rows, sample_tanh_gaussian, tanh_gaussian_log_prob, vec_of, Actor, Critics,
+};
 use super::params::{NetSpec, Params, Vb};
 use super::{adamw, Online, PolicyStep, Switches, ACTION_DIM};
 use crate::agent::buffer::{Batch, ReplayBuffer, Rows};
 use crate::agent::losses::{ensemble_mse, td_targets};
 use crate::agent::posterior::{advantages, fear_cost, fit_eta_batch, posterior_weights, update_lambda, weight_entropy};
-use crate::env::Action;
 use crate::env::observation::OBS_DIM;
+use crate::env::Action;
 use crate::profile::Phase;
 use crate::rng::Rng;
 
@@ -103,18 +105,32 @@ impl LongTermPolicy {
     /// (candidate 0 is the prior action), [N_c, A], detached.
     pub fn sample_candidates(&self, s: &[f32], nc: usize, rng: &mut Rng) -> Result<Tensor> {
         let (mu, ls) = self.actor.dist(&state_rows(s)?)?;
-        sample_tanh_gaussian(&mu.broadcast_as((nc, ACTION_DIM))?.contiguous()?, &ls.broadcast_as((nc, ACTION_DIM))?.contiguous()?, rng)
+        sample_tanh_gaussian(
+            &mu.broadcast_as((nc, ACTION_DIM))?.contiguous()?,
+            &ls.broadcast_as((nc, ACTION_DIM))?.contiguous()?,
+            rng,
+        )
     }
 
     /// Eq (5)-(6) and the advantages of eq (9) for M states' candidates (M x N_c rows,
     /// state-major): (Psi, Q_R - lambda Psi) per candidate.
-    pub fn advantages_of(&self, states: &[f32], candidates: &Tensor, fears: &[f64], cfg: &AgentConfig, sw: &Switches) -> Result<(Vec<f64>, Vec<f64>)> {
+    pub fn advantages_of(
+        &self,
+        states: &[f32],
+        candidates: &Tensor,
+        fears: &[f64],
+        cfg: &AgentConfig,
+        sw: &Switches,
+    ) -> Result<(Vec<f64>, Vec<f64>)> {
         let n = candidates.dim(0)?;
         let m = states.len() / OBS_DIM;
         let s_rep = repeat_rows(&state_rows(states)?, n / m)?;
-        let q_r: Vec<f64> = vec_of(&self.reward_critics.mean_q(&s_rep, candidates)?)?.into_iter().map(f64::from).collect();
-        let q_c: Vec<f64> = vec_of(&self.cost_critics.mean_q(&s_rep, candidates)?)?.into_iter().map(f64::from).collect();
-        let psi: Vec<f64> = q_c.iter().zip(fears).map(|(c, f)| fear_cost(*c, *f, cfg.phi, cfg.gamma, sw.fear_in_cost)).collect();
+        let q_r: Vec<f64> =
+            vec_of(&self.reward_critics.mean_q(&s_rep, candidates)?)?.into_iter().map(f64::from).collect();
+        let q_c: Vec<f64> =
+            vec_of(&self.cost_critics.mean_q(&s_rep, candidates)?)?.into_iter().map(f64::from).collect();
+        let psi: Vec<f64> =
+            q_c.iter().zip(fears).map(|(c, f)| fear_cost(*c, *f, cfg.phi, cfg.gamma, sw.fear_in_cost)).collect();
         let lambda = if sw.fear_cost_multiplier { self.lambda } else { 0.0 };
         Ok((psi.clone(), advantages(&q_r, &psi, lambda)))
     }
@@ -127,7 +143,15 @@ impl LongTermPolicy {
     /// Fear shared by a state's candidates cancels in its weights (eq 9's softmax), so it moves
     /// only lambda's E_q[Psi]. Returns (the states, their candidates, their Fear), the current
     /// state's first.
-    fn e_step_batch(&self, s: &[f32], candidates: &Tensor, fears: &[f64], cfg: &AgentConfig, buffer: &ReplayBuffer, rng: &mut Rng) -> Result<(Vec<f32>, Tensor, Vec<f64>)> {
+    fn e_step_batch(
+        &self,
+        s: &[f32],
+        candidates: &Tensor,
+        fears: &[f64],
+        cfg: &AgentConfig,
+        buffer: &ReplayBuffer,
+        rng: &mut Rng,
+    ) -> Result<(Vec<f32>, Tensor, Vec<f64>)> {
         let batch = buffer.sample(cfg.online_batch, Rows::All, rng);
         if batch.len == 0 {
             return Ok((s.to_vec(), candidates.clone(), fears.to_vec()));
@@ -144,7 +168,13 @@ impl LongTermPolicy {
 
     /// Eq (6)-(11) for the current state and candidates: the executed action and what the
     /// step computed.
-    pub fn step(&mut self, s: &[f32], candidates: &Tensor, fears: &[f64], on: &mut Online) -> Result<(Action, PolicyStep)> {
+    pub fn step(
+        &mut self,
+        s: &[f32],
+        candidates: &Tensor,
+        fears: &[f64],
+        on: &mut Online,
+    ) -> Result<(Action, PolicyStep)> {
         let (cfg, sw) = (on.cfg, on.switches);
         let nc = candidates.dim(0)?;
         let t = Instant::now();
@@ -152,8 +182,11 @@ impl LongTermPolicy {
         // trained (Section 3.4's order), and never in evaluation.
         let learn = on.learning && on.stage.m_step;
         // The E-step's states: the current one, and while learning buffer states too (eq 11).
-        let (states, cands, all_fears) =
-            if learn { self.e_step_batch(s, candidates, fears, cfg, on.buffer, on.rng)? } else { (s.to_vec(), candidates.clone(), fears.to_vec()) };
+        let (states, cands, all_fears) = if learn {
+            self.e_step_batch(s, candidates, fears, cfg, on.buffer, on.rng)?
+        } else {
+            (s.to_vec(), candidates.clone(), fears.to_vec())
+        };
         let (psi, adv) = self.advantages_of(&states, &cands, &all_fears, cfg, sw)?;
         let per_state: Vec<&[f64]> = adv.chunks(nc).collect();
         if sw.kl_weight.is_some() && learn {
@@ -167,7 +200,8 @@ impl LongTermPolicy {
         }
         let t = on.profile.lap(Phase::EStep, t);
         // The M-step waits for the critics it reads (Section 3.4's order, `training_stage`).
-        let actor_loss = if learn { Some(self.m_step(&states, &cands, &w, sw.kl_weight.unwrap_or(0.0), cfg)?) } else { None };
+        let actor_loss =
+            if learn { Some(self.m_step(&states, &cands, &w, sw.kl_weight.unwrap_or(0.0), cfg)?) } else { None };
         let t = on.profile.lap(Phase::MStep, t);
         let step = PolicyStep::Long { weight_entropy: weight_entropy(&w[..nc]), weights: w[..nc].to_vec(), actor_loss };
         // The executed action: sampled from the updated policy theta_t (its mean when frozen).
@@ -180,7 +214,14 @@ impl LongTermPolicy {
     /// Eq (11), one gradient step: -(1/M) sum_s sum_i w_si log pi_theta(a_si | s) + beta_KL
     /// KL(pi_theta || pi_old) at the M states `s` (back to back; `candidates` and `w` are M x N_c,
     /// state-major, each state's weights summing to 1). Returns the loss before the step.
-    pub fn m_step(&mut self, s: &[f32], candidates: &Tensor, w: &[f64], kl_weight: f64, cfg: &AgentConfig) -> Result<f64> {
+    pub fn m_step(
+        &mut self,
+        s: &[f32],
+        candidates: &Tensor,
+        w: &[f64],
+        kl_weight: f64,
+        cfg: &AgentConfig,
+    ) -> Result<f64> {
         let n = candidates.dim(0)?;
         let m = s.len() / OBS_DIM;
         let st = state_rows(s)?;
@@ -212,7 +253,10 @@ impl LongTermPolicy {
         let qc_next: Vec<f32> = self.cost_target.mean_q(&s2, &a2)?.to_vec1()?;
         let yr = Tensor::from_vec(td_targets(&lb.r, &lb.done, &qr_next, gamma), lb.len, dev)?;
         let yc = Tensor::from_vec(td_targets(&lb.c, &lb.done, &qc_next, gamma), lb.len, dev)?;
-        Ok(CriticLoss { reward: ensemble_mse(&self.reward_critics.q(&s, &a)?, &yr)?, cost: ensemble_mse(&self.cost_critics.q(&s, &a)?, &yc)? })
+        Ok(CriticLoss {
+            reward: ensemble_mse(&self.reward_critics.q(&s, &a)?, &yr)?,
+            cost: ensemble_mse(&self.cost_critics.q(&s, &a)?, &yc)?,
+        })
     }
 
     /// Steps the critics' optimiser on `grads` and moves the targets towards the critics.

@@ -57,7 +57,8 @@ pub struct GateTensors<'a> {
 /// the four targets, weighted by `w` = (safe, reward, NE, 5-HT), mean over the window's steps.
 pub fn gate_loss(p: &GateTensors, start: Signals, window: &[&Row], w: [f64; 4]) -> Result<Tensor> {
     let sig = |t: &Tensor| candle_nn::ops::sigmoid(t);
-    let (eta_ne, gamma_ne, eta_5ht, gamma_5ht) = (sig(p.raw_eta_ne)?, sig(p.raw_gamma_ne)?, sig(p.raw_eta_5ht)?, sig(p.raw_gamma_5ht)?);
+    let (eta_ne, gamma_ne, eta_5ht, gamma_5ht) =
+        (sig(p.raw_eta_ne)?, sig(p.raw_gamma_ne)?, sig(p.raw_eta_5ht)?, sig(p.raw_gamma_5ht)?);
     let dev = p.raw_eta_ne.device();
     let mut ne = Tensor::new(start.ne as f32, dev)?;
     let mut sh = Tensor::new(start.serotonin as f32, dev)?;
@@ -68,7 +69,8 @@ pub fn gate_loss(p: &GateTensors, start: Signals, window: &[&Row], w: [f64; 4]) 
         sh = ((&eta_5ht * &sh)? + (&gamma_5ht * (1.0 - f))?)?;
         let g = sig(&((p.w_5ht * &sh)? - (p.w_ne * &ne)? + p.bias)?)?;
         let [t_safe, t_reward, t_ne, t_5ht] = gate_targets(row);
-        let term = ((((g.affine(1.0, -t_safe as f64)?.sqr()? * w[0])? + (g.affine(1.0, -t_reward as f64)?.sqr()? * w[1])?)?
+        let term = ((((g.affine(1.0, -t_safe as f64)?.sqr()? * w[0])?
+            + (g.affine(1.0, -t_reward as f64)?.sqr()? * w[1])?)?
             + (ne.affine(1.0, -t_ne as f64)?.sqr()? * w[2])?)?
             + (sh.affine(1.0, -t_5ht as f64)?.sqr()? * w[3])?)?;
         total = (total + term)?;
@@ -104,7 +106,7 @@ mod tests {
     fn bce_by_hand() {
         // logit 0: ln 2 = 0.693147 whatever the target; logit 2, target 1: ln(1 + e^-2) = 0.126928.
         let v = bce_with_logits(&t(&[0.0, 2.0]), &t(&[0.0, 1.0])).unwrap().to_scalar::<f32>().unwrap();
-        assert!((v - (0.693_147 + 0.126_928) / 2.0).abs() < 1e-5, "{v}");
+        assert!((v - (std::f32::consts::LN_2 + 0.126_928) / 2.0).abs() < 1e-5, "{v}");
     }
 
     #[test]
@@ -149,7 +151,15 @@ mod tests {
         //      = 0.225645 + 0.000624 + 0.0225 + 0.0225 = 0.271269.
         let z = Tensor::new(0f32, &Device::Cpu).unwrap();
         let one = Tensor::new(1f32, &Device::Cpu).unwrap();
-        let p = GateTensors { raw_eta_ne: &z, raw_gamma_ne: &z, raw_eta_5ht: &z, raw_gamma_5ht: &z, w_5ht: &one, w_ne: &one, bias: &z };
+        let p = GateTensors {
+            raw_eta_ne: &z,
+            raw_gamma_ne: &z,
+            raw_eta_5ht: &z,
+            raw_gamma_5ht: &z,
+            w_5ht: &one,
+            w_ne: &one,
+            bias: &z,
+        };
         let r = row(true, false, 0.0, 0.4);
         let l = gate_loss(&p, Signals::default(), &[&r], [1.0; 4]).unwrap().to_scalar::<f32>().unwrap();
         assert!((l - 0.271_269).abs() < 1e-5, "{l}");

@@ -243,7 +243,11 @@ impl Agent {
     /// Section 3.4's training order: what trains at the current offline-update count.
     pub fn training_stage(&self) -> TrainingStage {
         let u = self.updates;
-        TrainingStage { gate: u >= self.cfg.gate_from_update, critics: u >= self.cfg.critics_from_update, m_step: u >= self.cfg.m_step_from_update }
+        TrainingStage {
+            gate: u >= self.cfg.gate_from_update,
+            critics: u >= self.cfg.critics_from_update,
+            m_step: u >= self.cfg.m_step_from_update,
+        }
     }
 
     /// Stops learning: from now on the agent acts with its frozen policy (evaluation episodes).
@@ -268,7 +272,12 @@ impl Agent {
     }
 
     /// Eq (5)-(6) and eq (9)'s advantages for M states' candidates: (Psi, advantage).
-    pub fn advantages_of(&mut self, states: &[f32], candidates: &Tensor, fears: &[f64]) -> Result<(Vec<f64>, Vec<f64>)> {
+    pub fn advantages_of(
+        &mut self,
+        states: &[f32],
+        candidates: &Tensor,
+        fears: &[f64],
+    ) -> Result<(Vec<f64>, Vec<f64>)> {
         self.long.advantages_of(states, candidates, fears, &self.cfg, &Switches::of(&self.cfg))
     }
 
@@ -286,7 +295,11 @@ impl Agent {
         let candidates = self.sample_candidates(&s)?;
         let t = self.profile.lap(Phase::Candidates, t);
         // 2. Scene imagination: Fear per candidate.
-        let imagined = if sw.imagination { self.imagine(&s, &candidates)? } else { vec![Imagined::default(); self.cfg.candidates] };
+        let imagined = if sw.imagination {
+            self.imagine(&s, &candidates)?
+        } else {
+            vec![Imagined::default(); self.cfg.candidates]
+        };
         let fears: Vec<f64> = imagined.iter().map(|x| x.fear).collect();
         let t = self.profile.lap(Phase::Imagination, t);
         // 3. Policy selection.
@@ -295,7 +308,15 @@ impl Agent {
         let (ne, serotonin) = (self.gate.signals.ne, self.gate.signals.serotonin);
         // 4. The selected policy acts.
         let stage = self.training_stage();
-        let mut on = Online { cfg: &self.cfg, switches: &sw, stage, learning: self.learning, buffer: &self.buffer, rng: &mut self.rng, profile: &mut self.profile };
+        let mut on = Online {
+            cfg: &self.cfg,
+            switches: &sw,
+            stage,
+            learning: self.learning,
+            buffer: &self.buffer,
+            rng: &mut self.rng,
+            profile: &mut self.profile,
+        };
         let (action, policy) = if long {
             self.long.step(&s, &candidates, &fears, &mut on)?
         } else {
@@ -326,15 +347,26 @@ impl crate::episode::Policy for Agent {
     fn start_episode(&mut self) {
         Agent::start_episode(self);
     }
-    fn act(&mut self, obs: &Observation, limits: &crate::episode::EgoLimits) -> crate::Result<crate::episode::Decision> {
+    fn act(
+        &mut self,
+        obs: &Observation,
+        limits: &crate::episode::EgoLimits,
+    ) -> crate::Result<crate::episode::Decision> {
         let (action, trace) = Agent::act(self, obs, limits.max_brake)?;
         Ok(crate::episode::Decision { action, trace: Some(trace), signals: Vec::new() })
     }
     fn schedule(&self) -> Option<crate::episode::UpdateSchedule> {
         Some(Agent::schedule(self))
     }
-    fn remember(&mut self, prev: &Observation, d: &crate::episode::Decision, t: &crate::env::Transition, limits: &crate::episode::EgoLimits) -> crate::Result<usize> {
-        let trace = d.trace.as_ref().ok_or_else(|| crate::Error::Model("Brain-SAD remembers only its own decisions".into()))?;
+    fn remember(
+        &mut self,
+        prev: &Observation,
+        d: &crate::episode::Decision,
+        t: &crate::env::Transition,
+        limits: &crate::episode::EgoLimits,
+    ) -> crate::Result<usize> {
+        let trace =
+            d.trace.as_ref().ok_or_else(|| crate::Error::Model("Brain-SAD remembers only its own decisions".into()))?;
         Ok(Agent::remember(self, prev, trace, t, limits.max_brake)?)
     }
     fn update(&mut self) -> crate::Result<crate::agent::offline::LossTrace> {

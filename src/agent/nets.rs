@@ -43,7 +43,9 @@ impl EnsembleMlp {
         while vb.contains(&format!("l{}.weight", layers.len())) {
             layers.push(EnsembleLinear::new(&vb.pp(&format!("l{}", layers.len())), p)?);
         }
-        let first = layers.first().ok_or_else(|| candle_core::Error::Msg(format!("no layers drawn for '{}'", vb.path("l0"))))?;
+        let first = layers
+            .first()
+            .ok_or_else(|| candle_core::Error::Msg(format!("no layers drawn for '{}'", vb.path("l0"))))?;
         Ok(EnsembleMlp { members: first.w.dims()[0], layers })
     }
     /// Input and output widths.
@@ -107,7 +109,12 @@ impl Normaliser {
             return Self::identity(dim);
         }
         let mean: Vec<f32> = sum.iter().map(|s| (s / n) as f32).collect();
-        let std = sq.iter().zip(&mean).map(|(q, m)| ((q / n - (*m as f64).powi(2)).max(0.0).sqrt()) as f32).map(|sd| sd.max(floor)).collect();
+        let std = sq
+            .iter()
+            .zip(&mean)
+            .map(|(q, m)| ((q / n - (*m as f64).powi(2)).max(0.0).sqrt()) as f32)
+            .map(|sd| sd.max(floor))
+            .collect();
         Normaliser { mean, std }
     }
     pub fn tensors(&self, dev: &Device) -> Result<(Tensor, Tensor)> {
@@ -313,7 +320,8 @@ mod tests {
         let dev = Device::Cpu;
         let mut p = Params::default();
         let mut rng = Rng::new(1);
-        let init = InitialWeights::draw(&[NetSpec { name: "l", members: 2, sizes: vec![3, 1] }], &mut rng, &dev).unwrap();
+        let init =
+            InitialWeights::draw(&[NetSpec { name: "l", members: 2, sizes: vec![3, 1] }], &mut rng, &dev).unwrap();
         let l = EnsembleLinear::new(&init.vb().pp("l").pp("l0"), &mut p).unwrap();
         let x = Tensor::from_vec(vec![1f32, 0., 0., 0., 1., 0.], (2, 1, 3), &dev).unwrap();
         let y = l.forward(&x).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();

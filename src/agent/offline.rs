@@ -75,7 +75,13 @@ fn value(t: &Tensor) -> Result<f64> {
 impl Agent {
     /// Stores the transition made by `act`, then runs an offline update when the schedule
     /// says one is due (the episode loop's two learning steps, for callers outside it).
-    pub fn observe(&mut self, prev: &Observation, trace: &StepTrace, t: &Transition, max_brake: f64) -> Result<Option<LossTrace>> {
+    pub fn observe(
+        &mut self,
+        prev: &Observation,
+        trace: &StepTrace,
+        t: &Transition,
+        max_brake: f64,
+    ) -> Result<Option<LossTrace>> {
         let stored = self.remember(prev, trace, t, max_brake)?;
         if self.schedule().due(stored) {
             return Ok(Some(self.timed_update()?));
@@ -91,7 +97,8 @@ impl Agent {
     /// Stores the transition made by `act`; returns the transitions stored in the agent's life.
     pub fn remember(&mut self, prev: &Observation, trace: &StepTrace, t: &Transition, max_brake: f64) -> Result<usize> {
         let start = std::time::Instant::now();
-        let bound_next = super::short_term::bound_of(&t.obs, max_brake, &self.cfg).map(|b| b as f32).unwrap_or(NO_BOUND);
+        let bound_next =
+            super::short_term::bound_of(&t.obs, max_brake, &self.cfg).map(|b| b as f32).unwrap_or(NO_BOUND);
         self.buffer.push(Row {
             s: prev.state,
             a: trace.action,
@@ -164,7 +171,11 @@ impl Agent {
         (trace.model_nll, trace.model_bce) = (value(&m.nll)?, value(&m.bce)?);
         let model = (m.nll + (m.bce * cfg.col_weight)?)?;
         // Eq (17): the gate along a window of a stored episode (only when the gate is learned).
-        let gate = if stage.gate && sw.learned_gate { self.gate.loss(&batches.segment, &batches.segment_prefix, &cfg)? } else { None };
+        let gate = if stage.gate && sw.learned_gate {
+            self.gate.loss(&batches.segment, &batches.segment_prefix, &cfg)?
+        } else {
+            None
+        };
         trace.gate = gate.as_ref().map(value).transpose()?.unwrap_or(f64::NAN);
         // Eq (18): the reward and cost critics on long-term rows.
         let long = if stage.critics && batches.long.len > 0 {
@@ -187,7 +198,12 @@ impl Agent {
             None => (None, None),
         };
         // Eq (20): L = lambda_1 L_model + lambda_2 L_gate + lambda_3 L_long + lambda_4 L_short.
-        let total = weighted_sum([(Some(model), cfg.w_model), (gate, cfg.w_gate), (long, cfg.w_long_critic), (short_critic, cfg.w_short)])?;
+        let total = weighted_sum([
+            (Some(model), cfg.w_model),
+            (gate, cfg.w_gate),
+            (long, cfg.w_long_critic),
+            (short_critic, cfg.w_short),
+        ])?;
         trace.total = value(&total)?;
         // Both gradient sets first, then the steps: the actor's critic-to-actor gradient is
         // taken against the critic as it was when the loss was computed.

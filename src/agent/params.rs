@@ -117,7 +117,11 @@ impl<'a> Vb<'a> {
     /// The drawn tensor `name` as a new trainable variable, recorded in `params`.
     pub fn var(&self, name: &str, params: &mut Params) -> Result<Var> {
         let path = self.path(name);
-        let t = self.init.tensors.get(&path).ok_or_else(|| candle_core::Error::Msg(format!("no initial weights drawn for '{path}'")))?;
+        let t = self
+            .init
+            .tensors
+            .get(&path)
+            .ok_or_else(|| candle_core::Error::Msg(format!("no initial weights drawn for '{path}'")))?;
         params.add(path, t)
     }
     /// A new trainable scalar `name` holding `value` (parameters that are not drawn).

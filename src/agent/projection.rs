@@ -106,7 +106,14 @@ mod tests {
     #[test]
     fn risk_set_filters_distance_approach_and_ttc() {
         let r = |dist, closing, deg: f64| RiskInput { dist, closing, bearing: deg.to_radians() };
-        let n = [r(12.0, 10.0, 0.0), r(40.0, 20.0, 0.0), r(10.0, -1.0, 0.0), r(20.0, 2.0, 0.0), r(8.0, 6.0, 180.0), r(8.0, 6.0, -120.0)];
+        let n = [
+            r(12.0, 10.0, 0.0),
+            r(40.0, 20.0, 0.0),
+            r(10.0, -1.0, 0.0),
+            r(20.0, 2.0, 0.0),
+            r(8.0, 6.0, 180.0),
+            r(8.0, 6.0, -120.0),
+        ];
         // (40, 20): beyond dist_r 30; (10, -1): receding; (20, 2): TTC 10 > 3; the two at 8 m
         // closing at 6 m/s (TTC 1.33 s) are behind and rear-right: not in the risk set.
         let d = risk_brake_demands(&n, 30.0, 3.0, 2.0);

@@ -12,8 +12,8 @@ use super::{adamw, Online, PolicyStep, ACTION_DIM};
 use crate::agent::buffer::{Batch, NO_BOUND};
 use crate::agent::losses::{ensemble_mse, mean_sq_dist, td_targets};
 use crate::agent::projection::{brake_bound, keep_on_road, project, risk_brake_demands, RiskInput};
-use crate::env::{Action, Observation};
 use crate::env::observation::{LATERAL, OBS_DIM};
+use crate::env::{Action, Observation};
 
 pub struct ShortTermPolicy {
     pub actor: ShortActor,
@@ -35,7 +35,12 @@ pub struct ShortLoss {
 
 /// Eq (12)-(15)'s normalised braking bound for an observation.
 pub fn bound_of(obs: &Observation, max_brake: f64, cfg: &AgentConfig) -> Option<f64> {
-    let n: Vec<RiskInput> = obs.neighbours.iter().filter(|n| n.id.is_some()).map(|n| RiskInput { dist: n.dist, closing: n.closing_speed, bearing: n.bearing }).collect();
+    let n: Vec<RiskInput> = obs
+        .neighbours
+        .iter()
+        .filter(|n| n.id.is_some())
+        .map(|n| RiskInput { dist: n.dist, closing: n.closing_speed, bearing: n.bearing })
+        .collect();
     brake_bound(&risk_brake_demands(&n, cfg.dist_risk, cfg.ttc_risk, cfg.dist_min), max_brake)
 }
 
@@ -49,12 +54,17 @@ impl ShortTermPolicy {
     /// The networks this part draws.
     pub fn nets(cfg: &AgentConfig) -> Vec<NetSpec> {
         let (s, a, h, n) = (OBS_DIM, ACTION_DIM, cfg.hidden, cfg.critics);
-        vec![Critics::spec("short_critics", n, s, a, h), Critics::spec("short_target", n, s, a, h), ShortActor::spec(s, a, h)]
+        vec![
+            Critics::spec("short_critics", n, s, a, h),
+            Critics::spec("short_target", n, s, a, h),
+            ShortActor::spec(s, a, h),
+        ]
     }
 
     /// From `vb` = the root (parameters `short_actor.*`, `short_critics.*`, `short_target.*`).
     pub fn new(cfg: &AgentConfig, vb: Vb) -> Result<Self> {
-        let (mut actor_params, mut critic_params, mut target_params) = (Params::default(), Params::default(), Params::default());
+        let (mut actor_params, mut critic_params, mut target_params) =
+            (Params::default(), Params::default(), Params::default());
         let critic = Critics::new(&vb.pp("short_critics"), &mut critic_params)?;
         let target = Critics::new(&vb.pp("short_target"), &mut target_params)?;
         target.net.copy_from(&critic.net)?;

@@ -60,7 +60,15 @@ impl WorldModel {
     /// Eq (2)-(3): `horizon`-step imagination from (s, a_i) for every candidate with all K
     /// members batched, the old policy `actor` acting at the imagined states: per candidate its
     /// Fear (weight `beta` on collision risk), mean p_col and mean sigma.
-    pub fn imagine(&self, s: &[f32], candidates: &Tensor, actor: &Actor, horizon: usize, beta: f64, rng: &mut Rng) -> Result<Vec<Imagined>> {
+    pub fn imagine(
+        &self,
+        s: &[f32],
+        candidates: &Tensor,
+        actor: &Actor,
+        horizon: usize,
+        beta: f64,
+        rng: &mut Rng,
+    ) -> Result<Vec<Imagined>> {
         let dev = candidates.device();
         let (k, n, l) = (self.model.net.members, candidates.dim(0)?, horizon);
         let (mean, std) = self.normaliser.tensors(dev)?;

@@ -9,13 +9,13 @@ use std::time::Instant;
 use candle_core::{Device, Tensor};
 use clap::Args;
 
-use crate::agent::{Agent, ACTION_DIM};
-use crate::agent::config::AgentConfig;
 use crate::agent::buffer::{Row, NO_BOUND};
+use crate::agent::config::AgentConfig;
+use crate::agent::posterior::{advantages, fear_cost, fit_eta, posterior_weights};
+use crate::agent::{Agent, ACTION_DIM};
+use crate::env::observation::{Neighbour, OBS_DIM};
 use crate::env::Observation;
 use crate::error::Result;
-use crate::env::observation::{Neighbour, OBS_DIM};
-use crate::agent::posterior::{advantages, fear_cost, fit_eta, posterior_weights};
 use crate::rng::Rng;
 
 #[derive(Args, Debug)]
@@ -67,7 +67,10 @@ pub fn run(args: &BenchAgentArgs) -> Result<()> {
     let dev = Device::Cpu;
     let cfg = AgentConfig::default();
     let (k, n, l, h) = (cfg.ensemble_size, cfg.candidates, cfg.horizon, cfg.hidden);
-    println!("bench agent: K = {k}, hidden = {h}, L = {l}, N_c = {n}, N_q = {}, batch = {}, threads = {}", cfg.critics, cfg.batch_size, args.threads);
+    println!(
+        "bench agent: K = {k}, hidden = {h}, L = {l}, N_c = {n}, N_q = {}, batch = {}, threads = {}",
+        cfg.critics, cfg.batch_size, args.threads
+    );
 
     // The plain matmul, for the machine's attainable GFLOP/s.
     let a = Tensor::randn(0f32, 1.0, (1024, 1024), &dev)?;
@@ -159,7 +162,11 @@ pub fn run(args: &BenchAgentArgs) -> Result<()> {
         Ok(text) => {
             let v: serde_json::Value = serde_json::from_str(&text).unwrap_or_default();
             let f = |k: &str| v.get(k).and_then(|x| x.as_f64()).unwrap_or(f64::NAN);
-            println!("  PyTorch {} (from {}):", v.get("torch").and_then(|x| x.as_str()).unwrap_or("?"), torch.display());
+            println!(
+                "  PyTorch {} (from {}):",
+                v.get("torch").and_then(|x| x.as_str()).unwrap_or("?"),
+                torch.display()
+            );
             println!("    1024^3 matmul {:.2} ms; imagination {:.2} ms (ours {:.2}); online step {:.2} ms (ours {:.2}); offline update {:.2} ms (ours {:.2})",
                 f("matmul_ms"), f("imagination_ms"), imagine * 1e3, f("online_ms"), online * 1e3, f("offline_ms"), offline * 1e3);
         }

@@ -11,14 +11,14 @@ use std::time::Instant;
 
 use clap::Args;
 
-use crate::env::Environment;
-use crate::episode::{run_episodes, Episodes, Mode, Quiet};
-use crate::profile::{Phase, Profile};
-use crate::error::{Error, Result};
-use crate::scene::prepare::{self, CustomEgo, EgoSource, PreparedScene};
 use crate::env::scripted::{Idm, Scripted};
 use crate::env::sumo::{self, Sumo};
 use crate::env::sumo_env::{EnvOptions, SumoEnv, DT};
+use crate::env::Environment;
+use crate::episode::{run_episodes, Episodes, Mode, Quiet};
+use crate::error::{Error, Result};
+use crate::profile::{Phase, Profile};
+use crate::scene::prepare::{self, CustomEgo, EgoSource, PreparedScene};
 
 #[derive(Args, Debug)]
 pub struct BenchEnvArgs {
@@ -106,7 +106,11 @@ fn python_comparator(sumo: &Sumo, scene: &PreparedScene, episodes: &[Episode], d
         )));
     }
     let text = String::from_utf8_lossy(&out.stdout);
-    let line = text.lines().rev().find(|l| l.starts_with("RESULT")).ok_or_else(|| Error::Usage(format!("no RESULT line from {}", script.display())))?;
+    let line = text
+        .lines()
+        .rev()
+        .find(|l| l.starts_with("RESULT"))
+        .ok_or_else(|| Error::Usage(format!("no RESULT line from {}", script.display())))?;
     let mut it = line.split_whitespace().skip(1);
     let steps: u64 = it.next().and_then(|s| s.parse().ok()).unwrap_or(0);
     let secs: f64 = it.next().and_then(|s| s.parse().ok()).unwrap_or(f64::NAN);
@@ -120,7 +124,8 @@ pub fn run(sumo_flag: Option<&Path>, args: &BenchEnvArgs) -> Result<()> {
         EgoSource::InRoutes { depart: Some(d), .. } => *d,
         _ => return Err(Error::Usage("bench env needs a scene whose ego has a fixed depart time".into())),
     };
-    let mut env = SumoEnv::new(&sumo, scene.clone(), EnvOptions { record_poses: !args.sensing_only, ..EnvOptions::default() })?;
+    let mut env =
+        SumoEnv::new(&sumo, scene.clone(), EnvOptions { record_poses: !args.sensing_only, ..EnvOptions::default() })?;
     let mut policy = Scripted::Idm { idm: Idm::default(), max_accel: env.max_accel(), max_brake: env.max_brake() };
 
     // (0) our environment: full observations (ego, sensing radius, every vehicle's pose),
@@ -160,7 +165,11 @@ pub fn run(sumo_flag: Option<&Path>, args: &BenchEnvArgs) -> Result<()> {
     match python_comparator(&sumo, &scene, &episodes, depart) {
         Ok((steps, secs)) => {
             let py_rate = steps as f64 / secs;
-            println!("  Python TraCI client, per-vehicle gets:  {:8.0} steps/s  ({:.3} ms/step)", py_rate, 1e3 / py_rate);
+            println!(
+                "  Python TraCI client, per-vehicle gets:  {:8.0} steps/s  ({:.3} ms/step)",
+                py_rate,
+                1e3 / py_rate
+            );
             println!("  brainsad vs Python client:              {:8.2}x  (target >= 2.5x)", ours_rate / py_rate);
         }
         Err(e) => println!("  Python TraCI client: not measured ({e})"),

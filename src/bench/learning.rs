@@ -81,7 +81,11 @@ pub fn windows(dir: &Path, size: u32) -> Result<Vec<Window>> {
         .with_columns([(col("episode") / w).alias("window")])
         .group_by([col("window")])
         .agg([
-            when(col("steer").lt(lit(0.0))).then(lit(0.0) - col("steer")).otherwise(col("steer")).mean().alias("abs_steer"),
+            when(col("steer").lt(lit(0.0)))
+                .then(lit(0.0) - col("steer"))
+                .otherwise(col("steer"))
+                .mean()
+                .alias("abs_steer"),
             col("lambda").cast(DataType::Float64).mean().alias("lambda"),
             col("eta").cast(DataType::Float64).mean().alias("eta"),
             col("weight_entropy").cast(DataType::Float64).mean().alias("weight_entropy"),
@@ -115,7 +119,9 @@ fn opt(v: Option<f64>, d: usize) -> String {
 /// SR (%) of a run's last `n` training episodes, and of its evaluation episodes.
 fn late_and_eval_sr(dir: &Path, n: u32) -> Result<(f64, Option<f64>)> {
     let sr = |eps: &DataFrame| -> f64 {
-        let c = eps.column("ending").ok().and_then(|c| c.str().ok().map(|s| s.iter().map(|x| (x == Some("success")) as u32 as f64).collect::<Vec<_>>()));
+        let c = eps.column("ending").ok().and_then(|c| {
+            c.str().ok().map(|s| s.iter().map(|x| (x == Some("success")) as u32 as f64).collect::<Vec<_>>())
+        });
         let v = c.unwrap_or_default();
         if v.is_empty() {
             0.0
@@ -126,7 +132,11 @@ fn late_and_eval_sr(dir: &Path, n: u32) -> Result<(f64, Option<f64>)> {
     let (_, eps) = crate::experiment::tables::read_run(dir)?;
     let late = eps.tail(Some(n as usize));
     let eval_dir = dir.join(EVAL_DIR);
-    let eval = if eval_dir.join(crate::experiment::tables::EPISODES_FILE).is_file() { Some(sr(&crate::experiment::tables::read_run(&eval_dir)?.1)) } else { None };
+    let eval = if eval_dir.join(crate::experiment::tables::EPISODES_FILE).is_file() {
+        Some(sr(&crate::experiment::tables::read_run(&eval_dir)?.1))
+    } else {
+        None
+    };
     Ok((sr(&late), eval))
 }
 
@@ -198,7 +208,18 @@ pub fn tabulate(planned: &[PlannedRun], size: u32) -> Result<(String, String)> {
 
 pub fn run(args: &BenchLearningArgs, sumo_flag: Option<&Path>) -> Result<()> {
     if !args.no_run {
-        let sweep = SweepArgs { spec: args.spec.clone(), jobs: args.jobs, rerun_failed: false, fail_fast: false, retries: 1, live: None, shard: None, backend: crate::experiment::sweep::Backend::Local, slurm: Default::default(), select: Default::default() };
+        let sweep = SweepArgs {
+            spec: args.spec.clone(),
+            jobs: args.jobs,
+            rerun_failed: false,
+            fail_fast: false,
+            retries: 1,
+            live: None,
+            shard: None,
+            backend: crate::experiment::sweep::Backend::Local,
+            slurm: Default::default(),
+            select: Default::default(),
+        };
         let s = crate::experiment::sweep::sweep(&sweep, sumo_flag)?;
         if s.interrupted {
             return Err(Error::Interrupted);
@@ -211,7 +232,13 @@ pub fn run(args: &BenchLearningArgs, sumo_flag: Option<&Path>) -> Result<()> {
         let p = out.join(name);
         std::fs::write(&p, text).map_err(|e| Error::io(&p, e))?;
     }
-    let report = crate::report::ReportArgs { spec: args.spec.clone(), format: vec!["md".into(), "csv".into(), "json".into()], out: Some(out.join("report")), recompute: false, select: Default::default() };
+    let report = crate::report::ReportArgs {
+        spec: args.spec.clone(),
+        format: vec!["md".into(), "csv".into(), "json".into()],
+        out: Some(out.join("report")),
+        recompute: false,
+        select: Default::default(),
+    };
     crate::report::report(&report)?;
     println!("{md}");
     println!("windows written to {}", out.join("windows.md").display());

@@ -12,8 +12,8 @@ use std::time::Instant;
 use clap::Args;
 
 use crate::error::{Error, Result};
-use crate::profile::{Phase, RunProfile};
 use crate::experiment::run::PROFILE;
+use crate::profile::{Phase, RunProfile};
 
 #[derive(Args, Debug)]
 pub struct BenchTrainArgs {
@@ -62,15 +62,37 @@ pub fn breakdown(p: &RunProfile, process_seconds: f64) -> String {
     let _ = writeln!(out, "|---|---|---|---|---|");
     for ph in Phase::ALL {
         let s = p.profile.seconds(ph);
-        let _ = writeln!(out, "| {} | {} | {:.2} | {:.3} | {:.1}% |", ph.name(), p.profile.count(ph), s, ms(s), 100.0 * s / p.train_seconds.max(1e-9));
+        let _ = writeln!(
+            out,
+            "| {} | {} | {:.2} | {:.3} | {:.1}% |",
+            ph.name(),
+            p.profile.count(ph),
+            s,
+            ms(s),
+            100.0 * s / p.train_seconds.max(1e-9)
+        );
     }
     let accounted = p.profile.total();
     let rest = p.train_seconds - accounted;
-    let _ = writeln!(out, "| (not in any phase) | | {:.2} | {:.3} | {:.1}% |", rest, ms(rest), 100.0 * rest / p.train_seconds.max(1e-9));
-    let _ = writeln!(out, "| **training round** | {} steps, {} episodes | {:.2} | {:.3} | 100% |", p.steps, p.episodes, p.train_seconds, ms(p.train_seconds));
+    let _ = writeln!(
+        out,
+        "| (not in any phase) | | {:.2} | {:.3} | {:.1}% |",
+        rest,
+        ms(rest),
+        100.0 * rest / p.train_seconds.max(1e-9)
+    );
+    let _ = writeln!(
+        out,
+        "| **training round** | {} steps, {} episodes | {:.2} | {:.3} | 100% |",
+        p.steps,
+        p.episodes,
+        p.train_seconds,
+        ms(p.train_seconds)
+    );
     let agent: f64 = Phase::ALL.iter().filter(|ph| ph.is_agent()).map(|ph| p.profile.seconds(*ph)).sum();
     let env = p.profile.seconds(Phase::Environment) + p.profile.seconds(Phase::Reset);
-    let writers = p.profile.seconds(Phase::Tables) + p.profile.seconds(Phase::Trace) + p.profile.seconds(Phase::Progress);
+    let writers =
+        p.profile.seconds(Phase::Tables) + p.profile.seconds(Phase::Trace) + p.profile.seconds(Phase::Progress);
     let _ = writeln!(
         out,
         "\nAgent {:.3} ms a step, environment (SUMO + TraCI, resets included) {:.3} ms, writers {:.3} ms ({:.1}% of a step), outside the agent and SUMO {:.1}%. {:.0} steps a second. The run's wall time {:.2} s (start-up and metrics included), this process {:.2} s.",
@@ -115,10 +137,12 @@ pub fn run(args: &BenchTrainArgs, sumo_flag: Option<&Path>) -> Result<()> {
     let spec_path = base.join("bench-train.yaml");
     std::fs::write(&spec_path, spec_text(args, &base.join("runs"))).map_err(|e| Error::io(&spec_path, e))?;
     let (_, runs) = crate::experiment::spec::load(&spec_path)?;
-    let run = runs.into_iter().next().ok_or_else(|| Error::Usage("bench train: the spec expanded into no run".into()))?;
+    let run =
+        runs.into_iter().next().ok_or_else(|| Error::Usage("bench train: the spec expanded into no run".into()))?;
     let dir = base.join("runs").join(run.dir_name());
     let stop = AtomicBool::new(false);
-    let progress = |done: u32, total: u32, sr: f64| eprintln!("bench train: episode {done}/{total}, SR so far {:.0}%", 100.0 * sr);
+    let progress =
+        |done: u32, total: u32, sr: f64| eprintln!("bench train: episode {done}/{total}, SR so far {:.0}%", 100.0 * sr);
     crate::experiment::run::execute(&run, &dir, &sumo, &progress, &stop, None)?;
     let p = dir.join(PROFILE);
     let text = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
@@ -131,8 +155,14 @@ pub fn run(args: &BenchTrainArgs, sumo_flag: Option<&Path>) -> Result<()> {
         }
     };
     let jobs = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
-    let sizes = if args.small { "the learning benchmark's sizes (K 3, L 3, N_c 16, hidden 64)" } else { "the default sizes" };
-    println!("# bench train: scene {}, {} episodes, combo-01-full at {sizes}, trace {}\n", args.scene, args.episodes, if args.trace { "on" } else { "off" });
+    let sizes =
+        if args.small { "the learning benchmark's sizes (K 3, L 3, N_c 16, hidden 64)" } else { "the default sizes" };
+    println!(
+        "# bench train: scene {}, {} episodes, combo-01-full at {sizes}, trace {}\n",
+        args.scene,
+        args.episodes,
+        if args.trace { "on" } else { "off" }
+    );
     println!("{}", breakdown(&prof, process.elapsed().as_secs_f64()));
     let spe = prof.steps as f64 / prof.episodes.max(1) as f64;
     let name = args.project.display();

@@ -7,13 +7,13 @@ use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
-use crate::env::Environment;
-use crate::error::{Error, Result};
-use crate::scene::prepare::{self, CustomEgo};
-use crate::scene;
 use crate::env::scripted::{Idm, Scripted, SplitMix64};
 use crate::env::sumo::{self, Sumo};
 use crate::env::sumo_env::{EnvOptions, SumoEnv};
+use crate::env::Environment;
+use crate::error::{Error, Result};
+use crate::scene;
+use crate::scene::prepare::{self, CustomEgo};
 
 #[derive(Parser, Debug)]
 #[command(name = "brainsad", version, about = "Brain-SAD safe-driving RL on SUMO: scenes, rollouts, benchmarks")]
@@ -129,7 +129,8 @@ pub enum BenchCommand {
 /// Parses `--action "s,a"`.
 pub fn parse_action(s: &str) -> Result<[f32; 2]> {
     let parts: Vec<&str> = s.split(',').map(str::trim).collect();
-    let bad = || Error::Usage(format!("--action '{s}': expected 'steer,accel' with both in [-1, 1], e.g. --action 0,0.5"));
+    let bad =
+        || Error::Usage(format!("--action '{s}': expected 'steer,accel' with both in [-1, 1], e.g. --action 0,0.5"));
     if parts.len() != 2 {
         return Err(bad());
     }
@@ -223,7 +224,9 @@ fn rollout(sumo_flag: Option<&std::path::Path>, args: RolloutArgs) -> Result<()>
     let mut policy = match args.policy {
         PolicyKind::Constant => Scripted::Constant(action),
         PolicyKind::Random => Scripted::Random(SplitMix64::new(args.seed)),
-        PolicyKind::Idm => Scripted::Idm { idm: Idm::default(), max_accel: env.max_accel(), max_brake: env.max_brake() },
+        PolicyKind::Idm => {
+            Scripted::Idm { idm: Idm::default(), max_accel: env.max_accel(), max_brake: env.max_brake() }
+        }
         PolicyKind::Cautious => Scripted::Idm {
             idm: Idm { yield_oncoming: true, ..Idm::default() },
             max_accel: env.max_accel(),

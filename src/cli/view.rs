@@ -62,7 +62,11 @@ pub fn resolve(target: &Path) -> Result<Vec<PathBuf>> {
         return Ok(vec![own]);
     }
     let mut files: Vec<PathBuf> = if target.is_dir() {
-        crate::experiment::run::find_runs(target).into_iter().map(|d| d.join(crate::experiment::trace::TRACE_FILE)).filter(|f| f.is_file()).collect()
+        crate::experiment::run::find_runs(target)
+            .into_iter()
+            .map(|d| d.join(crate::experiment::trace::TRACE_FILE))
+            .filter(|f| f.is_file())
+            .collect()
     } else {
         Vec::new()
     };
@@ -90,7 +94,8 @@ fn listing(files: &[PathBuf]) -> Result<String> {
                 let _ = writeln!(out, "    {k:24} {v}");
             }
             for (entity, s) in &r.entities {
-                let timelines: Vec<&str> = s.timelines.iter().filter(|t| *t != "log_time").map(String::as_str).collect();
+                let timelines: Vec<&str> =
+                    s.timelines.iter().filter(|t| *t != "log_time").map(String::as_str).collect();
                 let stat = if s.is_static { format!(" (+{} static)", s.static_rows) } else { String::new() };
                 let _ = writeln!(out, "    {entity:38} {:6} rows{stat}  {}", s.rows, timelines.join(", "));
             }
@@ -109,7 +114,12 @@ pub fn view(args: &ViewArgs) -> Result<()> {
     }
     let Some(v) = viewer() else {
         let then = match files.first() {
-            Some(f) => format!(" (or `{}/bin/rerun {}`); `brainsad view {} --print` lists the recording without a viewer", viewer_venv().display(), f.display(), f.display()),
+            Some(f) => format!(
+                " (or `{}/bin/rerun {}`); `brainsad view {} --print` lists the recording without a viewer",
+                viewer_venv().display(),
+                f.display(),
+                f.display()
+            ),
             None => String::new(),
         };
         return Err(Error::Usage(format!(
@@ -127,9 +137,15 @@ pub fn view(args: &ViewArgs) -> Result<()> {
         ),
     }
     if args.live {
-        eprintln!("viewer listening on {}: run `brainsad sweep <spec> --live` now", crate::experiment::trace::DEFAULT_LIVE_URL);
+        eprintln!(
+            "viewer listening on {}: run `brainsad sweep <spec> --live` now",
+            crate::experiment::trace::DEFAULT_LIVE_URL
+        );
     }
-    let status = std::process::Command::new(&v).args(&files).status().map_err(|e| Error::Usage(format!("{} failed to start: {e}", v.display())))?;
+    let status = std::process::Command::new(&v)
+        .args(&files)
+        .status()
+        .map_err(|e| Error::Usage(format!("{} failed to start: {e}", v.display())))?;
     if !status.success() {
         return Err(Error::Usage(format!("{} exited with {status}", v.display())));
     }

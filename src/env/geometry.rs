@@ -112,7 +112,12 @@ impl OrientedBox {
         let hw = 0.5 * width;
         let (nx, ny) = (-s * hw, c * hw);
         OrientedBox {
-            corners: [(front.0 + nx, front.1 + ny), (rear.0 + nx, rear.1 + ny), (rear.0 - nx, rear.1 - ny), (front.0 - nx, front.1 - ny)],
+            corners: [
+                (front.0 + nx, front.1 + ny),
+                (rear.0 + nx, rear.1 + ny),
+                (rear.0 - nx, rear.1 - ny),
+                (front.0 - nx, front.1 - ny),
+            ],
             axes: [(c, s), (-s, c)],
         }
     }
@@ -223,7 +228,15 @@ mod tests {
     #[test]
     fn front_bumper_to_centre() {
         // Heading north (SUMO 0 deg), front bumper at (0, 10), length 5: centre at (0, 7.5).
-        let v = traci::VehicleState { id: "v".into(), x: 0.0, y: 10.0, angle_deg: 0.0, speed: 1.0, length: 5.0, width: 2.0 };
+        let v = traci::VehicleState {
+            id: "v".into(),
+            x: 0.0,
+            y: 10.0,
+            angle_deg: 0.0,
+            speed: 1.0,
+            length: 5.0,
+            width: 2.0,
+        };
         let p = Pose::from_sumo(&v);
         assert!(p.x.abs() < 1e-12 && (p.y - 7.5).abs() < 1e-12);
     }

@@ -13,10 +13,10 @@ pub mod scripted;
 pub mod sumo;
 pub mod sumo_env;
 
-use crate::error::Result;
 use crate::env::geometry::Pose;
 use crate::env::observation::{Neighbour, N_SECTORS, OBS_DIM};
 pub use crate::env::reward::Ending;
+use crate::error::Result;
 
 /// Action = (steer, vertical acceleration), each in [-1, 1]. Steer: negative = left.
 pub type Action = [f32; 2];

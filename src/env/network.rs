@@ -195,7 +195,8 @@ impl Network {
                 break; // a malformed network: never loop
             }
             chain.push(lane);
-            via = self.leaving(&v).find(|n| n.to == c.to).or_else(|| self.leaving(&v).next()).and_then(|n| n.via.clone());
+            via =
+                self.leaving(&v).find(|n| n.to == c.to).or_else(|| self.leaving(&v).next()).and_then(|n| n.via.clone());
         }
         chain
     }
@@ -230,7 +231,8 @@ impl Network {
         }
         for w in route.windows(2) {
             if self.connection_between(&w[0], &w[1]).is_none() {
-                let mut leads: Vec<&str> = self.connections.iter().filter(|c| c.from == w[0]).map(|c| c.to.as_str()).collect();
+                let mut leads: Vec<&str> =
+                    self.connections.iter().filter(|c| c.from == w[0]).map(|c| c.to.as_str()).collect();
                 leads.dedup();
                 let leads = if leads.is_empty() { "nowhere".to_string() } else { leads.join(", ") };
                 return Err(format!(
@@ -298,7 +300,13 @@ impl Network {
     /// `lane`: the rest of that lane, then the lanes it drives next ([`Network::next_lane`]),
     /// until `min_length` metres are covered or the known path ends. Starts at the point of
     /// the lane at `lane_pos`. Empty when the lane is unknown.
-    pub fn path_ahead(&self, lane: &str, lane_pos: f64, mut route: Option<&[String]>, min_length: f64) -> Vec<(f64, f64)> {
+    pub fn path_ahead(
+        &self,
+        lane: &str,
+        lane_pos: f64,
+        mut route: Option<&[String]>,
+        min_length: f64,
+    ) -> Vec<(f64, f64)> {
         let Some(first) = self.lane(lane) else { return Vec::new() };
         let geo = first.shape_length();
         let s0 = if first.length > 0.0 { (lane_pos * geo / first.length).clamp(0.0, geo) } else { 0.0 };

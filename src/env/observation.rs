@@ -223,7 +223,7 @@ pub fn sector_of(bearing: f64) -> usize {
         2
     } else if (90.0..150.0).contains(&d) {
         3
-    } else if d >= 150.0 || d < -150.0 {
+    } else if !(-150.0..150.0).contains(&d) {
         4
     } else if (-150.0..-90.0).contains(&d) {
         5

@@ -53,7 +53,14 @@ impl Ending {
 
 /// r_t for `progress` metres of a `route_length` route at `speed` under `limit`, the steer
 /// pushing past the road's edge or not.
-pub fn reward(progress: f64, route_length: f64, speed: f64, limit: f64, pushing_edge: bool, ending: Option<Ending>) -> f64 {
+pub fn reward(
+    progress: f64,
+    route_length: f64,
+    speed: f64,
+    limit: f64,
+    pushing_edge: bool,
+    ending: Option<Ending>,
+) -> f64 {
     let mut r = PROGRESS_REWARD * progress.max(0.0) / route_length.max(1.0);
     if pushing_edge {
         r -= EDGE_PENALTY;
@@ -110,7 +117,8 @@ mod tests {
             let d = (speed * 0.1).min(len - driven);
             driven += d;
             let done = driven >= len;
-            let r = PROGRESS_REWARD * d / len - w * (speed - limit).max(0.0) / limit + if done { SUCCESS_BONUS } else { 0.0 };
+            let r = PROGRESS_REWARD * d / len - w * (speed - limit).max(0.0) / limit
+                + if done { SUCCESS_BONUS } else { 0.0 };
             ret += gamma.powi(t) * r;
             t += 1;
         }

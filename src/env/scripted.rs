@@ -51,7 +51,8 @@ impl Idm {
         let free = 1.0 - (speed / desired.max(0.1)).powi(4);
         let interaction = match leader {
             Some((gap, closing)) => {
-                let s_star = self.min_gap + speed * self.headway + speed * closing / (2.0 * (self.accel * self.decel).sqrt());
+                let s_star =
+                    self.min_gap + speed * self.headway + speed * closing / (2.0 * (self.accel * self.decel).sqrt());
                 (s_star.max(0.0) / gap.max(0.1)).powi(2)
             }
             None => 0.0,
@@ -69,7 +70,8 @@ impl Idm {
             if n.id.is_none() {
                 continue;
             }
-            let in_lane = i == 1 && n.rel_heading.abs() < std::f64::consts::FRAC_PI_2 && (n.dist * n.bearing.sin()).abs() < 2.5;
+            let in_lane =
+                i == 1 && n.rel_heading.abs() < std::f64::consts::FRAC_PI_2 && (n.dist * n.bearing.sin()).abs() < 2.5;
             // The neighbour's own speed towards us (our share of the closing speed removed):
             // a vehicle waiting at the junction is not yielded to.
             let own_approach = n.closing_speed - ego_speed * n.bearing.cos();
@@ -112,7 +114,11 @@ impl Scripted {
 
 /// A scripted driver in the episode loop: it acts and never learns.
 impl crate::episode::Policy for Scripted {
-    fn act(&mut self, obs: &Observation, _limits: &crate::episode::EgoLimits) -> crate::Result<crate::episode::Decision> {
+    fn act(
+        &mut self,
+        obs: &Observation,
+        _limits: &crate::episode::EgoLimits,
+    ) -> crate::Result<crate::episode::Decision> {
         Ok(crate::episode::Decision::action(Scripted::act(self, obs)))
     }
 }

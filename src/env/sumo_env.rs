@@ -14,14 +14,14 @@ use std::path::Path;
 use traci::ids::*;
 use traci::{Batch, Client, ContextResult, Response, SubscriptionResult, VariableResult, VehicleState};
 
-use crate::env::{Action, Ending, Environment, Observation, StepInfo, Transition};
-use crate::error::{Error, Result};
 use crate::env::geometry::{boxes_overlap, Pose};
 use crate::env::network::Network;
 use crate::env::observation::{sectors, state_vector, within_radius, Track, TtcPredictor, TTC_HORIZON};
-use crate::scene::prepare::{EgoSource, PreparedScene};
 use crate::env::reward;
 use crate::env::sumo::Sumo;
+use crate::env::{Action, Ending, Environment, Observation, StepInfo, Transition};
+use crate::error::{Error, Result};
+use crate::scene::prepare::{EgoSource, PreparedScene};
 
 /// Step length, s.
 pub const DT: f64 = 0.1;
@@ -144,7 +144,8 @@ impl SumoEnv {
         let net = Network::load(&scene.net_file)?;
         // SUMO_HOME lets SUMO validate the scenario's XML against its schemas (without it SUMO
         // disables validation and warns on every start).
-        let envs: Vec<(String, String)> = sumo.home.iter().map(|h| ("SUMO_HOME".to_string(), h.display().to_string())).collect();
+        let envs: Vec<(String, String)> =
+            sumo.home.iter().map(|h| ("SUMO_HOME".to_string(), h.display().to_string())).collect();
         let client = Client::launch_with_env(&sumo.sumo, &scene.sumo_args(0), &opts.log_dir, &envs)?;
         Ok(SumoEnv {
             client,
@@ -186,7 +187,7 @@ impl SumoEnv {
         &self.scene.net_file
     }
 
-    fn sim_strings<'a>(subs: &'a [SubscriptionResult], var: u8) -> &'a [String] {
+    fn sim_strings(subs: &[SubscriptionResult], var: u8) -> &[String] {
         for s in subs {
             if let SubscriptionResult::Variable(v) = s {
                 if v.response == 0xeb {
@@ -216,7 +217,11 @@ impl SumoEnv {
                 let mut ids: Vec<String> =
                     self.client.get(DOM_VEHICLE, TRACI_ID_LIST, "")?.as_string_list().unwrap_or(&[]).to_vec();
                 ids.sort_by_key(|v| (crate::env::network::edit_distance(v, &self.ego_id), v.clone()));
-                let shown = if ids.is_empty() { "none".to_string() } else { ids.iter().take(10).cloned().collect::<Vec<_>>().join(", ") };
+                let shown = if ids.is_empty() {
+                    "none".to_string()
+                } else {
+                    ids.iter().take(10).cloned().collect::<Vec<_>>().join(", ")
+                };
                 return Err(Error::Env(format!(
                     "the ego '{}' had not departed by {time:.1} s in scene '{}' (SUMO drops a vehicle it cannot insert within --max-depart-delay 1 s, and one that is not in the scenario never departs); vehicles in the simulation then ({}, nearest ids first): {shown}",
                     self.ego_id,
@@ -237,7 +242,9 @@ impl SumoEnv {
                     self.time = t;
                 }
             }
-            SubscriptionResult::Context(c) if c.response == 0x94 => Self::poses_of(c, &mut self.nearby, &mut self.nearby_lanes)?,
+            SubscriptionResult::Context(c) if c.response == 0x94 => {
+                Self::poses_of(c, &mut self.nearby, &mut self.nearby_lanes)?
+            }
             _ => {}
         }
         Ok(())
@@ -265,7 +272,8 @@ impl SumoEnv {
     /// The predicted TTC of every vehicle within the sensing radius (by box gap), into `ttcs`.
     fn predict_ttcs(&mut self) {
         let ego_pose = Pose::from_sumo(&self.ego.state);
-        let predictor = TtcPredictor::new(self.track(&ego_pose, &self.ego.lane, self.ego.lane_pos, Some(&self.ego_route)));
+        let predictor =
+            TtcPredictor::new(self.track(&ego_pose, &self.ego.lane, self.ego.lane_pos, Some(&self.ego_route)));
         let radius = self.scene.sensing_radius;
         let mut ttcs = std::mem::take(&mut self.ttcs);
         ttcs.clear();
@@ -311,7 +319,8 @@ impl SumoEnv {
     fn observe(&self) -> Observation {
         let ego = Pose::from_sumo(&self.ego.state);
         let others = self.nearby.iter().filter(|(id, _)| id != &self.ego_id).map(|(id, p)| (id.as_str(), p));
-        let ttc_of = |id: &str, _: &Pose| self.ttcs.iter().find(|(v, _)| v == id).map(|(_, t)| *t).unwrap_or(f64::INFINITY);
+        let ttc_of =
+            |id: &str, _: &Pose| self.ttcs.iter().find(|(v, _)| v == id).map(|(_, t)| *t).unwrap_or(f64::INFINITY);
         let neighbours = sectors(&ego, others, self.scene.sensing_radius, ttc_of);
         let in_junction = self.ego.lane.starts_with(':');
         let lane_length = self
@@ -374,9 +383,11 @@ impl Environment for SumoEnv {
         self.batch = batch;
         let values: Vec<Option<traci::Value>> =
             replies?.into_iter().map(|r| if let Response::Value(v) = r { Some(v) } else { None }).collect();
-        let number = |i: usize| values.get(i).and_then(|v| v.as_ref()).and_then(traci::Value::as_f64).filter(|x| *x > 0.0);
+        let number =
+            |i: usize| values.get(i).and_then(|v| v.as_ref()).and_then(traci::Value::as_f64).filter(|x| *x > 0.0);
         if let (Some(a), Some(d), Some(v), Some(l)) = (number(0), number(1), number(2), number(3)) {
-            (self.scene.ego_accel, self.scene.ego_decel, self.scene.ego_max_speed, self.scene.ego_lat_speed) = (a, d, v, l);
+            (self.scene.ego_accel, self.scene.ego_decel, self.scene.ego_max_speed, self.scene.ego_lat_speed) =
+                (a, d, v, l);
         }
         let edges = values.get(4).and_then(|v| v.as_ref()).and_then(|v| v.as_string_list()).unwrap_or(&[]).to_vec();
         self.route_length = self.net.route_length(&edges).map_err(|m| Error::scene(&self.scene.net_file, m))?;
@@ -478,7 +489,8 @@ impl Environment for SumoEnv {
         self.steps += 1;
         let arrived = Self::sim_strings(&subs, VAR_ARRIVED_VEHICLES_IDS).iter().any(|v| v == &ego);
         let sumo_collision = Self::sim_strings(&subs, VAR_COLLIDING_VEHICLES_IDS).iter().any(|v| v == &ego);
-        let ego_seen = subs.iter().any(|s| matches!(s, SubscriptionResult::Variable(v) if v.response == 0xe4 && v.object == ego));
+        let ego_seen =
+            subs.iter().any(|s| matches!(s, SubscriptionResult::Variable(v) if v.response == 0xe4 && v.object == ego));
         if !ego_seen {
             self.nearby.clear();
         }
@@ -486,15 +498,19 @@ impl Environment for SumoEnv {
             self.absorb(s)?;
         }
         if !ego_seen && !arrived && !sumo_collision {
-            return Err(Error::Env(format!("the ego '{ego}' left the simulation without arriving at step {}", self.steps)));
+            return Err(Error::Env(format!(
+                "the ego '{ego}' left the simulation without arriving at step {}",
+                self.steps
+            )));
         }
 
         let ego_pose = Pose::from_sumo(&self.ego.state);
-        let geometric_collision =
-            ego_seen
-                && self.nearby.iter().any(|(id, p)| {
-                    id != &ego && (p.x - ego_pose.x).hypot(p.y - ego_pose.y) < p.length + ego_pose.length && boxes_overlap(&ego_pose, p)
-                });
+        let geometric_collision = ego_seen
+            && self.nearby.iter().any(|(id, p)| {
+                id != &ego
+                    && (p.x - ego_pose.x).hypot(p.y - ego_pose.y) < p.length + ego_pose.length
+                    && boxes_overlap(&ego_pose, p)
+            });
         let collision = sumo_collision || geometric_collision;
         let ending = if collision {
             Some(Ending::Collision)
@@ -522,7 +538,14 @@ impl Environment for SumoEnv {
         // neighbours.
         let min_ttc = self.ttcs.iter().map(|(_, t)| *t).fold(f64::INFINITY, f64::min);
         let crashed = ending.is_some_and(|e| e.is_crash());
-        let reward = reward::reward(progress, self.route_length, self.ego.state.speed, self.ego.allowed_speed, self.edge_push > 0, ending);
+        let reward = reward::reward(
+            progress,
+            self.route_length,
+            self.ego.state.speed,
+            self.ego.allowed_speed,
+            self.edge_push > 0,
+            ending,
+        );
         let cost = reward::cost(min_ttc, crashed);
         let info = StepInfo {
             time: self.time,

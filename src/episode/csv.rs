@@ -5,14 +5,30 @@
 use std::io::Write;
 
 use super::{Decision, EpisodeStats, Observer};
+use crate::env::observation::{OBS_DIM, SECTORS};
 use crate::env::{Action, Observation, Transition};
 use crate::error::{Error, Result};
-use crate::env::observation::{OBS_DIM, SECTORS};
 
 pub fn csv_header() -> String {
     let mut h: Vec<String> = vec!["episode".into(), "step".into()];
     h.extend((0..OBS_DIM).map(|i| format!("obs_{i}")));
-    h.extend(["steer", "accel_cmd", "reward", "cost", "time", "x", "y", "heading", "speed", "accel", "speed_limit", "lateral_offset"].map(String::from));
+    h.extend(
+        [
+            "steer",
+            "accel_cmd",
+            "reward",
+            "cost",
+            "time",
+            "x",
+            "y",
+            "heading",
+            "speed",
+            "accel",
+            "speed_limit",
+            "lateral_offset",
+        ]
+        .map(String::from),
+    );
     for s in SECTORS {
         h.extend([format!("{s}_dist"), format!("{s}_closing"), format!("{s}_ttc")]);
     }
@@ -32,7 +48,23 @@ pub fn csv_row(episode: u32, step: u32, action: &Action, t: &Transition) -> Stri
     let mut r: Vec<String> = vec![episode.to_string(), step.to_string()];
     r.extend(t.obs.state.iter().map(|v| format!("{v:.5}")));
     let i = &t.info;
-    r.extend([action[0] as f64, action[1] as f64, t.reward, t.cost, i.time, i.ego.x, i.ego.y, i.ego.heading, i.ego.speed, i.ego_accel, i.speed_limit, i.lateral_offset].map(fmt_f));
+    r.extend(
+        [
+            action[0] as f64,
+            action[1] as f64,
+            t.reward,
+            t.cost,
+            i.time,
+            i.ego.x,
+            i.ego.y,
+            i.ego.heading,
+            i.ego.speed,
+            i.ego_accel,
+            i.speed_limit,
+            i.lateral_offset,
+        ]
+        .map(fmt_f),
+    );
     for n in &i.neighbours {
         r.extend([fmt_f(n.dist), fmt_f(n.closing_speed), fmt_f(n.ttc())]);
     }

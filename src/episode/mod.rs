@@ -13,10 +13,10 @@ use std::time::Instant;
 pub use policy::{Decision, EgoLimits, Policy, UpdateSchedule};
 
 use crate::agent::offline::LossTrace;
+use crate::env::sumo_env::DT;
 use crate::env::{Ending, Environment, Observation, Transition};
 use crate::error::{Error, Result};
 use crate::profile::{Phase, Profile};
-use crate::env::sumo_env::DT;
 
 /// One finished episode.
 #[derive(Debug, Clone, PartialEq)]
@@ -42,7 +42,14 @@ pub struct EpisodeStats {
 /// Sees the episodes as they go (metrics tables, traces, the rollout CSV, progress bars).
 pub trait Observer {
     /// `step` counts from 1 within the episode; `obs` is what `decision` was taken on.
-    fn step(&mut self, _episode: u32, _step: u32, _obs: &Observation, _decision: &Decision, _t: &Transition) -> Result<()> {
+    fn step(
+        &mut self,
+        _episode: u32,
+        _step: u32,
+        _obs: &Observation,
+        _decision: &Decision,
+        _t: &Transition,
+    ) -> Result<()> {
         Ok(())
     }
     fn offline(&mut self, _loss: &LossTrace) -> Result<()> {
@@ -112,7 +119,10 @@ pub fn run_episodes(
                 if schedule.is_some_and(|s| s.due(stored)) {
                     let loss = policy.update()?;
                     if !loss.total.is_finite() {
-                        return Err(Error::Model(format!("offline update {} gave a non-finite loss: {loss:?}", loss.update)));
+                        return Err(Error::Model(format!(
+                            "offline update {} gave a non-finite loss: {loss:?}",
+                            loss.update
+                        )));
                     }
                     observer.offline(&loss)?;
                 }

@@ -6,8 +6,8 @@
 
 use std::path::Path;
 
-use crate::agent::StepTrace;
 use crate::agent::offline::LossTrace;
+use crate::agent::StepTrace;
 use crate::env::{Action, Environment, Observation, Transition};
 use crate::error::Result;
 use crate::profile::Profile;
@@ -60,7 +60,7 @@ impl UpdateSchedule {
     /// Is an update due after the `stored`-th transition (1-based, counted over the policy's
     /// whole life, checkpoints included)?
     pub fn due(&self, stored: usize) -> bool {
-        stored >= self.warmup_steps && stored % self.every.max(1) == 0
+        stored >= self.warmup_steps && stored.is_multiple_of(self.every.max(1))
     }
 }
 
@@ -76,7 +76,13 @@ pub trait Policy {
     }
     /// Stores the transition `decision` led to (`prev` -> `t`); returns how many transitions
     /// the policy has stored in its life (what [`UpdateSchedule::due`] reads). Scripted: 0.
-    fn remember(&mut self, _prev: &Observation, _decision: &Decision, _t: &Transition, _limits: &EgoLimits) -> Result<usize> {
+    fn remember(
+        &mut self,
+        _prev: &Observation,
+        _decision: &Decision,
+        _t: &Transition,
+        _limits: &EgoLimits,
+    ) -> Result<usize> {
         Ok(0)
     }
     /// One offline update on the stored transitions, with its losses. Only called when

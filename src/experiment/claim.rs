@@ -123,7 +123,11 @@ pub fn state(dir: &Path) -> ClaimState {
         Some(info) if is_live(&info, unix_now(), &this_host(), pid_alive) => ClaimState::Live(info),
         Some(info) => ClaimState::Dead(Some(info)),
         None => {
-            let age = std::fs::metadata(&path).and_then(|m| m.modified()).ok().and_then(|t| t.elapsed().ok()).unwrap_or_default();
+            let age = std::fs::metadata(&path)
+                .and_then(|m| m.modified())
+                .ok()
+                .and_then(|t| t.elapsed().ok())
+                .unwrap_or_default();
             if age <= STALE_AFTER {
                 ClaimState::Live(unknown_claim())
             } else {
@@ -152,7 +156,12 @@ pub fn acquire(dir: &Path) -> Result<Option<Claim>> {
     let out = dir.parent().unwrap_or(Path::new("."));
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
     let lock_path = out.join(LOCK_FILE);
-    let lock = OpenOptions::new().create(true).truncate(false).write(true).open(&lock_path).map_err(|e| Error::io(&lock_path, e))?;
+    let lock = OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&lock_path)
+        .map_err(|e| Error::io(&lock_path, e))?;
     lock.lock().map_err(|e| Error::io(&lock_path, e))?;
     let path = claim_path(dir);
     match state(dir) {
@@ -192,7 +201,10 @@ fn beat(path: &Path, mut info: ClaimInfo, stop: &AtomicBool) {
             continue;
         }
         since = Duration::ZERO;
-        let ours = std::fs::read_to_string(path).ok().and_then(|t| ClaimInfo::parse(&t)).is_some_and(|c| c.pid == info.pid && c.start == info.start && c.host == info.host);
+        let ours = std::fs::read_to_string(path)
+            .ok()
+            .and_then(|t| ClaimInfo::parse(&t))
+            .is_some_and(|c| c.pid == info.pid && c.start == info.start && c.host == info.host);
         if !ours {
             return; // taken over (we were silent too long) or removed: leave it alone
         }

@@ -147,12 +147,18 @@ pub fn step_los_ttc(neighbours: &[(f64, f64)]) -> f64 {
 
 /// % of steps at or under the limit (+ tolerance); None for no steps.
 pub fn slc(steps: &[StepView]) -> Option<f64> {
-    (!steps.is_empty()).then(|| 100.0 * steps.iter().filter(|s| s.speed <= s.speed_limit + SLC_TOLERANCE).count() as f64 / steps.len() as f64)
+    (!steps.is_empty()).then(|| {
+        100.0 * steps.iter().filter(|s| s.speed <= s.speed_limit + SLC_TOLERANCE).count() as f64 / steps.len() as f64
+    })
 }
 
 /// % of adjacent step pairs whose acceleration (v_t - v_{t-1}) / DT lies in the band.
 pub fn comfortable(steps: &[StepView]) -> Option<f64> {
-    let pairs: Vec<bool> = steps.windows(2).map(|w| (w[1].speed - w[0].speed) / DT).map(|a| (COMFORT_MIN..=COMFORT_MAX).contains(&a)).collect();
+    let pairs: Vec<bool> = steps
+        .windows(2)
+        .map(|w| (w[1].speed - w[0].speed) / DT)
+        .map(|a| (COMFORT_MIN..=COMFORT_MAX).contains(&a))
+        .collect();
     (!pairs.is_empty()).then(|| 100.0 * pairs.iter().filter(|&&c| c).count() as f64 / pairs.len() as f64)
 }
 
@@ -280,7 +286,12 @@ fn episode_steps(steps: &DataFrame, collided: &HashMap<u32, bool>) -> PolarsResu
         }
         let neighbours: Vec<(f64, f64)> = sectors.iter().map(|(d, c)| (d[i], c[i])).collect();
         let predicted_ttc = if predicted[i].is_nan() { f64::INFINITY } else { predicted[i] };
-        out.last_mut().expect("pushed").0.push(StepView { speed: speed[i], speed_limit: limit[i], los_ttc: step_los_ttc(&neighbours), predicted_ttc });
+        out.last_mut().expect("pushed").0.push(StepView {
+            speed: speed[i],
+            speed_limit: limit[i],
+            los_ttc: step_los_ttc(&neighbours),
+            predicted_ttc,
+        });
     }
     Ok(out)
 }
@@ -305,7 +316,8 @@ pub fn compute(steps: &DataFrame, episodes: &DataFrame) -> PolarsResult<Metrics>
         .collect()?;
     let ids = f64_column(episodes, "episode")?;
     let endings = episodes.column("ending")?.str()?.clone();
-    let collided: HashMap<u32, bool> = ids.iter().zip(endings.iter()).map(|(i, e)| (*i as u32, e == Some("collision"))).collect();
+    let collided: HashMap<u32, bool> =
+        ids.iter().zip(endings.iter()).map(|(i, e)| (*i as u32, e == Some("collision"))).collect();
     let mut m = Metrics {
         episodes: n,
         tct: scalar_f64(&e, "tct")?,
@@ -327,7 +339,11 @@ pub fn of_run(dir: &std::path::Path, eval: bool) -> crate::error::Result<RunMetr
         let (steps, episodes) = crate::experiment::tables::read_run(d)?;
         compute(&steps, &episodes).map_err(|e| crate::error::Error::Usage(format!("metrics of {}: {e}", d.display())))
     };
-    Ok(RunMetrics { version: METRICS_VERSION, train: of(dir)?, eval: if eval { Some(of(&dir.join(crate::experiment::run::EVAL_DIR))?) } else { None } })
+    Ok(RunMetrics {
+        version: METRICS_VERSION,
+        train: of(dir)?,
+        eval: if eval { Some(of(&dir.join(crate::experiment::run::EVAL_DIR))?) } else { None },
+    })
 }
 
 /// Mean of the episodes' `short_share` column, %, when it has values.
@@ -335,7 +351,11 @@ fn short_share(episodes: &DataFrame) -> PolarsResult<Option<f64>> {
     if episodes.column("short_share").is_err() {
         return Ok(None);
     }
-    let m = episodes.clone().lazy().select([(col("short_share").cast(DataType::Float64).mean() * lit(100.0)).alias("s")]).collect()?;
+    let m = episodes
+        .clone()
+        .lazy()
+        .select([(col("short_share").cast(DataType::Float64).mean() * lit(100.0)).alias("s")])
+        .collect()?;
     scalar_f64(&m, "s")
 }
 
@@ -356,9 +376,25 @@ mod tests {
         ];
         for s in SECTORS {
             let front = s == "front";
-            cols.push(Column::new(format!("{s}_dist").into(), rows.iter().map(|r| if front { r.3 } else { 50.0 }).collect::<Vec<_>>()));
+            cols.push(Column::new(
+                format!("{s}_dist").into(),
+                rows.iter().map(|r| if front { r.3 } else { 50.0 }).collect::<Vec<_>>(),
+            ));
             // The rear neighbour recedes (closing < 0): never approaching.
-            cols.push(Column::new(format!("{s}_closing").into(), rows.iter().map(|r| if front { r.4 } else if s == "rear" { -2.0 } else { 0.0 }).collect::<Vec<_>>()));
+            cols.push(Column::new(
+                format!("{s}_closing").into(),
+                rows.iter()
+                    .map(|r| {
+                        if front {
+                            r.4
+                        } else if s == "rear" {
+                            -2.0
+                        } else {
+                            0.0
+                        }
+                    })
+                    .collect::<Vec<_>>(),
+            ));
         }
         DataFrame::new(rows.len(), cols).unwrap()
     }
@@ -396,8 +432,8 @@ mod tests {
         assert_eq!((m.off_road_rate, m.timeout_rate, m.short_share), (0.0, 0.0, None));
         assert_eq!(m.reward, 55.0);
         assert_eq!(m.tct, Some(0.5)); // only the successful episode
-        // SLC per episode: ep 0 has 14.0 > 13.89 + 0.01 on 1 of 5 steps: 80 %; ep 1: 100 %. Mean 90
-        // (pooled over steps it would be 7 of 8 = 87.5).
+                                      // SLC per episode: ep 0 has 14.0 > 13.89 + 0.01 on 1 of 5 steps: 80 %; ep 1: 100 %. Mean 90
+                                      // (pooled over steps it would be 7 of 8 = 87.5).
         assert_eq!(m.slc, 90.0);
         // Comfortable per episode: ep 0's pairs dv/dt = +1, +3, -1, +37 -> 2 of 4 = 50 %; ep 1's
         // +1, -1 -> 100 %. Mean 75 (pooled: 4 of 6).
@@ -421,7 +457,8 @@ mod tests {
     #[test]
     fn no_success_no_tct_and_no_approach_no_median() {
         let steps = frames(&[(0, 1, 1.0, 30.0, 0.0, INF), (0, 2, 1.0, 30.0, -1.0, INF)]);
-        let eps = df!("episode" => [0u32], "ending" => ["timeout"], "total_reward" => [3.0], "duration" => [0.2]).unwrap();
+        let eps =
+            df!("episode" => [0u32], "ending" => ["timeout"], "total_reward" => [3.0], "duration" => [0.2]).unwrap();
         let m = compute(&steps, &eps).unwrap();
         assert_eq!((m.tct, m.rect, m.median_ttc, m.rect_unrecovered), (None, None, None, None));
         assert_eq!((m.sr, m.timeout_rate, m.no_approach, m.rect_spells), (0.0, 100.0, Some(100.0), 0));
@@ -445,10 +482,16 @@ mod tests {
 
     #[test]
     fn old_step_tables_are_refused_with_the_fix() {
-        let steps = df!("episode" => [0u32], "step" => [1u32], "speed" => [1.0], "speed_limit" => [10.0], "min_ttc" => [9.0]).unwrap();
-        let eps = df!("episode" => [0u32], "ending" => ["timeout"], "total_reward" => [3.0], "duration" => [0.2]).unwrap();
+        let steps =
+            df!("episode" => [0u32], "step" => [1u32], "speed" => [1.0], "speed_limit" => [10.0], "min_ttc" => [9.0])
+                .unwrap();
+        let eps =
+            df!("episode" => [0u32], "ending" => ["timeout"], "total_reward" => [3.0], "duration" => [0.2]).unwrap();
         let e = compute(&steps, &eps).unwrap_err().to_string();
-        assert!(e.contains("front_right_dist") && e.contains("before metrics version 2") && e.contains("brainsad sweep"), "{e}");
+        assert!(
+            e.contains("front_right_dist") && e.contains("before metrics version 2") && e.contains("brainsad sweep"),
+            "{e}"
+        );
     }
 
     #[test]

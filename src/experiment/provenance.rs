@@ -116,8 +116,15 @@ pub struct Origin {
 impl Origin {
     pub fn of(dir: &Path) -> Origin {
         let prov = Provenance::read(dir).ok();
-        let metrics_version = std::fs::read_to_string(dir.join(crate::experiment::run::METRICS)).ok().and_then(|t| serde_json::from_str::<RunMetrics>(&t).ok()).map(|m| m.version);
-        Origin { commit: prov.as_ref().map(|p| p.git_commit.clone()), dirty: prov.is_some_and(|p| p.git_dirty), metrics_version }
+        let metrics_version = std::fs::read_to_string(dir.join(crate::experiment::run::METRICS))
+            .ok()
+            .and_then(|t| serde_json::from_str::<RunMetrics>(&t).ok())
+            .map(|m| m.version);
+        Origin {
+            commit: prov.as_ref().map(|p| p.git_commit.clone()),
+            dirty: prov.is_some_and(|p| p.git_dirty),
+            metrics_version,
+        }
     }
 
     /// Are its metrics of the current definition?

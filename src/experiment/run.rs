@@ -13,21 +13,21 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::agent::Agent;
-use crate::experiment::claim::ClaimState;
 use crate::agent::offline::LossTrace;
-use crate::env::{Environment, Observation, Transition};
-use crate::error::{Error, Result};
-use crate::scene::prepare::{prepare, CustomEgo};
-use crate::experiment::provenance::{now, Provenance};
+use crate::agent::Agent;
 use crate::env::scripted::{Idm, Scripted};
-use crate::experiment::spec::{Method, RunSpec, SceneRef};
 use crate::env::sumo::Sumo;
 use crate::env::sumo_env::{EnvOptions, SumoEnv};
+use crate::env::{Environment, Observation, Transition};
+use crate::episode::{run_episodes, Decision, EpisodeStats, Episodes, Mode, Observer, Policy};
+use crate::error::{Error, Result};
+use crate::experiment::claim::ClaimState;
+use crate::experiment::provenance::{now, Provenance};
+use crate::experiment::spec::{Method, RunSpec, SceneRef};
 use crate::experiment::tables::TableWriter;
 use crate::experiment::trace::{RecordingMeta, TraceTargets, TraceWriter, TRACE_FILE};
 use crate::profile::{Phase, Profile, RunProfile};
-use crate::episode::{run_episodes, Decision, EpisodeStats, Episodes, Mode, Observer, Policy};
+use crate::scene::prepare::{prepare, CustomEgo};
 
 pub const DONE: &str = "DONE";
 pub const FAILED: &str = "FAILED";
@@ -104,9 +104,18 @@ impl FailureClass {
 pub fn failure_class(e: &Error) -> FailureClass {
     use traci::TraciError as T;
     match e {
-        Error::Traci(T::ConnectionLost { .. } | T::Timeout { .. } | T::Spawn { .. } | T::Io { .. }) => FailureClass::Transient,
+        Error::Traci(T::ConnectionLost { .. } | T::Timeout { .. } | T::Spawn { .. } | T::Io { .. }) => {
+            FailureClass::Transient
+        }
         Error::Io { .. } => FailureClass::Transient,
-        Error::Traci(_) | Error::Scene { .. } | Error::Spec { .. } | Error::Sumo(_) | Error::Usage(_) | Error::Flag(_) | Error::Env(_) | Error::Model(_) => FailureClass::Deterministic,
+        Error::Traci(_)
+        | Error::Scene { .. }
+        | Error::Spec { .. }
+        | Error::Sumo(_)
+        | Error::Usage(_)
+        | Error::Flag(_)
+        | Error::Env(_)
+        | Error::Model(_) => FailureClass::Deterministic,
         Error::Interrupted | Error::SweepFailed { .. } => FailureClass::Deterministic,
     }
 }
@@ -174,7 +183,7 @@ impl Observer for RunObserver<'_> {
             w.loss(loss)?;
         }
         let start = self.profile.lap(Phase::Trace, start);
-        if loss.update % 100 == 0 {
+        if loss.update.is_multiple_of(100) {
             let _ = writeln!(self.log, "offline update {}: {loss:?}", loss.update);
         }
         self.profile.lap(Phase::Progress, start);
@@ -216,7 +225,8 @@ fn open_env(run: &RunSpec, sumo: &Sumo, dir: &Path, live: bool) -> Result<SumoEn
     };
     let scene = prepare(&run.scene_arg, sumo, &custom)?;
     // The traces draw the neighbours, so the environment reports every vehicle's pose.
-    let opts = EnvOptions { record_poses: run.trace.enabled || live, max_steps: run.max_steps, log_dir: dir.join("sumo") };
+    let opts =
+        EnvOptions { record_poses: run.trace.enabled || live, max_steps: run.max_steps, log_dir: dir.join("sumo") };
     SumoEnv::new(sumo, scene, opts)
 }
 
@@ -225,7 +235,8 @@ fn no_progress(_: u32, _: u32, _: f64) {}
 
 /// The recordings' name and properties for `run`.
 fn recording_meta(run: &RunSpec, commit: &str, dirty: bool) -> RecordingMeta {
-    let method = if run.variant == "default" { run.method.label() } else { format!("{}-{}", run.method.label(), run.variant) };
+    let method =
+        if run.variant == "default" { run.method.label() } else { format!("{}-{}", run.method.label(), run.variant) };
     let run_label = format!("{} · {method} · r{}", run.scene.label(), run.round);
     let commit = if dirty { format!("{commit} (dirty)") } else { commit.to_string() };
     let properties = [
@@ -237,12 +248,26 @@ fn recording_meta(run: &RunSpec, commit: &str, dirty: bool) -> RecordingMeta {
         ("commit", commit),
         ("config", serde_yaml::to_string(run).expect("run serialises")),
     ];
-    RecordingMeta { run_label, app: format!("brainsad-{}", run.scene.label().replace(|c: char| !c.is_ascii_alphanumeric() && c != '-' && c != '_', "-")), properties: properties.into() }
+    RecordingMeta {
+        run_label,
+        app: format!(
+            "brainsad-{}",
+            run.scene.label().replace(|c: char| !c.is_ascii_alphanumeric() && c != '-' && c != '_', "-")
+        ),
+        properties: properties.into(),
+    }
 }
 
 /// Runs `run` in `dir` from scratch (an old partial directory is cleared first); `live`, a
 /// viewer's address, also streams the run to that viewer (`sweep --live`).
-pub fn execute(run: &RunSpec, dir: &Path, sumo: &Sumo, progress: Progress, stop: &AtomicBool, live: Option<&str>) -> Result<()> {
+pub fn execute(
+    run: &RunSpec,
+    dir: &Path,
+    sumo: &Sumo,
+    progress: Progress,
+    stop: &AtomicBool,
+    live: Option<&str>,
+) -> Result<()> {
     let wall = Instant::now();
     if dir.exists() {
         std::fs::remove_dir_all(dir).map_err(|e| Error::io(dir, e))?;
@@ -256,22 +281,49 @@ pub fn execute(run: &RunSpec, dir: &Path, sumo: &Sumo, progress: Progress, stop:
     let log_path = dir.join("log.txt");
     let log = std::fs::File::create(&log_path).map_err(|e| Error::io(&log_path, e))?;
     let mut env = open_env(run, sumo, dir, live.is_some())?;
-    let targets = TraceTargets { file: run.trace.enabled.then(|| dir.join(TRACE_FILE)), live: live.map(str::to_string) };
+    let targets =
+        TraceTargets { file: run.trace.enabled.then(|| dir.join(TRACE_FILE)), live: live.map(str::to_string) };
     let trace = if targets.file.is_some() || targets.live.is_some() {
         let risk = (run.agent.dist_risk, run.agent.ttc_risk);
         let meta = recording_meta(run, &prov.git_commit, prov.git_dirty);
-        Some(TraceWriter::create(&targets, run.trace.clone(), meta, run.episodes, env.network(), risk, env.scene().sensing_radius)?)
+        Some(TraceWriter::create(
+            &targets,
+            run.trace.clone(),
+            meta,
+            run.episodes,
+            env.network(),
+            risk,
+            env.scene().sensing_radius,
+        )?)
     } else {
         None
     };
     let eval_log = log.try_clone().map_err(|e| Error::io(&log_path, e))?;
-    let mut obs = RunObserver { tables: TableWriter::new(dir)?, trace, log, progress, stop, episodes: run.episodes, successes: 0, profile: Profile::new() };
+    let mut obs = RunObserver {
+        tables: TableWriter::new(dir)?,
+        trace,
+        log,
+        progress,
+        stop,
+        episodes: run.episodes,
+        successes: 0,
+        profile: Profile::new(),
+    };
     let eval_dir = dir.join(EVAL_DIR);
     let quiet: Progress = &no_progress;
     let eval_seed = ep0 + EVAL_SEED_OFFSET;
     // The evaluation episodes' own tables (no recording, no progress of their own).
     let mut eval_obs = if run.eval_episodes > 0 {
-        Some(RunObserver { tables: TableWriter::new(&eval_dir)?, trace: None, log: eval_log, progress: quiet, stop, episodes: run.eval_episodes, successes: 0, profile: Profile::new() })
+        Some(RunObserver {
+            tables: TableWriter::new(&eval_dir)?,
+            trace: None,
+            log: eval_log,
+            progress: quiet,
+            stop,
+            episodes: run.eval_episodes,
+            successes: 0,
+            profile: Profile::new(),
+        })
     } else {
         None
     };
@@ -279,7 +331,13 @@ pub fn execute(run: &RunSpec, dir: &Path, sumo: &Sumo, progress: Progress, stop:
     let mut policy = build_policy(run, &env)?;
     let mut loop_profile = Profile::new();
     let t = Instant::now();
-    run_episodes(policy.as_mut(), &mut env, Episodes { count: run.episodes, seed: ep0, mode: Mode::Learn }, &mut obs, &mut loop_profile)?;
+    run_episodes(
+        policy.as_mut(),
+        &mut env,
+        Episodes { count: run.episodes, seed: ep0, mode: Mode::Learn },
+        &mut obs,
+        &mut loop_profile,
+    )?;
     let train_seconds = t.elapsed().as_secs_f64();
     let mut profile = policy.profile().cloned().unwrap_or_default();
     profile.merge(&loop_profile);
@@ -289,7 +347,13 @@ pub fn execute(run: &RunSpec, dir: &Path, sumo: &Sumo, progress: Progress, stop:
     policy.save(&dir.join("checkpoint"))?;
     if let Some(eval) = eval_obs.as_mut() {
         policy.freeze();
-        run_episodes(policy.as_mut(), &mut env, Episodes { count: run.eval_episodes, seed: eval_seed, mode: Mode::Act }, eval, &mut Profile::new())?;
+        run_episodes(
+            policy.as_mut(),
+            &mut env,
+            Episodes { count: run.eval_episodes, seed: eval_seed, mode: Mode::Act },
+            eval,
+            &mut Profile::new(),
+        )?;
     }
     if let Some(w) = obs.trace.take() {
         // (After the training round: in the run's wall time, not in its phases.)

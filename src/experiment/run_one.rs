@@ -54,11 +54,22 @@ fn pick(args: &RunArgs, planned: Vec<PlannedRun>) -> Result<PlannedRun> {
         (None, Some(i), Some(m)) => {
             let text = std::fs::read_to_string(m).map_err(|e| Error::io(m, e))?;
             let ids = manifest_ids(&text);
-            ids.get(i).map(|s| s.to_string()).ok_or_else(|| Error::Flag(format!("--index {i}: manifest {} lists {} runs (0..{})", m.display(), ids.len(), ids.len())))?
+            ids.get(i).map(|s| s.to_string()).ok_or_else(|| {
+                Error::Flag(format!(
+                    "--index {i}: manifest {} lists {} runs (0..{})",
+                    m.display(),
+                    ids.len(),
+                    ids.len()
+                ))
+            })?
         }
         (None, Some(i), None) => {
             let n = planned.len();
-            return planned.into_iter().nth(i).ok_or_else(|| Error::Flag(format!("--index {i}: the plan of {spec} has {n} runs (0..{n}); see `brainsad plan {spec}`")));
+            return planned.into_iter().nth(i).ok_or_else(|| {
+                Error::Flag(format!(
+                    "--index {i}: the plan of {spec} has {n} runs (0..{n}); see `brainsad plan {spec}`"
+                ))
+            });
         }
         (None, None, _) => return Err(Error::Flag("give --id RUN-ID or --index N".into())),
     };
@@ -185,7 +196,8 @@ mod tests {
         let both = format!("{task}slurm: job 7_1 FAILED (NonZeroExitCode, exit 1:0)\n");
         assert_eq!(failed_reason(&both), "bad scene [slurm: job 7_1 FAILED (NonZeroExitCode, exit 1:0)]");
         // Written by the backend alone: its reason already is Slurm's.
-        let slurm = "class: transient\nreason: slurm: job 7_2 TIMEOUT (TimeLimit)\nslurm: job 7_2 TIMEOUT (TimeLimit)\n";
+        let slurm =
+            "class: transient\nreason: slurm: job 7_2 TIMEOUT (TimeLimit)\nslurm: job 7_2 TIMEOUT (TimeLimit)\n";
         assert_eq!(failed_reason(slurm), "slurm: job 7_2 TIMEOUT (TimeLimit)");
     }
 }

@@ -67,7 +67,9 @@ pub fn reject_slurm_flags(a: &SlurmArgs) -> Result<()> {
         ("--poll", a.poll.is_some()),
     ];
     match given.iter().find(|(_, set)| *set) {
-        Some((flag, _)) => Err(Error::Flag(format!("{flag} is a flag of the Slurm backend: add --backend slurm (or drop {flag})"))),
+        Some((flag, _)) => {
+            Err(Error::Flag(format!("{flag} is a flag of the Slurm backend: add --backend slurm (or drop {flag})")))
+        }
         None => Ok(()),
     }
 }
@@ -91,7 +93,12 @@ pub fn parse_squeue(text: &str) -> Vec<TaskRow> {
             let f: Vec<&str> = l.split_whitespace().collect();
             let [id, state, reason, code] = f[..] else { return None };
             let task = id.rsplit_once('_')?.1.parse().ok()?;
-            Some(TaskRow { task, state: state.to_string(), reason: reason.to_string(), wait_status: code.parse().unwrap_or(0) })
+            Some(TaskRow {
+                task,
+                state: state.to_string(),
+                reason: reason.to_string(),
+                wait_status: code.parse().unwrap_or(0),
+            })
         })
         .collect()
 }
@@ -103,7 +110,18 @@ pub fn exit_signal(wait_status: i64) -> String {
 
 /// Has a task in `state` ended (its processes gone)? COMPLETING, REQUEUED and the like have not.
 pub fn is_terminal(state: &str) -> bool {
-    matches!(state, "COMPLETED" | "FAILED" | "TIMEOUT" | "CANCELLED" | "OUT_OF_MEMORY" | "NODE_FAIL" | "BOOT_FAIL" | "DEADLINE" | "PREEMPTED")
+    matches!(
+        state,
+        "COMPLETED"
+            | "FAILED"
+            | "TIMEOUT"
+            | "CANCELLED"
+            | "OUT_OF_MEMORY"
+            | "NODE_FAIL"
+            | "BOOT_FAIL"
+            | "DEADLINE"
+            | "PREEMPTED"
+    )
 }
 
 /// The class of a failure Slurm ended a task with (no marker of the run's own): a non-zero
@@ -138,7 +156,15 @@ fn state_of(row: Option<&TaskRow>) -> &str {
 
 /// The batch script of a submission: node-local cache, one thread per allocated CPU, then the
 /// one run of the task's index.
-pub fn batch_script(brainsad: &Path, sumo: Option<&Path>, spec: &Path, output: &Path, manifest: &Path, scratch: Option<&Path>, retries: u32) -> String {
+pub fn batch_script(
+    brainsad: &Path,
+    sumo: Option<&Path>,
+    spec: &Path,
+    output: &Path,
+    manifest: &Path,
+    scratch: Option<&Path>,
+    retries: u32,
+) -> String {
     let q = |p: &Path| shell_quote(&p.to_string_lossy());
     let cache = match scratch {
         Some(d) => q(d),
@@ -176,7 +202,8 @@ fn slurm_cmd(program: &str, args: &[String]) -> Result<String> {
 
 /// The tasks of array `job` squeue still knows; an empty list once the job has aged out.
 fn poll(job: &str) -> Result<Vec<TaskRow>> {
-    let args = ["-h", "-t", "all", "-r", "-j", job, "-O", "JobArrayID:40,State:24,Reason:40,exit_code:12"].map(String::from);
+    let args =
+        ["-h", "-t", "all", "-r", "-j", job, "-O", "JobArrayID:40,State:24,Reason:40,exit_code:12"].map(String::from);
     match slurm_cmd("squeue", &args) {
         Ok(text) => Ok(parse_squeue(&text)),
         Err(Error::Usage(m)) if m.contains("Invalid job id") => Ok(Vec::new()),
@@ -193,28 +220,53 @@ fn submission_dir(out: &Path, attempt: u32) -> Result<PathBuf> {
 
 /// The last submission under `out` ("job 12 (4 tasks), files in DIR"), if any.
 pub fn last_submission(out: &Path) -> Option<String> {
-    let mut dirs: Vec<PathBuf> = std::fs::read_dir(out.join(".slurm")).ok()?.flatten().map(|e| e.path()).filter(|p| p.join("job").is_file()).collect();
+    let mut dirs: Vec<PathBuf> = std::fs::read_dir(out.join(".slurm"))
+        .ok()?
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.join("job").is_file())
+        .collect();
     dirs.sort_by_key(|p| std::fs::metadata(p.join("job")).and_then(|m| m.modified()).ok());
     let dir = dirs.pop()?;
     let job = std::fs::read_to_string(dir.join("job")).ok()?;
-    let tasks = std::fs::read_to_string(dir.join("manifest.txt")).map(|t| crate::experiment::run_one::manifest_ids(&t).len()).unwrap_or(0);
+    let tasks = std::fs::read_to_string(dir.join("manifest.txt"))
+        .map(|t| crate::experiment::run_one::manifest_ids(&t).len())
+        .unwrap_or(0);
     Some(format!("job {} ({tasks} tasks), files in {}", job.trim(), dir.display()))
 }
 
 /// Submits one array for `runs`; returns the job id and the submission directory.
-fn submit(args: &SweepArgs, sumo_flag: Option<&Path>, out: &Path, runs: &[&PlannedRun], attempt: u32) -> Result<(String, PathBuf)> {
+fn submit(
+    args: &SweepArgs,
+    sumo_flag: Option<&Path>,
+    out: &Path,
+    runs: &[&PlannedRun],
+    attempt: u32,
+) -> Result<(String, PathBuf)> {
     let cwd = std::env::current_dir().map_err(|e| Error::io(Path::new("."), e))?;
     let abs = |p: &Path| if p.is_absolute() { p.to_path_buf() } else { cwd.join(p) };
     let dir = submission_dir(&abs(out), attempt)?;
     let manifest = dir.join("manifest.txt");
-    let mut text = format!("# brainsad manifest: spec {}, output {}; array task k makes the k-th run below\n", abs(&args.spec).display(), abs(out).display());
+    let mut text = format!(
+        "# brainsad manifest: spec {}, output {}; array task k makes the k-th run below\n",
+        abs(&args.spec).display(),
+        abs(out).display()
+    );
     for r in runs {
         text += &format!("{}\n", r.id);
     }
     std::fs::write(&manifest, text).map_err(|e| Error::io(&manifest, e))?;
     let exe = std::env::current_exe().map_err(|e| Error::io(Path::new("brainsad"), e))?;
     let script = dir.join("job.sh");
-    let body = batch_script(&exe, sumo_flag.map(abs).as_deref(), &abs(&args.spec), &abs(out), &manifest, args.slurm.scratch.as_deref().map(abs).as_deref(), args.retries);
+    let body = batch_script(
+        &exe,
+        sumo_flag.map(abs).as_deref(),
+        &abs(&args.spec),
+        &abs(out),
+        &manifest,
+        args.slurm.scratch.as_deref().map(abs).as_deref(),
+        args.retries,
+    );
     std::fs::write(&script, body).map_err(|e| Error::io(&script, e))?;
     let s = &args.slurm;
     let mut array = format!("--array=0-{}", runs.len() - 1);
@@ -222,7 +274,14 @@ fn submit(args: &SweepArgs, sumo_flag: Option<&Path>, out: &Path, runs: &[&Plann
         array += &format!("%{n}");
     }
     let name = args.spec.file_stem().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
-    let mut sb = vec!["--parsable".to_string(), array, format!("--job-name=brainsad-{name}"), format!("--output={}/%A_%a.out", dir.display()), "--open-mode=append".into(), format!("--chdir={}", cwd.display())];
+    let mut sb = vec![
+        "--parsable".to_string(),
+        array,
+        format!("--job-name=brainsad-{name}"),
+        format!("--output={}/%A_%a.out", dir.display()),
+        "--open-mode=append".into(),
+        format!("--chdir={}", cwd.display()),
+    ];
     sb.extend(s.partition.iter().map(|p| format!("--partition={p}")));
     sb.extend(s.time.iter().map(|t| format!("--time={t}")));
     sb.extend(s.mem_per_cpu.iter().map(|m| format!("--mem-per-cpu={m}")));
@@ -242,7 +301,10 @@ fn submit(args: &SweepArgs, sumo_flag: Option<&Path>, out: &Path, runs: &[&Plann
 enum Ended {
     Done,
     /// The run's `FAILED` with Slurm's word; `resubmit` when `--retries` may redo it.
-    Failed { reason: String, resubmit: bool },
+    Failed {
+        reason: String,
+        resubmit: bool,
+    },
     /// Cancelled by our own Ctrl-C: left to redo, not failed.
     Stopped,
 }
@@ -261,21 +323,31 @@ fn record(r: &PlannedRun, job: &str, task: usize, row: Option<&TaskRow>, log: &P
     }
     let state = state_of(row);
     let class = slurm_failure_class(state);
-    let reason = if log.is_file() { format!("slurm: {said}; task log {}", log.display()) } else { format!("slurm: {said}") };
+    let reason =
+        if log.is_file() { format!("slurm: {said}; task log {}", log.display()) } else { format!("slurm: {said}") };
     run::write_failed(&r.dir, class, 1, &reason)?;
     // The task's own output (a shell error when brainsad could not even start on the node).
     let task_log = std::fs::read_to_string(log).unwrap_or_default();
     let lines: Vec<&str> = task_log.lines().collect();
     let tail = lines[lines.len().saturating_sub(run::FAILED_LOG_LINES)..].join("\n");
     let text = std::fs::read_to_string(&path).unwrap_or_default();
-    let text = if tail.is_empty() { text } else { format!("{text}\nlast lines of the task log {}:\n{tail}\n", log.display()) };
+    let text =
+        if tail.is_empty() { text } else { format!("{text}\nlast lines of the task log {}:\n{tail}\n", log.display()) };
     run::write_marker(&r.dir, run::FAILED, &format!("{text}slurm: {said}\n"))?;
     Ok(Ended::Failed { reason: format!("{reason} ({} failure)", class.as_str()), resubmit: resubmits(state) })
 }
 
 /// Waits for every task of array `job` (task k makes `runs[k]`) to end; `stop` (Ctrl-C) cancels
 /// the arrays of `ours` and waits for the tasks to go.
-fn follow(job: &str, dir: &Path, runs: &[&PlannedRun], every: Duration, stop: &AtomicBool, ours: &[String], bar: &ProgressBar) -> Result<Vec<Ended>> {
+fn follow(
+    job: &str,
+    dir: &Path,
+    runs: &[&PlannedRun],
+    every: Duration,
+    stop: &AtomicBool,
+    ours: &[String],
+    bar: &ProgressBar,
+) -> Result<Vec<Ended>> {
     let mut ended: Vec<Option<Ended>> = vec![None; runs.len()];
     let mut cancelled_at: Option<Instant> = None;
     let mut squeue_errors = 0u32;
@@ -313,8 +385,19 @@ fn follow(job: &str, dir: &Path, runs: &[&PlannedRun], every: Duration, stop: &A
                 Status::Done => Some(Ended::Done),
                 _ if !left || claim_live => None,
                 // Never seen, never ran: a task squeue has not listed yet.
-                _ if row.is_none() && cancelled_at.is_none() && !r.dir.exists() && rows.iter().any(|t| !is_terminal(&t.state)) => None,
-                _ if cancelled_at.is_some() && row.is_none_or(|t| t.state == "CANCELLED") && !r.dir.join(run::FAILED).exists() => Some(Ended::Stopped),
+                _ if row.is_none()
+                    && cancelled_at.is_none()
+                    && !r.dir.exists()
+                    && rows.iter().any(|t| !is_terminal(&t.state)) =>
+                {
+                    None
+                }
+                _ if cancelled_at.is_some()
+                    && row.is_none_or(|t| t.state == "CANCELLED")
+                    && !r.dir.join(run::FAILED).exists() =>
+                {
+                    Some(Ended::Stopped)
+                }
                 _ => Some(record(r, job, k, row, &dir.join(format!("{job}_{k}.out")))?),
             };
             running += (row.is_some_and(|t| t.state == "RUNNING") && ended[k].is_none()) as u64;
@@ -327,7 +410,10 @@ fn follow(job: &str, dir: &Path, runs: &[&PlannedRun], every: Duration, stop: &A
             return Ok(ended.into_iter().map(|e| e.expect("every task ended")).collect());
         }
         if cancelled_at.is_some_and(|t| t.elapsed() > Duration::from_secs(120)) {
-            return Err(Error::Usage(format!("job(s) {} still in the queue 120 s after scancel; see squeue", ours.join(" "))));
+            return Err(Error::Usage(format!(
+                "job(s) {} still in the queue 120 s after scancel; see squeue",
+                ours.join(" ")
+            )));
         }
         let until = Instant::now() + every;
         while Instant::now() < until && (cancelled_at.is_some() || !stop.load(Ordering::SeqCst)) {
@@ -339,14 +425,19 @@ fn follow(job: &str, dir: &Path, runs: &[&PlannedRun], every: Duration, stop: &A
 /// `brainsad sweep --backend slurm`.
 pub fn sweep(args: &SweepArgs, sumo_flag: Option<&Path>) -> Result<SweepSummary> {
     if args.jobs.is_some() || args.fail_fast {
-        return Err(Error::Flag("-j and --fail-fast are flags of the local backend; with --backend slurm use --array-parallelism N".into()));
+        return Err(Error::Flag(
+            "-j and --fail-fast are flags of the local backend; with --backend slurm use --array-parallelism N".into(),
+        ));
     }
     if args.slurm.array_parallelism == Some(0) {
         return Err(Error::Flag("--array-parallelism 0: at least 1 task at once".into()));
     }
     let every = Duration::from_secs(args.slurm.poll.unwrap_or(5).max(1));
     if every >= Duration::from_secs(300) {
-        return Err(Error::Flag(format!("--poll {}: keep it well under Slurm's MinJobAge (300 s), after which finished tasks vanish from squeue", every.as_secs())));
+        return Err(Error::Flag(format!(
+            "--poll {}: keep it well under Slurm's MinJobAge (300 s), after which finished tasks vanish from squeue",
+            every.as_secs()
+        )));
     }
     let (out, mut planned) = crate::experiment::sweep::plan_runs(&args.spec, &args.select)?;
     if let Some(shard) = args.shard {
@@ -355,7 +446,10 @@ pub fn sweep(args: &SweepArgs, sumo_flag: Option<&Path>) -> Result<SweepSummary>
     std::fs::create_dir_all(&out).map_err(|e| Error::io(&out, e))?;
     let already_done = planned.iter().filter(|r| r.status == Status::Done).count();
     let skipped_failed = planned.iter().filter(|r| r.status == Status::Failed && !args.rerun_failed).count();
-    let mut todo: Vec<&PlannedRun> = planned.iter().filter(|r| r.status != Status::Done && (r.status != Status::Failed || args.rerun_failed)).collect();
+    let mut todo: Vec<&PlannedRun> = planned
+        .iter()
+        .filter(|r| r.status != Status::Done && (r.status != Status::Failed || args.rerun_failed))
+        .collect();
     let mut summary = SweepSummary { skipped: already_done, ..SweepSummary::default() };
     let spec = args.spec.display();
     if todo.is_empty() {
@@ -378,7 +472,11 @@ pub fn sweep(args: &SweepArgs, sumo_flag: Option<&Path>) -> Result<SweepSummary>
             return Ok(summary);
         }
         let bar = ProgressBar::new(todo.len() as u64);
-        bar.set_style(ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} tasks, {msg} ETA {eta}").expect("template").progress_chars("=> "));
+        bar.set_style(
+            ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} tasks, {msg} ETA {eta}")
+                .expect("template")
+                .progress_chars("=> "),
+        );
         bar.set_prefix(format!("slurm {job}"));
         let ended = follow(&job, &dir, &todo, every, &stop, &ours, &bar)?;
         bar.finish_and_clear();
@@ -406,7 +504,11 @@ pub fn sweep(args: &SweepArgs, sumo_flag: Option<&Path>) -> Result<SweepSummary>
         summary.done,
         summary.skipped,
         summary.failed.len(),
-        if skipped_failed > 0 { format!(", {skipped_failed} failed earlier and skipped (--rerun-failed redoes them)") } else { String::new() },
+        if skipped_failed > 0 {
+            format!(", {skipped_failed} failed earlier and skipped (--rerun-failed redoes them)")
+        } else {
+            String::new()
+        },
         if summary.interrupted { ", interrupted (cancelled runs are left to redo)" } else { "" },
         out.display()
     );
@@ -426,7 +528,10 @@ mod tests {
         let text = "12_2    COMPLETED   None              0\n12_1    FAILED      NonZeroExitCode   768\n13_[0-3%2]  PENDING  None  0\n";
         let rows = parse_squeue(text);
         assert_eq!(rows.len(), 2, "the pending range has no single task");
-        assert_eq!(rows[1], TaskRow { task: 1, state: "FAILED".into(), reason: "NonZeroExitCode".into(), wait_status: 768 });
+        assert_eq!(
+            rows[1],
+            TaskRow { task: 1, state: "FAILED".into(), reason: "NonZeroExitCode".into(), wait_status: 768 }
+        );
         // 768 = 3 << 8: exit 3, no signal; 9: killed by SIGKILL; 15 | 0x80 (core) still 0:15.
         assert_eq!(exit_signal(768), "3:0");
         assert_eq!(exit_signal(9), "0:9");
@@ -435,7 +540,9 @@ mod tests {
 
     #[test]
     fn slurm_states_classified() {
-        assert!(is_terminal("TIMEOUT") && is_terminal("CANCELLED") && !is_terminal("COMPLETING") && !is_terminal("RUNNING"));
+        assert!(
+            is_terminal("TIMEOUT") && is_terminal("CANCELLED") && !is_terminal("COMPLETING") && !is_terminal("RUNNING")
+        );
         assert_eq!(slurm_failure_class("FAILED"), FailureClass::Deterministic);
         assert!(resubmits("TIMEOUT") && resubmits("NODE_FAIL") && resubmits("OUT_OF_MEMORY") && resubmits("LOST"));
         assert!(!resubmits("CANCELLED") && !resubmits("FAILED"));
@@ -446,10 +553,26 @@ mod tests {
 
     #[test]
     fn batch_script_quotes_and_uses_node_local_scratch() {
-        let s = batch_script(Path::new("/opt/b/brainsad"), None, Path::new("/home/me/it's.yaml"), Path::new("/home/me/out"), Path::new("/home/me/out/.slurm/1-0/manifest.txt"), None, 1);
+        let s = batch_script(
+            Path::new("/opt/b/brainsad"),
+            None,
+            Path::new("/home/me/it's.yaml"),
+            Path::new("/home/me/out"),
+            Path::new("/home/me/out/.slurm/1-0/manifest.txt"),
+            None,
+            1,
+        );
         assert!(s.contains("export BRAINSAD_CACHE=\"${TMPDIR:-/tmp}/brainsad-$(id -un)\""), "{s}");
         assert!(s.contains("exec '/opt/b/brainsad' run '/home/me/it'\\''s.yaml' --output '/home/me/out' --manifest '/home/me/out/.slurm/1-0/manifest.txt' --index \"$SLURM_ARRAY_TASK_ID\""), "{s}");
-        let s = batch_script(Path::new("/b"), Some(Path::new("/sumo/bin/sumo")), Path::new("/s.yaml"), Path::new("/o"), Path::new("/m"), Some(Path::new("/scratch/x")), 0);
+        let s = batch_script(
+            Path::new("/b"),
+            Some(Path::new("/sumo/bin/sumo")),
+            Path::new("/s.yaml"),
+            Path::new("/o"),
+            Path::new("/m"),
+            Some(Path::new("/scratch/x")),
+            0,
+        );
         assert!(s.contains("BRAINSAD_CACHE='/scratch/x'") && s.contains("'/b' --sumo '/sumo/bin/sumo' run"), "{s}");
     }
 }

@@ -100,7 +100,9 @@ impl SceneRef {
     /// The name runs and reports use.
     pub fn label(&self) -> String {
         match self {
-            SceneRef::Name(n) => Path::new(n).file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_else(|| n.clone()),
+            SceneRef::Name(n) => {
+                Path::new(n).file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_else(|| n.clone())
+            }
             SceneRef::Custom(c) => c.sumocfg.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_default(),
         }
     }
@@ -232,7 +234,12 @@ pub fn explain_yaml_error(file: &Path, e: &serde_yaml::Error) -> Error {
 /// key or a bad value is reported with the block's key path; then the merged config's values
 /// are checked against their ranges (`spec_check::out_of_range`). `text` is the spec's text,
 /// for the line of the key.
-fn resolve_agent(file: &Path, text: &str, combo: &str, overrides: &[(&str, &serde_yaml::Mapping)]) -> Result<AgentConfig> {
+fn resolve_agent(
+    file: &Path,
+    text: &str,
+    combo: &str,
+    overrides: &[(&str, &serde_yaml::Mapping)],
+) -> Result<AgentConfig> {
     let at = |key: &str| spec_check::line_of_key(text, key).map(|l| format!("line {l}: ")).unwrap_or_default();
     for (block, m) in overrides {
         if let Err(e) = serde_yaml::from_value::<AgentConfig>(serde_yaml::Value::Mapping((*m).clone())) {
@@ -241,14 +248,20 @@ fn resolve_agent(file: &Path, text: &str, combo: &str, overrides: &[(&str, &serd
             // serde names the offending key in backticks (unknown field) or as a path prefix.
             // serde names an unknown key in backticks; for a bad value, the key is the one
             // that fails on its own.
-            let key = inner.split('`').nth(1).filter(|_| inner.starts_with("unknown")).map(str::to_string).or_else(|| {
-                m.iter().find_map(|(k, v)| {
-                    let single = serde_yaml::Mapping::from_iter([(k.clone(), v.clone())]);
-                    serde_yaml::from_value::<AgentConfig>(serde_yaml::Value::Mapping(single)).is_err().then(|| k.as_str().map(str::to_string)).flatten()
-                })
-            });
+            let key =
+                inner.split('`').nth(1).filter(|_| inner.starts_with("unknown")).map(str::to_string).or_else(|| {
+                    m.iter().find_map(|(k, v)| {
+                        let single = serde_yaml::Mapping::from_iter([(k.clone(), v.clone())]);
+                        serde_yaml::from_value::<AgentConfig>(serde_yaml::Value::Mapping(single))
+                            .is_err()
+                            .then(|| k.as_str().map(str::to_string))
+                            .flatten()
+                    })
+                });
             let inner = match inner.split_once(", expected one of") {
-                Some((head, rest)) if rest.contains("(did you mean") => format!("{head}{}", &rest[rest.find(" (did you mean").unwrap_or(rest.len())..]),
+                Some((head, rest)) if rest.contains("(did you mean") => {
+                    format!("{head}{}", &rest[rest.find(" (did you mean").unwrap_or(rest.len())..])
+                }
                 _ => inner,
             };
             return Err(match key {
@@ -330,7 +343,9 @@ fn read_spec(path: &Path) -> Result<String> {
             format!("larger than {} bytes (1 MiB), the bound on spec files: a spec lists scenes, methods and overrides; is this the right file?", spec_check::MAX_SPEC_BYTES),
         ));
     }
-    String::from_utf8(bytes).map_err(|e| Error::spec(path, format!("not UTF-8 text (byte {}): a spec is a YAML text file", e.utf8_error().valid_up_to())))
+    String::from_utf8(bytes).map_err(|e| {
+        Error::spec(path, format!("not UTF-8 text (byte {}): a spec is a YAML text file", e.utf8_error().valid_up_to()))
+    })
 }
 
 /// [`load`] inside a chain of includes (the files including this one, outermost first).
@@ -358,15 +373,26 @@ fn check(spec: &Spec, text: &str, path: &Path) -> Result<()> {
     for (i, v) in spec.matrix.variants.iter().enumerate() {
         spec_check::check_name(&v.name).map_err(|m| Error::spec(path, format!("matrix.variants[{i}].name: {m}")))?;
         if spec.matrix.variants[..i].iter().any(|w| w.name == v.name) {
-            return Err(Error::spec(path, format!("matrix.variants[{i}].name: `{}` is listed twice; variant names must differ", v.name)));
+            return Err(Error::spec(
+                path,
+                format!("matrix.variants[{i}].name: `{}` is listed twice; variant names must differ", v.name),
+            ));
         }
     }
     // The agent blocks, checked even when no method would use them.
     let default_variant = Variant { name: "default".into(), agent: serde_yaml::Mapping::new() };
-    let variants: Vec<(usize, &Variant)> =
-        if spec.matrix.variants.is_empty() { vec![(0, &default_variant)] } else { spec.matrix.variants.iter().enumerate().collect() };
+    let variants: Vec<(usize, &Variant)> = if spec.matrix.variants.is_empty() {
+        vec![(0, &default_variant)]
+    } else {
+        spec.matrix.variants.iter().enumerate().collect()
+    };
     for (i, v) in variants {
-        resolve_agent(path, text, "combo-01-full", &[("agent", &spec.agent), (&format!("matrix.variants[{i}].agent"), &v.agent)])?;
+        resolve_agent(
+            path,
+            text,
+            "combo-01-full",
+            &[("agent", &spec.agent), (&format!("matrix.variants[{i}].agent"), &v.agent)],
+        )?;
     }
     let all_methods: Vec<&str> = COMBO_OVERLAYS.iter().map(|(n, _)| *n).chain(SCRIPTED.iter().copied()).collect();
     let builtin: Vec<&str> = crate::scene::BUILTIN.iter().map(|(n, _)| *n).collect();
@@ -395,11 +421,18 @@ fn expand(spec: &Spec, path: &Path, text: &str, chain: &mut Vec<PathBuf>) -> Res
         }
         let canon = p.canonicalize().unwrap_or_else(|_| p.clone());
         if let Some(start) = chain.iter().position(|c| *c == canon) {
-            let names: Vec<String> = chain[start..].iter().chain(std::iter::once(&canon)).map(|c| c.display().to_string()).collect();
-            return bad(format!("include[{i}]"), format!("include cycle: {}; remove one of these includes", names.join(" -> ")));
+            let names: Vec<String> =
+                chain[start..].iter().chain(std::iter::once(&canon)).map(|c| c.display().to_string()).collect();
+            return bad(
+                format!("include[{i}]"),
+                format!("include cycle: {}; remove one of these includes", names.join(" -> ")),
+            );
         }
         if chain.len() >= spec_check::MAX_INCLUDE_DEPTH {
-            return bad(format!("include[{i}]"), format!("includes nested deeper than {}: flatten the chain", spec_check::MAX_INCLUDE_DEPTH));
+            return bad(
+                format!("include[{i}]"),
+                format!("includes nested deeper than {}: flatten the chain", spec_check::MAX_INCLUDE_DEPTH),
+            );
         }
         runs.extend(load_nested(&p, chain)?.1);
     }
@@ -423,8 +456,13 @@ fn expand(spec: &Spec, path: &Path, text: &str, chain: &mut Vec<PathBuf>) -> Res
             SceneRef::Name(n) => match builtin.iter().find(|b| b.eq_ignore_ascii_case(n)) {
                 Some(b) => b.to_string(),
                 None => {
-                    let hint = nearest(n, builtin.iter().copied()).map(|b| format!(" (did you mean `{b}`?)")).unwrap_or_default();
-                    return bad(format!("scenes[{i}]"), format!("unknown scene `{n}`; built-in scenes are {builtin:?}{hint}"));
+                    let hint = nearest(n, builtin.iter().copied())
+                        .map(|b| format!(" (did you mean `{b}`?)"))
+                        .unwrap_or_default();
+                    return bad(
+                        format!("scenes[{i}]"),
+                        format!("unknown scene `{n}`; built-in scenes are {builtin:?}{hint}"),
+                    );
                 }
             },
             SceneRef::Custom(c) => {
@@ -433,7 +471,10 @@ fn expand(spec: &Spec, path: &Path, text: &str, chain: &mut Vec<PathBuf>) -> Res
                     return bad(format!("scenes[{i}].sumocfg"), format!("no file {}", p.display()));
                 }
                 if c.ego.is_none() && c.ego_route.is_none() {
-                    return bad(format!("scenes[{i}]"), "a custom scenario needs `ego` (a vehicle id) or `ego_route`".into());
+                    return bad(
+                        format!("scenes[{i}]"),
+                        "a custom scenario needs `ego` (a vehicle id) or `ego_route`".into(),
+                    );
                 }
                 p.display().to_string()
             }
@@ -446,7 +487,9 @@ fn expand(spec: &Spec, path: &Path, text: &str, chain: &mut Vec<PathBuf>) -> Res
         match parse_method(m) {
             Some(x) => methods.push(x),
             None => {
-                let hint = nearest(m, all_methods.iter().copied()).map(|b| format!(" (did you mean `{b}`?)")).unwrap_or_default();
+                let hint = nearest(m, all_methods.iter().copied())
+                    .map(|b| format!(" (did you mean `{b}`?)"))
+                    .unwrap_or_default();
                 return bad(format!("methods[{i}]"), format!("unknown method `{m}`{hint}; one of {all_methods:?}"));
             }
         }
@@ -484,7 +527,12 @@ fn expand(spec: &Spec, path: &Path, text: &str, chain: &mut Vec<PathBuf>) -> Res
         let v = match &c.variant {
             Some(name) => match variants.iter().find(|v| &v.name == name) {
                 Some(v) => *v,
-                None => return bad(format!("matrix.include[{i}].variant"), format!("no variant `{name}` in matrix.variants")),
+                None => {
+                    return bad(
+                        format!("matrix.include[{i}].variant"),
+                        format!("no variant `{name}` in matrix.variants"),
+                    )
+                }
             },
             None => variants[0],
         };
@@ -496,7 +544,12 @@ fn expand(spec: &Spec, path: &Path, text: &str, chain: &mut Vec<PathBuf>) -> Res
             Method::Scripted { .. } => "combo-01-full".into(),
         };
         let vi = spec.matrix.variants.iter().position(|v| v.name == variant.name).unwrap_or(0);
-        let agent = resolve_agent(path, text, &combo, &[("agent", &spec.agent), (&format!("matrix.variants[{vi}].agent"), &variant.agent)])?;
+        let agent = resolve_agent(
+            path,
+            text,
+            &combo,
+            &[("agent", &spec.agent), (&format!("matrix.variants[{vi}].agent"), &variant.agent)],
+        )?;
         for round in 0..spec.rounds {
             runs.push(RunSpec {
                 spec: spec.name.clone(),
@@ -526,7 +579,11 @@ impl RunSpec {
         me.spec = String::new(); // the same run in two specs is the same run
         h.update(serde_yaml::to_string(&me).expect("run serialises").as_bytes());
         let scene_text = match &self.scene {
-            SceneRef::Name(n) => crate::scene::BUILTIN.iter().find(|(b, _)| b == n).map(|(_, t)| t.to_string()).unwrap_or_else(|| std::fs::read_to_string(&self.scene_arg).unwrap_or_default()),
+            SceneRef::Name(n) => crate::scene::BUILTIN
+                .iter()
+                .find(|(b, _)| b == n)
+                .map(|(_, t)| t.to_string())
+                .unwrap_or_else(|| std::fs::read_to_string(&self.scene_arg).unwrap_or_default()),
             SceneRef::Custom(_) => std::fs::read_to_string(&self.scene_arg).unwrap_or_default(),
         };
         h.update(scene_text.as_bytes());

@@ -22,7 +22,11 @@ pub const MAX_NAME_LEN: usize = 64;
 /// control characters).
 pub fn check_name(value: &str) -> Result<(), String> {
     let rule = format!("expected 1 to {MAX_NAME_LEN} ASCII letters, digits, '-', '_' or '.', not starting with '.' (it names a directory)");
-    let shown = if value.chars().count() > 40 { format!("{:?}...", value.chars().take(40).collect::<String>()) } else { format!("{value:?}") };
+    let shown = if value.chars().count() > 40 {
+        format!("{:?}...", value.chars().take(40).collect::<String>())
+    } else {
+        format!("{value:?}")
+    };
     if value.is_empty() {
         return Err(format!("is empty; {rule}"));
     }
@@ -161,9 +165,12 @@ pub fn key_path(block: &str, overrides: &Mapping, field: &str) -> String {
 /// `{`, `,` or a space), for messages about values that carry no position of their own.
 pub fn line_of_key(text: &str, key: &str) -> Option<usize> {
     let needle = format!("{key}:");
-    text.lines().position(|l| {
-        l.match_indices(&needle).any(|(i, _)| i == 0 || matches!(l.as_bytes()[i - 1], b' ' | b'{' | b',' | b'-' | b'\t'))
-    }).map(|i| i + 1)
+    text.lines()
+        .position(|l| {
+            l.match_indices(&needle)
+                .any(|(i, _)| i == 0 || matches!(l.as_bytes()[i - 1], b' ' | b'{' | b',' | b'-' | b'\t'))
+        })
+        .map(|i| i + 1)
 }
 
 #[cfg(test)]
@@ -193,7 +200,10 @@ mod tests {
         assert_eq!(out_of_range(&c), Some(("lr_model".into(), "-0.001".into(), "a finite number above 0")));
         // gamma = 1 is allowed (no discount), 1.5 is not; beta = 0 and 1 are combos 2 and 3.
         assert_eq!(out_of_range(&AgentConfig { gamma: 1.0, beta: 0.0, ..AgentConfig::default() }), None);
-        assert_eq!(out_of_range(&AgentConfig { gamma: 1.5, ..AgentConfig::default() }).unwrap().2, "a number in (0, 1]");
+        assert_eq!(
+            out_of_range(&AgentConfig { gamma: 1.5, ..AgentConfig::default() }).unwrap().2,
+            "a number in (0, 1]"
+        );
         // A field without a range still has to be finite.
         let c = AgentConfig { gate_bias_init: f64::NAN, ..AgentConfig::default() };
         assert_eq!(out_of_range(&c).unwrap().0, "gate_bias_init");

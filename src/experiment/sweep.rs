@@ -115,7 +115,8 @@ pub enum OnlyKey {
     Round,
 }
 
-const ONLY_KEYS: &[(&str, OnlyKey)] = &[("scene", OnlyKey::Scene), ("method", OnlyKey::Method), ("variant", OnlyKey::Variant), ("round", OnlyKey::Round)];
+const ONLY_KEYS: &[(&str, OnlyKey)] =
+    &[("scene", OnlyKey::Scene), ("method", OnlyKey::Method), ("variant", OnlyKey::Variant), ("round", OnlyKey::Round)];
 
 /// Parses `--only`'s `key=value` items.
 pub fn parse_only(items: &[String]) -> Result<Vec<(OnlyKey, String)>> {
@@ -123,10 +124,14 @@ pub fn parse_only(items: &[String]) -> Result<Vec<(OnlyKey, String)>> {
     let mut out = Vec::new();
     for item in items.iter().map(|i| i.trim()).filter(|i| !i.is_empty()) {
         let Some((k, v)) = item.split_once('=') else {
-            return Err(Error::Flag(format!("--only {item}: expected key=value with a key of {keys:?}, e.g. --only scene=A,method=combo-01")));
+            return Err(Error::Flag(format!(
+                "--only {item}: expected key=value with a key of {keys:?}, e.g. --only scene=A,method=combo-01"
+            )));
         };
         let Some((_, key)) = ONLY_KEYS.iter().find(|(name, _)| *name == k.trim()) else {
-            let hint = spec::nearest(k.trim(), keys.iter().copied()).map(|n| format!(" (did you mean `{n}`?)")).unwrap_or_default();
+            let hint = spec::nearest(k.trim(), keys.iter().copied())
+                .map(|n| format!(" (did you mean `{n}`?)"))
+                .unwrap_or_default();
             return Err(Error::Flag(format!("--only {item}: unknown key `{}`{hint}; keys are {keys:?}", k.trim())));
         };
         if *key == OnlyKey::Round && v.trim().parse::<u32>().is_err() {
@@ -187,10 +192,13 @@ pub fn plan_runs(spec_path: &Path, select: &Selection) -> Result<(PathBuf, Vec<P
         if !seen.insert(dir.clone()) {
             continue; // the same run listed twice (e.g. through includes)
         }
-        let cap = r.max_steps.unwrap_or_else(|| {
-            crate::scene::builtin(&r.scene_arg).map(|s| s.max_steps).unwrap_or(600)
-        }) as u64;
-        let notes = if run::status(&dir) == Status::Done { crate::experiment::provenance::Origin::of(&dir).notes() } else { Vec::new() };
+        let cap = r.max_steps.unwrap_or_else(|| crate::scene::builtin(&r.scene_arg).map(|s| s.max_steps).unwrap_or(600))
+            as u64;
+        let notes = if run::status(&dir) == Status::Done {
+            crate::experiment::provenance::Origin::of(&dir).notes()
+        } else {
+            Vec::new()
+        };
         planned.push(PlannedRun {
             id: r.id(),
             status: run::status(&dir),
@@ -207,7 +215,11 @@ pub fn plan_runs(spec_path: &Path, select: &Selection) -> Result<(PathBuf, Vec<P
         });
     }
     if planned.is_empty() && !filters.is_empty() {
-        return Err(Error::Flag(format!("--only {}: matches none of the spec's {total} runs (see `brainsad plan {}`)", select.only.join(","), spec_path.display())));
+        return Err(Error::Flag(format!(
+            "--only {}: matches none of the spec's {total} runs (see `brainsad plan {}`)",
+            select.only.join(","),
+            spec_path.display()
+        )));
     }
     Ok((out, planned))
 }
@@ -227,10 +239,20 @@ pub fn plan(args: &PlanArgs) -> Result<()> {
     if args.json {
         return print_quietly(&format!("{}\n", serde_json::to_string_pretty(&runs).expect("plan serialises")));
     }
-    let mut text = format!("{:<12} {:<8} {:<30} {:<10} {:>5} {:>6} status\n", "id", "scene", "method", "variant", "round", "seed");
+    let mut text =
+        format!("{:<12} {:<8} {:<30} {:<10} {:>5} {:>6} status\n", "id", "scene", "method", "variant", "round", "seed");
     for r in &runs {
         let notes = if r.notes.is_empty() { String::new() } else { format!(" ({})", r.notes.join(", ")) };
-        text += &format!("{:<12} {:<8} {:<30} {:<10} {:>5} {:>6} {}{notes}\n", r.id, r.scene, r.method, r.variant, r.round, r.seed, r.status.as_str());
+        text += &format!(
+            "{:<12} {:<8} {:<30} {:<10} {:>5} {:>6} {}{notes}\n",
+            r.id,
+            r.scene,
+            r.method,
+            r.variant,
+            r.round,
+            r.seed,
+            r.status.as_str()
+        );
     }
     let flagged = runs.iter().filter(|r| !r.notes.is_empty()).count();
     if flagged > 0 {
@@ -327,13 +349,21 @@ pub fn sweep(args: &SweepArgs, sumo_flag: Option<&Path>) -> Result<SweepSummary>
     }
     let bars = MultiProgress::new();
     let main = bars.add(ProgressBar::new(todo.len() as u64));
-    main.set_style(ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} runs, {msg} ETA {eta}").expect("template").progress_chars("=> "));
+    main.set_style(
+        ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} runs, {msg} ETA {eta}")
+            .expect("template")
+            .progress_chars("=> "),
+    );
     main.set_prefix(format!("sweep {}", args.spec.display()));
     let running = AtomicUsize::new(0);
     let outcomes = Mutex::new(Vec::new());
     let failures = AtomicUsize::new(0);
     let update_main = |main: &ProgressBar| {
-        main.set_message(format!("{} running, {} failed", running.load(Ordering::SeqCst), failures.load(Ordering::SeqCst)));
+        main.set_message(format!(
+            "{} running, {} failed",
+            running.load(Ordering::SeqCst),
+            failures.load(Ordering::SeqCst)
+        ));
     };
     // `jobs` worker threads taking the runs in order. Not rayon tasks: a worker waiting inside
     // a run's own rayon work (candle, polars) would steal and start another run, breaking -j.
@@ -392,7 +422,11 @@ pub fn sweep(args: &SweepArgs, sumo_flag: Option<&Path>) -> Result<SweepSummary>
             0 => String::new(),
             n => format!(", {n} failed earlier and skipped (--rerun-failed redoes them)"),
         },
-        if summary.running_elsewhere > 0 { format!(", {} running in another process and skipped", summary.running_elsewhere) } else { String::new() },
+        if summary.running_elsewhere > 0 {
+            format!(", {} running in another process and skipped", summary.running_elsewhere)
+        } else {
+            String::new()
+        },
         if summary.interrupted { ", interrupted" } else { "" },
         if fail_fast_stop { ", stopped by --fail-fast" } else { "" },
         out.display()
@@ -404,7 +438,13 @@ pub fn sweep(args: &SweepArgs, sumo_flag: Option<&Path>) -> Result<SweepSummary>
 }
 
 /// One run of the sweep with its progress bar.
-fn one_run(r: &PlannedRun, args: &SweepArgs, sumo: &crate::env::sumo::Sumo, bars: &MultiProgress, stop: &AtomicBool) -> Result<Outcome> {
+fn one_run(
+    r: &PlannedRun,
+    args: &SweepArgs,
+    sumo: &crate::env::sumo::Sumo,
+    bars: &MultiProgress,
+    stop: &AtomicBool,
+) -> Result<Outcome> {
     let bar = bars.add(ProgressBar::new(r.episodes as u64));
     bar.set_style(ProgressStyle::with_template("  {prefix:40} episode {pos}/{len} {msg}").expect("template"));
     bar.set_prefix(r.run.slug());
@@ -414,7 +454,14 @@ fn one_run(r: &PlannedRun, args: &SweepArgs, sumo: &crate::env::sumo::Sumo, bars
         bar.set_message(format!("SR {:.0}%", 100.0 * sr));
     };
     let retry_note = |attempt: u32, e: &Error| bar.set_message(format!("retry {attempt} after: {e}"));
-    let outcome = make_run(r, RunPolicy { retries: args.retries, rerun_failed: args.rerun_failed, live: args.live.clone() }, sumo, &progress, &retry_note, stop);
+    let outcome = make_run(
+        r,
+        RunPolicy { retries: args.retries, rerun_failed: args.rerun_failed, live: args.live.clone() },
+        sumo,
+        &progress,
+        &retry_note,
+        stop,
+    );
     bar.finish_and_clear();
     outcome
 }
@@ -434,7 +481,14 @@ pub struct RunPolicy {
 /// `FAILED` again, makes it, retries transient failures up to `policy.retries` times, records
 /// a failure for good in `FAILED` (class, attempts, reason, the log's last lines), and releases
 /// the claim after `DONE` or `FAILED` is written (or on a stop, leaving the run to redo).
-pub fn make_run(r: &PlannedRun, policy: RunPolicy, sumo: &crate::env::sumo::Sumo, progress: run::Progress, retry_note: &dyn Fn(u32, &Error), stop: &AtomicBool) -> Result<Outcome> {
+pub fn make_run(
+    r: &PlannedRun,
+    policy: RunPolicy,
+    sumo: &crate::env::sumo::Sumo,
+    progress: run::Progress,
+    retry_note: &dyn Fn(u32, &Error),
+    stop: &AtomicBool,
+) -> Result<Outcome> {
     let Some(claim) = crate::experiment::claim::acquire(&r.dir)? else {
         return Ok(Outcome::RunningElsewhere);
     };
@@ -465,7 +519,8 @@ pub fn make_run(r: &PlannedRun, policy: RunPolicy, sumo: &crate::env::sumo::Sumo
             retry_note(attempts, &e);
             continue;
         }
-        let reason = format!("{e} ({} failure, {attempts} attempt{})", class.as_str(), if attempts == 1 { "" } else { "s" });
+        let reason =
+            format!("{e} ({} failure, {attempts} attempt{})", class.as_str(), if attempts == 1 { "" } else { "s" });
         let _ = run::write_failed(&r.dir, class, attempts, &e.to_string());
         break Outcome::Failed(reason);
     };

@@ -8,12 +8,12 @@ use std::path::{Path, PathBuf};
 
 use polars::prelude::*;
 
-use crate::env::Transition;
 use crate::agent::PolicyStep;
-use crate::episode::Decision;
-use crate::error::{Error, Result};
 use crate::env::observation::{N_SECTORS, SECTORS};
+use crate::env::Transition;
+use crate::episode::Decision;
 use crate::episode::EpisodeStats;
+use crate::error::{Error, Result};
 
 pub const EPISODES_FILE: &str = "episodes.parquet";
 pub const STEPS_DIR: &str = "steps";
@@ -180,18 +180,24 @@ impl TableWriter {
 }
 
 pub fn episodes_frame(eps: &[EpisodeStats]) -> PolarsResult<DataFrame> {
-    DataFrame::new(eps.len(), vec![
-        Column::new("episode".into(), eps.iter().map(|e| e.episode).collect::<Vec<_>>()),
-        Column::new("seed".into(), eps.iter().map(|e| e.seed).collect::<Vec<_>>()),
-        Column::new("steps".into(), eps.iter().map(|e| e.steps).collect::<Vec<_>>()),
-        Column::new("ending".into(), eps.iter().map(|e| e.ending.as_str()).collect::<Vec<_>>()),
-        Column::new("total_reward".into(), eps.iter().map(|e| e.total_reward).collect::<Vec<_>>()),
-        Column::new("total_cost".into(), eps.iter().map(|e| e.total_cost).collect::<Vec<_>>()),
-        Column::new("long_steps".into(), eps.iter().map(|e| e.long_steps).collect::<Vec<_>>()),
-        Column::new("short_share".into(), eps.iter().map(|e| e.short_share).collect::<Vec<_>>()),
-        Column::new("mean_fear".into(), eps.iter().map(|e| e.mean_fear).collect::<Vec<_>>()),
-        Column::new("duration".into(), eps.iter().map(|e| e.steps as f64 * crate::env::sumo_env::DT).collect::<Vec<_>>()),
-    ])
+    DataFrame::new(
+        eps.len(),
+        vec![
+            Column::new("episode".into(), eps.iter().map(|e| e.episode).collect::<Vec<_>>()),
+            Column::new("seed".into(), eps.iter().map(|e| e.seed).collect::<Vec<_>>()),
+            Column::new("steps".into(), eps.iter().map(|e| e.steps).collect::<Vec<_>>()),
+            Column::new("ending".into(), eps.iter().map(|e| e.ending.as_str()).collect::<Vec<_>>()),
+            Column::new("total_reward".into(), eps.iter().map(|e| e.total_reward).collect::<Vec<_>>()),
+            Column::new("total_cost".into(), eps.iter().map(|e| e.total_cost).collect::<Vec<_>>()),
+            Column::new("long_steps".into(), eps.iter().map(|e| e.long_steps).collect::<Vec<_>>()),
+            Column::new("short_share".into(), eps.iter().map(|e| e.short_share).collect::<Vec<_>>()),
+            Column::new("mean_fear".into(), eps.iter().map(|e| e.mean_fear).collect::<Vec<_>>()),
+            Column::new(
+                "duration".into(),
+                eps.iter().map(|e| e.steps as f64 * crate::env::sumo_env::DT).collect::<Vec<_>>(),
+            ),
+        ],
+    )
 }
 
 /// Writes through a temporary file and a rename, so a reader never sees half a file.

@@ -85,7 +85,9 @@ impl Cell {
 fn read_metrics(dir: &Path) -> Result<RunMetrics> {
     let p = dir.join(METRICS);
     let text = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
-    serde_json::from_str(&text).map_err(|e| Error::scene(&p, format!("{e} (recompute it from the run's tables: brainsad report <spec> --recompute)")))
+    serde_json::from_str(&text).map_err(|e| {
+        Error::scene(&p, format!("{e} (recompute it from the run's tables: brainsad report <spec> --recompute)"))
+    })
 }
 
 /// Rewrites every done run's metrics.json from its tables (atomically); returns the runs that
@@ -96,7 +98,8 @@ pub fn recompute(planned: &[PlannedRun]) -> Vec<(String, String)> {
         let result = crate::experiment::metrics::of_run(&r.dir, r.run.eval_episodes > 0).and_then(|m| {
             let p = r.dir.join(METRICS);
             let tmp = r.dir.join(".metrics.json.tmp");
-            std::fs::write(&tmp, serde_json::to_string_pretty(&m).expect("serialises")).map_err(|e| Error::io(&tmp, e))?;
+            std::fs::write(&tmp, serde_json::to_string_pretty(&m).expect("serialises"))
+                .map_err(|e| Error::io(&tmp, e))?;
             std::fs::rename(&tmp, &p).map_err(|e| Error::io(&p, e))
         });
         if let Err(e) = result {
@@ -136,27 +139,51 @@ pub fn cells(planned: &[PlannedRun]) -> Result<Vec<Cell>> {
                 if !origin.metrics_current() {
                     cell.outdated += 1;
                     let v = origin.metrics_version.map(|v| format!("v{v}")).unwrap_or_else(|| "unreadable".into());
-                    cell.left_out.push(Left { slug, status: "done".into(), reason: format!("metrics {v}: brainsad report <spec> --recompute") });
+                    cell.left_out.push(Left {
+                        slug,
+                        status: "done".into(),
+                        reason: format!("metrics {v}: brainsad report <spec> --recompute"),
+                    });
                     continue;
                 }
                 let m = read_metrics(&r.dir)?;
-                let commit = origin.commit.as_deref().map(crate::experiment::provenance::short).unwrap_or("unknown").to_string();
+                let commit =
+                    origin.commit.as_deref().map(crate::experiment::provenance::short).unwrap_or("unknown").to_string();
                 cell.commits.insert(if origin.dirty { format!("{commit}+dirty") } else { commit });
                 cell.done += 1;
-                cell.rounds.push(Round { round: r.round, seed: r.seed, dir: r.dir.clone(), train: m.train, eval: m.eval });
+                cell.rounds.push(Round {
+                    round: r.round,
+                    seed: r.seed,
+                    dir: r.dir.clone(),
+                    train: m.train,
+                    eval: m.eval,
+                });
             }
             Status::Failed => {
                 cell.failed += 1;
-                let reason = std::fs::read_to_string(r.dir.join(FAILED)).unwrap_or_default().lines().next().unwrap_or("").to_string();
+                let reason = std::fs::read_to_string(r.dir.join(FAILED))
+                    .unwrap_or_default()
+                    .lines()
+                    .next()
+                    .unwrap_or("")
+                    .to_string();
                 cell.left_out.push(Left { slug, status: "failed".into(), reason });
             }
             Status::Running => {
                 cell.missing += 1;
-                cell.left_out.push(Left { slug, status: "running".into(), reason: "being made by a sweep now (its claim is live)".into() });
+                cell.left_out.push(Left {
+                    slug,
+                    status: "running".into(),
+                    reason: "being made by a sweep now (its claim is live)".into(),
+                });
             }
             Status::New | Status::Stale => {
                 cell.missing += 1;
-                cell.left_out.push(Left { slug, status: r.status.as_str().into(), reason: "not run (brainsad sweep <spec>)".into() });
+                cell.left_out.push(Left {
+                    slug,
+                    status: r.status.as_str().into(),
+                    reason: "not run (brainsad sweep <spec>)".into(),
+                });
             }
         }
     }

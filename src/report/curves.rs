@@ -114,7 +114,9 @@ pub fn band(rounds: &[Vec<f64>]) -> Vec<(f64, f64, f64)> {
 /// the highest mean cumulative reward; among equal rewards (every success earns 100) the shortest.
 fn best_episode(rounds: &[Round]) -> Option<(usize, usize)> {
     let mean = |r: &Round| r.reward.iter().sum::<f64>() / r.reward.len().max(1) as f64;
-    let best_round = (0..rounds.len()).filter(|i| !rounds[*i].reward.is_empty()).max_by(|a, b| mean(&rounds[*a]).total_cmp(&mean(&rounds[*b])))?;
+    let best_round = (0..rounds.len())
+        .filter(|i| !rounds[*i].reward.is_empty())
+        .max_by(|a, b| mean(&rounds[*a]).total_cmp(&mean(&rounds[*b])))?;
     let r = &rounds[best_round].reward;
     let d = &rounds[best_round].duration;
     let ep = (0..r.len()).max_by(|a, b| r[*a].total_cmp(&r[*b]).then(d[*b].total_cmp(&d[*a])))?;
@@ -150,10 +152,20 @@ fn y_range(values: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
 
 type DrawResult<DB> = std::result::Result<(), DrawingAreaErrorKind<<DB as DrawingBackend>::ErrorType>>;
 
+/// Per point of a curve: the mean over rounds and its band (low, high).
+type Band = Vec<(f64, f64, f64)>;
+
 /// One panel of the training curves: each method's mean line with its band over rounds.
-fn curve_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, title: &str, y_desc: &str, lines: &[(String, Vec<(f64, f64, f64)>)], fixed: Option<std::ops::Range<f64>>) -> DrawResult<DB> {
+fn curve_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    title: &str,
+    y_desc: &str,
+    lines: &[(String, Band)],
+    fixed: Option<std::ops::Range<f64>>,
+) -> DrawResult<DB> {
     let n = lines.iter().map(|(_, v)| v.len()).max().unwrap_or(1).max(2);
-    let y = fixed.unwrap_or_else(|| y_range(lines.iter().flat_map(|(_, v)| v.iter().flat_map(|(m, lo, hi)| [*m, *lo, *hi]))));
+    let y = fixed
+        .unwrap_or_else(|| y_range(lines.iter().flat_map(|(_, v)| v.iter().flat_map(|(m, lo, hi)| [*m, *lo, *hi]))));
     let mut chart = ChartBuilder::on(area)
         .caption(title, ("sans-serif", 20))
         .margin(12)
@@ -182,23 +194,54 @@ fn curve_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, title: &str, y
             .label(label.as_str())
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
     }
-    chart.configure_series_labels().position(SeriesLabelPosition::UpperLeft).background_style(WHITE.mix(0.85)).border_style(BLACK.mix(0.4)).draw()?;
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK.mix(0.4))
+        .draw()?;
     Ok(())
 }
 
-fn draw_curves<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, scene: &str, methods: &[MethodRuns]) -> DrawResult<DB> {
+fn draw_curves<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    scene: &str,
+    methods: &[MethodRuns],
+) -> DrawResult<DB> {
     root.fill(&WHITE)?;
     let rounds = methods.iter().map(|m| m.rounds.len()).max().unwrap_or(0);
     let (title, body) = root.split_vertically(40);
-    title.draw(&Text::new(format!("Scene {scene}: training curves (mean over rounds, band = lowest to highest of {rounds} rounds)"), (12, 10), ("sans-serif", 22)))?;
+    title.draw(&Text::new(
+        format!("Scene {scene}: training curves (mean over rounds, band = lowest to highest of {rounds} rounds)"),
+        (12, 10),
+        ("sans-serif", 22),
+    ))?;
     let panels = body.split_evenly((2, 2));
-    let series = |f: &dyn Fn(&Round) -> Vec<f64>| -> Vec<(String, Vec<(f64, f64, f64)>)> {
+    let series = |f: &dyn Fn(&Round) -> Vec<f64>| -> Vec<(String, Band)> {
         methods.iter().map(|m| (m.label.clone(), band(&m.rounds.iter().map(f).collect::<Vec<_>>()))).collect()
     };
     curve_panel(&panels[0], "(a) TCT: episode time", "s", &series(&|r| r.duration.clone()), None)?;
-    curve_panel(&panels[1], &format!("(b) SR, last {WINDOW} episodes"), "%", &series(&|r| rolling_percent(&r.success)), Some(-2.0..102.0))?;
-    curve_panel(&panels[2], &format!("(c) collision rate, last {WINDOW} episodes"), "%", &series(&|r| rolling_percent(&r.collision)), Some(-2.0..102.0))?;
-    curve_panel(&panels[3], "(d) Reward: cumulative reward per episode", "reward", &series(&|r| r.reward.clone()), None)?;
+    curve_panel(
+        &panels[1],
+        &format!("(b) SR, last {WINDOW} episodes"),
+        "%",
+        &series(&|r| rolling_percent(&r.success)),
+        Some(-2.0..102.0),
+    )?;
+    curve_panel(
+        &panels[2],
+        &format!("(c) collision rate, last {WINDOW} episodes"),
+        "%",
+        &series(&|r| rolling_percent(&r.collision)),
+        Some(-2.0..102.0),
+    )?;
+    curve_panel(
+        &panels[3],
+        "(d) Reward: cumulative reward per episode",
+        "reward",
+        &series(&|r| r.reward.clone()),
+        None,
+    )?;
     root.present()
 }
 
@@ -252,7 +295,13 @@ struct Best {
 fn draw_actions<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, scene: &str, bests: &[Best]) -> DrawResult<DB> {
     root.fill(&WHITE)?;
     let (title, body) = root.split_vertically(40);
-    title.draw(&Text::new(format!("Scene {scene}: (accelerate, steer) commands of each method's best episode, light = early, dark = late"), (12, 10), ("sans-serif", 22)))?;
+    title.draw(&Text::new(
+        format!(
+            "Scene {scene}: (accelerate, steer) commands of each method's best episode, light = early, dark = late"
+        ),
+        (12, 10),
+        ("sans-serif", 22),
+    ))?;
     let cols = bests.len().clamp(1, 3);
     let rows = bests.len().div_ceil(cols).max(1);
     for (b, area) in bests.iter().zip(body.split_evenly((rows, cols)).iter()) {
@@ -262,7 +311,14 @@ fn draw_actions<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, scene: &str, b
             .x_label_area_size(40)
             .y_label_area_size(50)
             .build_cartesian_2d(-1.05..1.05, -1.05..1.05)?;
-        chart.configure_mesh().x_desc("accelerate (-1 brake .. +1 throttle)").y_desc("steer (-1 .. +1)").label_style(("sans-serif", 14)).axis_desc_style(("sans-serif", 15)).light_line_style(WHITE.mix(0.0)).draw()?;
+        chart
+            .configure_mesh()
+            .x_desc("accelerate (-1 brake .. +1 throttle)")
+            .y_desc("steer (-1 .. +1)")
+            .label_style(("sans-serif", 14))
+            .axis_desc_style(("sans-serif", 15))
+            .light_line_style(WHITE.mix(0.0))
+            .draw()?;
         let n = b.steps.accel.len().max(2) as f64 - 1.0;
         let pts: Vec<(f64, f64)> = b.steps.accel.iter().zip(&b.steps.steer).map(|(a, s)| (*a, *s)).collect();
         let shade = |i: usize| {
@@ -280,46 +336,123 @@ fn draw_actions<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, scene: &str, b
 fn draw_episode<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, scene: &str, b: &Best) -> DrawResult<DB> {
     root.fill(&WHITE)?;
     let (title, body) = root.split_vertically(40);
-    title.draw(&Text::new(format!("Scene {scene}, {}: {} (shaded: short-term policy acting)", b.label, b.caption), (12, 10), ("sans-serif", 22)))?;
+    title.draw(&Text::new(
+        format!("Scene {scene}, {}: {} (shaded: short-term policy acting)", b.label, b.caption),
+        (12, 10),
+        ("sans-serif", 22),
+    ))?;
     let panels = body.split_evenly((3, 1));
     let s = &b.steps;
     let t_end = s.time.last().cloned().unwrap_or(1.0);
     let t0 = s.time.first().cloned().unwrap_or(0.0);
     let x = t0..t_end.max(t0 + 0.1);
-    let shade_short = |chart: &mut ChartContext<DB, Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>>, lo: f64, hi: f64| -> DrawResult<DB> {
+    let shade_short = |chart: &mut ChartContext<
+        DB,
+        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+    >,
+                       lo: f64,
+                       hi: f64|
+     -> DrawResult<DB> {
         let dt = if s.time.len() > 1 { s.time[1] - s.time[0] } else { 0.1 };
-        chart.draw_series(s.time.iter().zip(&s.long).filter(|(_, l)| **l < 0.5).map(|(t, _)| Rectangle::new([(*t - dt / 2.0, lo), (*t + dt / 2.0, hi)], RGBColor(250, 215, 215).filled())))?;
+        chart.draw_series(s.time.iter().zip(&s.long).filter(|(_, l)| **l < 0.5).map(|(t, _)| {
+            Rectangle::new([(*t - dt / 2.0, lo), (*t + dt / 2.0, hi)], RGBColor(250, 215, 215).filled())
+        }))?;
         Ok(())
     };
-    let line = |v: &[f64]| -> Vec<(f64, f64)> { s.time.iter().zip(v).filter(|(_, y)| y.is_finite()).map(|(t, y)| (*t, *y)).collect() };
+    let line = |v: &[f64]| -> Vec<(f64, f64)> {
+        s.time.iter().zip(v).filter(|(_, y)| y.is_finite()).map(|(t, y)| (*t, *y)).collect()
+    };
     // (1) Fear, NE, 5-HT and the gate.
-    let mut c1 = ChartBuilder::on(&panels[0]).caption("fear signal and gate", ("sans-serif", 18)).margin(10).x_label_area_size(35).y_label_area_size(55).build_cartesian_2d(x.clone(), -0.02..1.02)?;
-    c1.configure_mesh().x_desc("time, s").y_desc("signal (0..1)").label_style(("sans-serif", 14)).axis_desc_style(("sans-serif", 15)).light_line_style(WHITE.mix(0.0)).draw()?;
+    let mut c1 = ChartBuilder::on(&panels[0])
+        .caption("fear signal and gate", ("sans-serif", 18))
+        .margin(10)
+        .x_label_area_size(35)
+        .y_label_area_size(55)
+        .build_cartesian_2d(x.clone(), -0.02..1.02)?;
+    c1.configure_mesh()
+        .x_desc("time, s")
+        .y_desc("signal (0..1)")
+        .label_style(("sans-serif", 14))
+        .axis_desc_style(("sans-serif", 15))
+        .light_line_style(WHITE.mix(0.0))
+        .draw()?;
     shade_short(&mut c1, -0.02, 1.02)?;
-    c1.draw_series(std::iter::once(PathElement::new(vec![(x.start, 0.5), (x.end, 0.5)], BLACK.mix(0.5).stroke_width(1))))?.label("g_PFC = 0.5 (below: short-term)").legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.mix(0.5)));
-    for (i, (name, v)) in [("Fear (eq 3)", &s.fear), ("NE", &s.ne), ("5-HT", &s.serotonin), ("g_PFC (eq 4)", &s.gate)].into_iter().enumerate() {
+    c1.draw_series(std::iter::once(PathElement::new(
+        vec![(x.start, 0.5), (x.end, 0.5)],
+        BLACK.mix(0.5).stroke_width(1),
+    )))?
+    .label("g_PFC = 0.5 (below: short-term)")
+    .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.mix(0.5)));
+    for (i, (name, v)) in [("Fear (eq 3)", &s.fear), ("NE", &s.ne), ("5-HT", &s.serotonin), ("g_PFC (eq 4)", &s.gate)]
+        .into_iter()
+        .enumerate()
+    {
         let c = palette(i);
-        c1.draw_series(LineSeries::new(line(v), c.stroke_width(2)))?.label(name).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+        c1.draw_series(LineSeries::new(line(v), c.stroke_width(2)))?
+            .label(name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
     }
-    c1.configure_series_labels().position(SeriesLabelPosition::UpperRight).background_style(WHITE.mix(0.85)).border_style(BLACK.mix(0.4)).draw()?;
+    c1.configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK.mix(0.4))
+        .draw()?;
     // (2) The executed commands and the braking bound.
-    let mut c2 = ChartBuilder::on(&panels[1]).caption("executed action", ("sans-serif", 18)).margin(10).x_label_area_size(35).y_label_area_size(55).build_cartesian_2d(x.clone(), -1.05..1.05)?;
-    c2.configure_mesh().x_desc("time, s").y_desc("command (-1..1)").label_style(("sans-serif", 14)).axis_desc_style(("sans-serif", 15)).light_line_style(WHITE.mix(0.0)).draw()?;
+    let mut c2 = ChartBuilder::on(&panels[1])
+        .caption("executed action", ("sans-serif", 18))
+        .margin(10)
+        .x_label_area_size(35)
+        .y_label_area_size(55)
+        .build_cartesian_2d(x.clone(), -1.05..1.05)?;
+    c2.configure_mesh()
+        .x_desc("time, s")
+        .y_desc("command (-1..1)")
+        .label_style(("sans-serif", 14))
+        .axis_desc_style(("sans-serif", 15))
+        .light_line_style(WHITE.mix(0.0))
+        .draw()?;
     shade_short(&mut c2, -1.05, 1.05)?;
-    for (i, (name, v)) in [("steer", &s.steer), ("accelerate", &s.accel), ("b_req bound (eq 15)", &s.brake_bound)].into_iter().enumerate() {
+    for (i, (name, v)) in
+        [("steer", &s.steer), ("accelerate", &s.accel), ("b_req bound (eq 15)", &s.brake_bound)].into_iter().enumerate()
+    {
         let c = palette(i + 4);
-        c2.draw_series(LineSeries::new(line(v), c.stroke_width(2)))?.label(name).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+        c2.draw_series(LineSeries::new(line(v), c.stroke_width(2)))?
+            .label(name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
     }
-    c2.configure_series_labels().position(SeriesLabelPosition::UpperRight).background_style(WHITE.mix(0.85)).border_style(BLACK.mix(0.4)).draw()?;
+    c2.configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK.mix(0.4))
+        .draw()?;
     // (3) Speed, limit and TTC.
     let top = y_range(s.speed.iter().chain(&s.limit).cloned().chain([TTC_CAP])).end;
-    let mut c3 = ChartBuilder::on(&panels[2]).caption("speed and predicted minimum TTC", ("sans-serif", 18)).margin(10).x_label_area_size(35).y_label_area_size(55).build_cartesian_2d(x, 0.0..top)?;
-    c3.configure_mesh().x_desc("time, s").y_desc("m/s  |  TTC, s (capped at 10)").label_style(("sans-serif", 14)).axis_desc_style(("sans-serif", 15)).light_line_style(WHITE.mix(0.0)).draw()?;
-    for (i, (name, v)) in [("speed, m/s", &s.speed), ("speed limit, m/s", &s.limit), ("min TTC, s", &s.ttc)].into_iter().enumerate() {
+    let mut c3 = ChartBuilder::on(&panels[2])
+        .caption("speed and predicted minimum TTC", ("sans-serif", 18))
+        .margin(10)
+        .x_label_area_size(35)
+        .y_label_area_size(55)
+        .build_cartesian_2d(x, 0.0..top)?;
+    c3.configure_mesh()
+        .x_desc("time, s")
+        .y_desc("m/s  |  TTC, s (capped at 10)")
+        .label_style(("sans-serif", 14))
+        .axis_desc_style(("sans-serif", 15))
+        .light_line_style(WHITE.mix(0.0))
+        .draw()?;
+    for (i, (name, v)) in
+        [("speed, m/s", &s.speed), ("speed limit, m/s", &s.limit), ("min TTC, s", &s.ttc)].into_iter().enumerate()
+    {
         let c = palette(i + 1);
-        c3.draw_series(LineSeries::new(line(v), c.stroke_width(2)))?.label(name).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+        c3.draw_series(LineSeries::new(line(v), c.stroke_width(2)))?
+            .label(name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
     }
-    c3.configure_series_labels().position(SeriesLabelPosition::UpperRight).background_style(WHITE.mix(0.85)).border_style(BLACK.mix(0.4)).draw()?;
+    c3.configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK.mix(0.4))
+        .draw()?;
     root.present()
 }
 
@@ -367,10 +500,13 @@ pub fn write_figures(runs: &[PathBuf], out: &Path) -> Result<usize> {
     }
     let mut figures = 0;
     for (scene, methods) in scenes {
-        let methods: Vec<MethodRuns> = methods.into_iter().map(|(label, mut rounds)| {
-            rounds.sort_by_key(|r| r.round);
-            MethodRuns { label, rounds }
-        }).collect();
+        let methods: Vec<MethodRuns> = methods
+            .into_iter()
+            .map(|(label, mut rounds)| {
+                rounds.sort_by_key(|r| r.round);
+                MethodRuns { label, rounds }
+            })
+            .collect();
         Figure::Curves { scene: &scene, methods: &methods }.write(out, &format!("curves-{scene}"), SIZE_CURVES)?;
         figures += 1;
         let mut bests = Vec::new();
@@ -378,7 +514,8 @@ pub fn write_figures(runs: &[PathBuf], out: &Path) -> Result<usize> {
             let Some((ri, ep)) = best_episode(&m.rounds) else { continue };
             let r = &m.rounds[ri];
             let Some(steps) = read_steps(&r.dir, ep)? else { continue };
-            let caption = format!("round {}, episode {ep}, reward {:.1}, {:.1} s", r.round, r.reward[ep], r.duration[ep]);
+            let caption =
+                format!("round {}, episode {ep}, reward {:.1}, {:.1} s", r.round, r.reward[ep], r.duration[ep]);
             bests.push(Best { label: m.label.clone(), caption, steps });
         }
         if !bests.is_empty() {

@@ -63,12 +63,27 @@ pub const METRIC_DEFS: &[MetricDef] = &[
     MetricDef { key: "SLC", header: "SLC (%)", decimals: 2, get: |m| Some(m.slc) },
     MetricDef { key: "Comfortable", header: "Comfortable (%)", decimals: 2, get: |m| m.comfortable },
     MetricDef { key: "Median-TTC", header: "Median-TTC (s)", decimals: 4, get: |m| m.median_ttc },
-    MetricDef { key: "no approach", header: "no approaching neighbour (% of steps)", decimals: 1, get: |m| m.no_approach },
+    MetricDef {
+        key: "no approach",
+        header: "no approaching neighbour (% of steps)",
+        decimals: 1,
+        get: |m| m.no_approach,
+    },
     MetricDef { key: "short-term", header: "short-term share (% of steps)", decimals: 1, get: |m| m.short_share },
-    MetricDef { key: "Median-TTC (conflicts)", header: "median predicted TTC, conflict steps (s)", decimals: 4, get: |m| m.conflict_median_ttc },
+    MetricDef {
+        key: "Median-TTC (conflicts)",
+        header: "median predicted TTC, conflict steps (s)",
+        decimals: 4,
+        get: |m| m.conflict_median_ttc,
+    },
     MetricDef { key: "no conflict", header: "no predicted conflict (% of steps)", decimals: 1, get: |m| m.no_conflict },
     MetricDef { key: "RECT (conflicts)", header: "RECT on predicted TTC (s)", decimals: 4, get: |m| m.conflict_rect },
-    MetricDef { key: "unrecovered (conflicts)", header: "its unrecovered spells (%)", decimals: 1, get: |m| m.conflict_rect_unrecovered },
+    MetricDef {
+        key: "unrecovered (conflicts)",
+        header: "its unrecovered spells (%)",
+        decimals: 1,
+        get: |m| m.conflict_rect_unrecovered,
+    },
 ];
 
 pub fn metric_def(key: &str) -> &'static MetricDef {
@@ -121,7 +136,8 @@ pub fn report(args: &ReportArgs) -> Result<()> {
         std::fs::write(&p, text).map_err(|e| Error::io(&p, e))?;
     }
     // The figures of exactly these runs.
-    let figures = crate::report::curves::write_figures(&planned.iter().map(|r| r.dir.clone()).collect::<Vec<_>>(), &out)?;
+    let figures =
+        crate::report::curves::write_figures(&planned.iter().map(|r| r.dir.clone()).collect::<Vec<_>>(), &out)?;
     println!("{}", r.summary);
     println!("report written to {} ({} files, {} figures, each as SVG and PNG)", out.display(), written.len(), figures);
     Ok(())

@@ -26,14 +26,18 @@ impl Paper {
             for line in text.lines().skip(1).filter(|l| !l.trim().is_empty()) {
                 // table,scene,no,method,metric,mean,std (the method may be quoted and hold commas)
                 let mut front = line.splitn(4, ',');
-                let (_table, _scene, no, rest) = (front.next(), front.next(), front.next().unwrap_or("").to_string(), front.next().unwrap_or(""));
+                let (_table, _scene, no, rest) =
+                    (front.next(), front.next(), front.next().unwrap_or("").to_string(), front.next().unwrap_or(""));
                 let mut back: Vec<&str> = rest.rsplitn(4, ',').collect();
                 back.reverse();
                 if back.len() < 4 {
                     continue;
                 }
                 let (method, metric) = (back[0].trim_matches('"').to_string(), back[1].to_string());
-                cells.insert((*t, no.clone(), metric), (back[2].parse().unwrap_or(f64::NAN), back[3].parse().unwrap_or(f64::NAN)));
+                cells.insert(
+                    (*t, no.clone(), metric),
+                    (back[2].parse().unwrap_or(f64::NAN), back[3].parse().unwrap_or(f64::NAN)),
+                );
                 rows.insert((*t, no), method);
             }
         }
@@ -42,7 +46,8 @@ impl Paper {
 
     /// The rows of a table in the paper's order: (row number, method).
     pub fn rows_of(&self, table: u32) -> Vec<(String, String)> {
-        let mut v: Vec<(String, String)> = self.rows.iter().filter(|((t, _), _)| *t == table).map(|((_, no), m)| (no.clone(), m.clone())).collect();
+        let mut v: Vec<(String, String)> =
+            self.rows.iter().filter(|((t, _), _)| *t == table).map(|((_, no), m)| (no.clone(), m.clone())).collect();
         v.sort_by_key(|(no, _)| no.parse::<u32>().unwrap_or(u32::MAX));
         v
     }
@@ -64,8 +69,18 @@ pub struct TableDef {
 const ALL: &[&str] = &["TCT", "RECT", "SR", "Reward", "SLC", "Comfortable", "Median-TTC"];
 
 pub const TABLES: &[TableDef] = &[
-    TableDef { number: 1, scene: "A", title: "Table 1: ablations on scene A", metrics: &["TCT", "SR", "Reward", "SLC", "Comfortable"] },
-    TableDef { number: 2, scene: "B", title: "Table 2: ablations on scene B", metrics: &["TCT", "SR", "Reward", "SLC", "Comfortable"] },
+    TableDef {
+        number: 1,
+        scene: "A",
+        title: "Table 1: ablations on scene A",
+        metrics: &["TCT", "SR", "Reward", "SLC", "Comfortable"],
+    },
+    TableDef {
+        number: 2,
+        scene: "B",
+        title: "Table 2: ablations on scene B",
+        metrics: &["TCT", "SR", "Reward", "SLC", "Comfortable"],
+    },
     TableDef { number: 3, scene: "B", title: "Table 3: comparison on scene B", metrics: ALL },
     TableDef { number: 4, scene: "C", title: "Table 4: comparison on scene C", metrics: ALL },
     TableDef { number: 5, scene: "stress", title: "Table 5: stress test, 6 intersections", metrics: ALL },
@@ -90,7 +105,11 @@ pub fn holds(t: &TableDef, scene: &str, method: &str) -> bool {
 /// The paper row our method corresponds to in a table.
 pub fn paper_row(table: u32, method: &str) -> Option<String> {
     match table {
-        1 | 2 => method.strip_prefix("combo-").and_then(|r| r.get(..2)).and_then(|n| n.parse::<u32>().ok()).map(|n| n.to_string()),
+        1 | 2 => method
+            .strip_prefix("combo-")
+            .and_then(|r| r.get(..2))
+            .and_then(|n| n.parse::<u32>().ok())
+            .map(|n| n.to_string()),
         3 | 4 if method == FULL => Some("15".into()),
         5 if method == FULL => Some("4".into()),
         _ => None,
@@ -109,6 +128,10 @@ mod tests {
         assert_eq!(p.rows.get(&(3, "15".to_string())).map(String::as_str), Some("Brain-SAD (Ours)"));
         assert_eq!(paper_row(3, FULL).as_deref(), Some("15"));
         assert_eq!(paper_row(1, "combo-08-short-only").as_deref(), Some("8"));
-        assert!(holds(&TABLES[2], "B", "scripted-idm") && !holds(&TABLES[0], "A", "scripted-idm") && !holds(&TABLES[2], "B", "combo-05-long-only"));
+        assert!(
+            holds(&TABLES[2], "B", "scripted-idm")
+                && !holds(&TABLES[0], "A", "scripted-idm")
+                && !holds(&TABLES[2], "B", "combo-05-long-only")
+        );
     }
 }

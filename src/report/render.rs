@@ -41,9 +41,33 @@ fn our_columns(paper_metrics: &[&'static str]) -> Vec<&'static str> {
     v
 }
 
-const OTHER_COLUMNS: &[&str] = &["TCT", "RECT", "unrecovered", "SR", "CR", "off-road", "timeout", "Reward", "SLC", "Comfortable", "Median-TTC", "no approach"];
-const DIFF_COLUMNS: &[&str] = &["TCT", "RECT", "SR", "CR", "off-road", "timeout", "Reward", "SLC", "Comfortable", "Median-TTC"];
-const TTC_COLUMNS: &[&str] = &["Median-TTC", "no approach", "RECT", "unrecovered", "crashed spells", "Median-TTC (conflicts)", "no conflict", "RECT (conflicts)", "unrecovered (conflicts)"];
+const OTHER_COLUMNS: &[&str] = &[
+    "TCT",
+    "RECT",
+    "unrecovered",
+    "SR",
+    "CR",
+    "off-road",
+    "timeout",
+    "Reward",
+    "SLC",
+    "Comfortable",
+    "Median-TTC",
+    "no approach",
+];
+const DIFF_COLUMNS: &[&str] =
+    &["TCT", "RECT", "SR", "CR", "off-road", "timeout", "Reward", "SLC", "Comfortable", "Median-TTC"];
+const TTC_COLUMNS: &[&str] = &[
+    "Median-TTC",
+    "no approach",
+    "RECT",
+    "unrecovered",
+    "crashed spells",
+    "Median-TTC (conflicts)",
+    "no conflict",
+    "RECT (conflicts)",
+    "unrecovered (conflicts)",
+];
 const OUTCOME_COLUMNS: &[&str] = &["SR", "CR", "off-road", "timeout", "short-term", "Reward", "TCT", "Median-TTC"];
 
 fn train(c: &Cell) -> Vec<&Metrics> {
@@ -103,7 +127,10 @@ fn paper_table(md: &mut String, csv: &mut String, t: &TableDef, cs: &[&Cell], pa
         t.metrics
             .iter()
             .map(|k| {
-                row.as_ref().and_then(|r| paper.value(t.number, r, k)).map(|(m, s)| format!("{m:.d$} ± {s:.d$}", d = metric_def(k).decimals)).unwrap_or_else(|| "–".into())
+                row.as_ref()
+                    .and_then(|r| paper.value(t.number, r, k))
+                    .map(|(m, s)| format!("{m:.d$} ± {s:.d$}", d = metric_def(k).decimals))
+                    .unwrap_or_else(|| "–".into())
             })
             .collect()
     };
@@ -116,7 +143,11 @@ fn paper_table(md: &mut String, csv: &mut String, t: &TableDef, cs: &[&Cell], pa
         let rounds = train(c);
         let mut line = vec![c.label(), c.runs()];
         line.extend(ours.iter().map(|k| show(summarize(&rounds, k), k, c.done)));
-        let name = row.as_ref().and_then(|r| paper.rows.get(&(t.number, r.clone()))).map(|n| format!("*{n}*")).unwrap_or_else(|| "–".into());
+        let name = row
+            .as_ref()
+            .and_then(|r| paper.rows.get(&(t.number, r.clone())))
+            .map(|n| format!("*{n}*"))
+            .unwrap_or_else(|| "–".into());
         line.push(format!("‖ {name}"));
         line.extend(paper_cells(&row));
         let _ = writeln!(md, "| {} |", line.join(" | "));
@@ -126,7 +157,20 @@ fn paper_table(md: &mut String, csv: &mut String, t: &TableDef, cs: &[&Cell], pa
             let _ = writeln!(
                 csv,
                 "{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-                t.number, c.scene, c.method, c.variant, c.expected, c.done, c.failed, c.missing, c.outdated, k, csv_summary(&summarize(&rounds, k)), row.clone().unwrap_or_default(), pm, ps
+                t.number,
+                c.scene,
+                c.method,
+                c.variant,
+                c.expected,
+                c.done,
+                c.failed,
+                c.missing,
+                c.outdated,
+                k,
+                csv_summary(&summarize(&rounds, k)),
+                row.clone().unwrap_or_default(),
+                pm,
+                ps
             );
         }
         rows_json.push(json!({"scene": c.scene, "method": c.method, "variant": c.variant, "paper_row": row}));
@@ -147,7 +191,13 @@ fn paper_table(md: &mut String, csv: &mut String, t: &TableDef, cs: &[&Cell], pa
         .rows_of(t.number)
         .into_iter()
         .map(|(no, name)| {
-            let vals: serde_json::Map<String, Value> = t.metrics.iter().filter_map(|k| paper.value(t.number, &no, k).map(|(m, s)| (k.to_string(), json!({"mean": m, "std": s})))).collect();
+            let vals: serde_json::Map<String, Value> = t
+                .metrics
+                .iter()
+                .filter_map(|k| {
+                    paper.value(t.number, &no, k).map(|(m, s)| (k.to_string(), json!({"mean": m, "std": s})))
+                })
+                .collect();
             json!({"row": no, "method": name, "values": vals})
         })
         .collect();
@@ -171,7 +221,10 @@ fn differences(md: &mut String, csv: &mut String, all: &[Cell]) -> Vec<DiffJson>
     let mut out = Vec::new();
     let mut any = false;
     for full in all.iter().filter(|c| c.method == FULL && !c.rounds.is_empty()) {
-        let others: Vec<&Cell> = all.iter().filter(|c| c.scene == full.scene && c.variant == full.variant && c.method != FULL && !c.rounds.is_empty()).collect();
+        let others: Vec<&Cell> = all
+            .iter()
+            .filter(|c| c.scene == full.scene && c.variant == full.variant && c.method != FULL && !c.rounds.is_empty())
+            .collect();
         if others.is_empty() {
             continue;
         }
@@ -185,7 +238,9 @@ fn differences(md: &mut String, csv: &mut String, all: &[Cell]) -> Vec<DiffJson>
         cols.extend(DIFF_COLUMNS.iter().map(|k| format!("Δ {}", metric_def(k).header)));
         header(md, &cols);
         for c in others {
-            let seeds = |cell: &Cell, k: &str| -> Vec<(u64, Option<f64>)> { cell.rounds.iter().map(|r| (r.seed, (metric_def(k).get)(&r.train))).collect() };
+            let seeds = |cell: &Cell, k: &str| -> Vec<(u64, Option<f64>)> {
+                cell.rounds.iter().map(|r| (r.seed, (metric_def(k).get)(&r.train))).collect()
+            };
             let pairs = c.rounds.iter().filter(|r| full.rounds.iter().any(|f| f.seed == r.seed)).count();
             let mut line = vec![c.method.clone(), pairs.to_string()];
             for k in DIFF_COLUMNS {
@@ -198,8 +253,26 @@ fn differences(md: &mut String, csv: &mut String, all: &[Cell]) -> Vec<DiffJson>
                 });
                 if let Some(s) = s {
                     let (lo, hi) = s.ci().map(|(a, b)| (a.to_string(), b.to_string())).unwrap_or_default();
-                    let _ = writeln!(csv, "{},{},{},{k},{},{},{lo},{hi},{}", c.scene, c.method, c.variant, s.n, s.mean, s.excludes_zero());
-                    out.push(DiffJson { scene: c.scene.clone(), method: c.method.clone(), variant: c.variant.clone(), metric: k.to_string(), pairs: s.n, mean: s.mean, ci95: s.ci().map(|(a, b)| [a, b]), excludes_zero: s.excludes_zero() });
+                    let _ = writeln!(
+                        csv,
+                        "{},{},{},{k},{},{},{lo},{hi},{}",
+                        c.scene,
+                        c.method,
+                        c.variant,
+                        s.n,
+                        s.mean,
+                        s.excludes_zero()
+                    );
+                    out.push(DiffJson {
+                        scene: c.scene.clone(),
+                        method: c.method.clone(),
+                        variant: c.variant.clone(),
+                        metric: k.to_string(),
+                        pairs: s.n,
+                        mean: s.mean,
+                        ci95: s.ci().map(|(a, b)| [a, b]),
+                        excludes_zero: s.excludes_zero(),
+                    });
                 }
             }
             let _ = writeln!(md, "| {} |", line.join(" | "));
@@ -209,7 +282,13 @@ fn differences(md: &mut String, csv: &mut String, all: &[Cell]) -> Vec<DiffJson>
 }
 
 /// A table of `columns` over `cells` for one phase.
-fn plain_table(md: &mut String, cs: &[&Cell], columns: &[&str], phase: fn(&Cell) -> Vec<&Metrics>, with_phase: Option<&str>) {
+fn plain_table(
+    md: &mut String,
+    cs: &[&Cell],
+    columns: &[&str],
+    phase: fn(&Cell) -> Vec<&Metrics>,
+    with_phase: Option<&str>,
+) {
     for c in cs {
         let rounds = phase(c);
         if rounds.is_empty() && with_phase == Some("eval") {
@@ -229,7 +308,8 @@ pub fn render(spec_path: &Path, results: &Path, planned: &[PlannedRun]) -> Resul
     let paper = Paper::load();
     let spec_name = planned.first().map(|r| r.run.spec.clone()).unwrap_or_default();
     let count = |f: fn(&Cell) -> usize| all.iter().map(f).sum::<usize>();
-    let (expected, done, failed, missing, outdated) = (count(|c| c.expected), count(|c| c.done), count(|c| c.failed), count(|c| c.missing), count(|c| c.outdated));
+    let (expected, done, failed, missing, outdated) =
+        (count(|c| c.expected), count(|c| c.done), count(|c| c.failed), count(|c| c.missing), count(|c| c.outdated));
     let binary = format!("{}{}", short(BUILD_COMMIT), if build_dirty() { "+dirty" } else { "" });
     let summary = format!("{}: {} cells, {done} of {expected} runs done, {failed} failed, {missing} missing, {outdated} with older metrics", spec_path.display(), all.len());
     let mut md = format!(
@@ -250,7 +330,8 @@ pub fn render(spec_path: &Path, results: &Path, planned: &[PlannedRun]) -> Resul
         in_a_table.extend(cs.iter().map(|c| (c.scene.clone(), c.method.clone(), c.variant.clone())));
         tables_json.extend(paper_table(&mut md, &mut csv_tables, t, &cs, &paper));
     }
-    let other: Vec<&Cell> = all.iter().filter(|c| !in_a_table.contains(&(c.scene.clone(), c.method.clone(), c.variant.clone()))).collect();
+    let other: Vec<&Cell> =
+        all.iter().filter(|c| !in_a_table.contains(&(c.scene.clone(), c.method.clone(), c.variant.clone()))).collect();
     if !other.is_empty() {
         md.push_str("\n## Cells no paper table holds\n\n");
         let mut cols: Vec<String> = vec!["scene".into(), "method".into(), "runs".into()];
@@ -280,7 +361,11 @@ pub fn render(spec_path: &Path, results: &Path, planned: &[PlannedRun]) -> Resul
     for c in &all {
         for r in &c.rounds {
             let o = crate::experiment::provenance::Origin::of(&r.dir);
-            let k = format!("{}{}", o.commit.as_deref().map(short).unwrap_or("unknown"), if o.dirty { "+dirty" } else { "" });
+            let k = format!(
+                "{}{}",
+                o.commit.as_deref().map(short).unwrap_or("unknown"),
+                if o.dirty { "+dirty" } else { "" }
+            );
             *commits.entry(k).or_default() += 1;
         }
     }
@@ -294,7 +379,8 @@ pub fn render(spec_path: &Path, results: &Path, planned: &[PlannedRun]) -> Resul
     }
     // Failed and outdated runs one by one; runs not made yet as a count (a new spec has them all).
     let spec_arg = spec_path.display().to_string();
-    let left: Vec<_> = all.iter().flat_map(|c| c.left_out.iter()).filter(|l| l.status == "failed" || l.status == "done").collect();
+    let left: Vec<_> =
+        all.iter().flat_map(|c| c.left_out.iter()).filter(|l| l.status == "failed" || l.status == "done").collect();
     if !left.is_empty() {
         let _ = writeln!(md, "\nLeft out of the cells ({}):\n", left.len());
         for l in &left {
@@ -306,13 +392,28 @@ pub fn render(spec_path: &Path, results: &Path, planned: &[PlannedRun]) -> Resul
         let _ = writeln!(md, "\n{missing} planned run(s) not made yet ({stale} of them stale, killed mid-run): `brainsad sweep {spec_arg}` makes them.");
     }
     // The long-form CSV of every cell, both phases, every metric.
-    let mut csv_cells = String::from("scene,method,variant,expected,done,failed,missing,outdated,phase,metric,n,mean,std,ci_low,ci_high\n");
+    let mut csv_cells = String::from(
+        "scene,method,variant,expected,done,failed,missing,outdated,phase,metric,n,mean,std,ci_low,ci_high\n",
+    );
     let mut cells_json = Vec::new();
     for c in &all {
         for (phase, rounds) in [("train", train(c)), ("eval", eval(c))] {
             for d in super::METRIC_DEFS {
                 let s = summarize(&rounds, d.key);
-                let _ = writeln!(csv_cells, "{},{},{},{},{},{},{},{},{phase},{},{}", c.scene, c.method, c.variant, c.expected, c.done, c.failed, c.missing, c.outdated, d.key, csv_summary(&s));
+                let _ = writeln!(
+                    csv_cells,
+                    "{},{},{},{},{},{},{},{},{phase},{},{}",
+                    c.scene,
+                    c.method,
+                    c.variant,
+                    c.expected,
+                    c.done,
+                    c.failed,
+                    c.missing,
+                    c.outdated,
+                    d.key,
+                    csv_summary(&s)
+                );
             }
         }
         cells_json.push(json!({
@@ -331,7 +432,11 @@ pub fn render(spec_path: &Path, results: &Path, planned: &[PlannedRun]) -> Resul
     });
     Ok(Rendered {
         markdown: md,
-        csv: vec![("tables.csv".into(), csv_tables), ("cells.csv".into(), csv_cells), ("differences.csv".into(), csv_diff)],
+        csv: vec![
+            ("tables.csv".into(), csv_tables),
+            ("cells.csv".into(), csv_cells),
+            ("differences.csv".into(), csv_diff),
+        ],
         json: serde_json::to_string_pretty(&json).expect("serialises"),
         summary,
     })

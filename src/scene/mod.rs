@@ -220,11 +220,15 @@ impl SceneDef {
             if n.kind == "unregulated" {
                 return err(
                     format!("nodes[{i}].type"),
-                    "'unregulated' junctions never register collisions in SUMO; use 'priority' or 'right_before_left'".into(),
+                    "'unregulated' junctions never register collisions in SUMO; use 'priority' or 'right_before_left'"
+                        .into(),
                 );
             }
             if !JUNCTION_TYPES.contains(&n.kind.as_str()) {
-                return err(format!("nodes[{i}].type"), format!("unknown junction type '{}'; one of {JUNCTION_TYPES:?}", n.kind));
+                return err(
+                    format!("nodes[{i}].type"),
+                    format!("unknown junction type '{}'; one of {JUNCTION_TYPES:?}", n.kind),
+                );
             }
         }
         for (i, e) in self.edges.iter().enumerate() {
@@ -234,7 +238,10 @@ impl SceneDef {
                 }
             }
             if e.lanes == 0 || e.speed <= 0.0 || e.lane_width < 2.0 {
-                return err(format!("edges[{i}]"), format!("edge '{}' needs lanes >= 1, speed > 0 and lane_width >= 2", e.id));
+                return err(
+                    format!("edges[{i}]"),
+                    format!("edge '{}' needs lanes >= 1, speed > 0 and lane_width >= 2", e.id),
+                );
             }
         }
         for (i, t) in self.vtypes.iter().enumerate() {
@@ -252,7 +259,10 @@ impl SceneDef {
                 match (a, b) {
                     (Some(a), Some(b)) if a.to == b.from => {}
                     (Some(_), Some(_)) => {
-                        return err(format!("{key}[{}]", j + 1), format!("edge '{}' does not start where '{}' ends", w[1], w[0]))
+                        return err(
+                            format!("{key}[{}]", j + 1),
+                            format!("edge '{}' does not start where '{}' ends", w[1], w[0]),
+                        )
                     }
                     _ => {}
                 }

@@ -15,9 +15,9 @@ use std::path::{Path, PathBuf};
 
 use sha2::{Digest, Sha256};
 
+use crate::env::sumo::{cache_dir, Sumo};
 use crate::error::{Error, Result};
 use crate::scene::{self, SceneDef};
-use crate::env::sumo::{cache_dir, Sumo};
 
 /// How the ego enters the simulation.
 #[derive(Debug, Clone, PartialEq)]
@@ -259,7 +259,9 @@ impl RouteIndex {
                     );
                 }
                 "vehicle" | "trip" => self.vehicles.push((id, vtype, num(&n, "depart"))),
-                "flow" => self.flows.push((id, vtype, num(&n, "begin").unwrap_or(0.0), num(&n, "end").unwrap_or(3600.0))),
+                "flow" => {
+                    self.flows.push((id, vtype, num(&n, "begin").unwrap_or(0.0), num(&n, "end").unwrap_or(3600.0)))
+                }
                 _ => {}
             }
         }
@@ -271,7 +273,8 @@ impl RouteIndex {
 
     /// Up to `n` vehicle ids of the route files nearest to `id` by spelling (flows as `f.N`).
     fn nearest_ids(&self, id: &str, n: usize) -> Vec<String> {
-        let mut ids: Vec<String> = self.vehicles.iter().map(|v| v.0.clone()).chain(self.flows.iter().map(|f| format!("{}.N", f.0))).collect();
+        let mut ids: Vec<String> =
+            self.vehicles.iter().map(|v| v.0.clone()).chain(self.flows.iter().map(|f| format!("{}.N", f.0))).collect();
         ids.sort_by_key(|k| (crate::env::network::edit_distance(k, id), k.clone()));
         ids.dedup();
         ids.truncate(n);
@@ -310,7 +313,10 @@ pub fn prepare_custom(path: &Path, custom: &CustomEgo) -> Result<PreparedScene> 
         let routes = if rou.is_file() {
             vec![rou]
         } else if custom.route.is_none() {
-            return Err(Error::scene(path, format!("no {} beside it and no --ego-route to insert an ego on", rou.display())));
+            return Err(Error::scene(
+                path,
+                format!("no {} beside it and no --ego-route to insert an ego on", rou.display()),
+            ));
         } else {
             Vec::new()
         };
@@ -337,7 +343,10 @@ pub fn prepare_custom(path: &Path, custom: &CustomEgo) -> Result<PreparedScene> 
     // Route and additional files: indexed for the ego, and copied with non-sublane lane-change
     // models rewritten where they declare one.
     let mut index = RouteIndex::default();
-    let prepared = |files: &[PathBuf], index: &mut RouteIndex, notices: &mut Vec<String>| -> Result<(Vec<PathBuf>, bool)> {
+    let prepared = |files: &[PathBuf],
+                    index: &mut RouteIndex,
+                    notices: &mut Vec<String>|
+     -> Result<(Vec<PathBuf>, bool)> {
         let mut out = Vec::new();
         let mut rewritten_any = false;
         for (i, f) in files.iter().enumerate() {
@@ -349,7 +358,8 @@ pub fn prepare_custom(path: &Path, custom: &CustomEgo) -> Result<PreparedScene> 
             match rewrite_lane_change_models(&text) {
                 Some((new_text, models)) => {
                     let key = hash_hex(&[&f.display().to_string(), &new_text]);
-                    let copy_dir = cache_dir().join("custom").join(format!("{}-{key}", name.trim_end_matches(".sumocfg")));
+                    let copy_dir =
+                        cache_dir().join("custom").join(format!("{}-{key}", name.trim_end_matches(".sumocfg")));
                     std::fs::create_dir_all(&copy_dir).map_err(|e| Error::io(&copy_dir, e))?;
                     let copy = copy_dir.join(format!("{i}-{}", f.file_name().unwrap_or_default().to_string_lossy()));
                     // Keyed by content, so an existing copy is the same; otherwise written beside
@@ -392,7 +402,8 @@ pub fn prepare_custom(path: &Path, custom: &CustomEgo) -> Result<PreparedScene> 
 
     let (ego, limits) = match (&custom.id, &custom.route) {
         (_, Some(route)) => {
-            net.check_route(route).map_err(|m| Error::scene(&net_file, format!("the ego's route {}: {m}", route.join(","))))?;
+            net.check_route(route)
+                .map_err(|m| Error::scene(&net_file, format!("the ego's route {}: {m}", route.join(","))))?;
             let ego = EgoSource::Insert {
                 id: custom.id.clone().unwrap_or_else(|| "ego".into()),
                 route: route.clone(),
@@ -403,11 +414,19 @@ pub fn prepare_custom(path: &Path, custom: &CustomEgo) -> Result<PreparedScene> 
         }
         (Some(id), None) => {
             if let Some((_, vtype, depart)) = index.vehicles.iter().find(|v| &v.0 == id) {
-                (EgoSource::InRoutes { id: id.clone(), depart: *depart, depart_by: None }, index.limits(vtype.as_deref()))
+                (
+                    EgoSource::InRoutes { id: id.clone(), depart: *depart, depart_by: None },
+                    index.limits(vtype.as_deref()),
+                )
             } else if let Some((_, vtype, begin, end)) = index.flows.iter().find(|f| {
-                id.strip_prefix(f.0.as_str()).and_then(|r| r.strip_prefix('.')).is_some_and(|n| n.parse::<u64>().is_ok())
+                id.strip_prefix(f.0.as_str())
+                    .and_then(|r| r.strip_prefix('.'))
+                    .is_some_and(|n| n.parse::<u64>().is_ok())
             }) {
-                (EgoSource::InRoutes { id: id.clone(), depart: Some(*begin), depart_by: Some(*end) }, index.limits(vtype.as_deref()))
+                (
+                    EgoSource::InRoutes { id: id.clone(), depart: Some(*begin), depart_by: Some(*end) },
+                    index.limits(vtype.as_deref()),
+                )
             } else {
                 let files = route_files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ");
                 return Err(Error::scene(

@@ -1,11 +1,11 @@
 //! The agent: learning on the toy environment, combo 8's braking bound, determinism per seed,
 //! every network's loss falling on a fixed batch, and a short run against real SUMO.
 
-use brainsad::agent::Agent;
 use brainsad::agent::config::AgentConfig;
+use brainsad::agent::train::train;
+use brainsad::agent::Agent;
 use brainsad::env::{Ending, Environment};
 use brainsad::episode::{Observer, Quiet};
-use brainsad::agent::train::train;
 
 use crate::toy::ToyEnv;
 
@@ -29,7 +29,14 @@ struct ToyLog {
 }
 
 impl Observer for ToyLog {
-    fn step(&mut self, _: u32, _: u32, obs: &brainsad::env::Observation, decision: &brainsad::episode::Decision, _: &brainsad::env::Transition) -> brainsad::Result<()> {
+    fn step(
+        &mut self,
+        _: u32,
+        _: u32,
+        obs: &brainsad::env::Observation,
+        decision: &brainsad::episode::Decision,
+        _: &brainsad::env::Transition,
+    ) -> brainsad::Result<()> {
         let trace = decision.trace.as_ref().expect("Brain-SAD's trace");
         if self.steps == 0 {
             // An obstacle episode shows the obstacle in the front sector from the first step.
@@ -74,7 +81,10 @@ fn full_agent_learns_the_toy_task(seed: u64) {
     }
     let blind_sr = blind_ok as f64 / TOY_EPISODES as f64;
     let blind_cr = blind_crash as f64 / TOY_EPISODES as f64;
-    assert!(blind_sr <= 0.6 && blind_cr >= 0.3, "the toy task is not trivial: always-accelerate SR {blind_sr}, CR {blind_cr}");
+    assert!(
+        blind_sr <= 0.6 && blind_cr >= 0.3,
+        "the toy task is not trivial: always-accelerate SR {blind_sr}, CR {blind_cr}"
+    );
     let mut agent = Agent::new(small(AgentConfig::default()), seed).unwrap();
     let mut log = toy_log();
     train(&mut agent, &mut env, TOY_EPISODES, 1000, &mut log).unwrap();
@@ -88,12 +98,21 @@ fn full_agent_learns_the_toy_task(seed: u64) {
         .map(|c| {
             let n = |e: Ending| c.iter().filter(|x| x.1 == e).count();
             let short = c.iter().map(|x| x.3).sum::<f64>() / c.len() as f64;
-            format!("S{} C{} O{} T{} short {short:.2}", n(Ending::Success), n(Ending::Collision), n(Ending::OffRoad), n(Ending::Timeout))
+            format!(
+                "S{} C{} O{} T{} short {short:.2}",
+                n(Ending::Success),
+                n(Ending::Collision),
+                n(Ending::OffRoad),
+                n(Ending::Timeout)
+            )
         })
         .collect();
     let (sr, cr) = (rate(Ending::Success), rate(Ending::Collision));
     assert!(sr >= early_sr + 0.2, "seed {seed}: late SR {sr:.2} vs early {early_sr:.2} (always-accelerate {blind_sr:.2}); per 10 episodes: {table:?}");
-    assert!(cr <= blind_cr - 0.2, "seed {seed}: late collision rate {cr:.2} vs always-accelerate {blind_cr:.2}: {table:?}");
+    assert!(
+        cr <= blind_cr - 0.2,
+        "seed {seed}: late collision rate {cr:.2} vs always-accelerate {blind_cr:.2}: {table:?}"
+    );
     assert!(steer < 0.5, "seed {seed}: mean |steer| {steer:.2}: {table:?}");
 }
 
@@ -144,13 +163,15 @@ fn the_batched_e_and_m_steps_keep_each_states_candidates_together() {
     let (_, a1) = a.advantages_of(&s1, &c1, &f1).unwrap();
     let (_, a2) = a.advantages_of(&s2, &c2, &f2).unwrap();
     let both = candle_core::Tensor::cat(&[&c1, &c2], 0).unwrap();
-    let (_, a12) = a.advantages_of(&[s1.clone(), s2.clone()].concat(), &both, &[f1, f2].concat()).unwrap();
+    let (_, a12) = a.advantages_of(&[s1, s2].concat(), &both, &[f1, f2].concat()).unwrap();
     let close = |x: &[f64], y: &[f64]| x.iter().zip(y).all(|(p, q)| (p - q).abs() < 1e-5);
     assert!(close(&a12[..n], &a1) && close(&a12[n..], &a2), "{a12:?} vs {a1:?} {a2:?}");
     let w: Vec<f64> = (0..n).map(|i| (i as f64 + 1.0) / (n * (n + 1) / 2) as f64).collect();
     let (mut x, mut y) = (Agent::new(cfg.clone(), 24).unwrap(), Agent::new(cfg, 24).unwrap());
     let once = x.m_step(&s1, &c1, &w, 10.0).unwrap();
-    let twice = y.m_step(&[s1.clone(), s1.clone()].concat(), &candle_core::Tensor::cat(&[&c1, &c1], 0).unwrap(), &[w.clone(), w].concat(), 10.0).unwrap();
+    let twice = y
+        .m_step(&[s1, s1].concat(), &candle_core::Tensor::cat(&[&c1, &c1], 0).unwrap(), &[w.clone(), w].concat(), 10.0)
+        .unwrap();
     assert!((once - twice).abs() < 1e-5, "{once} vs {twice}");
 }
 
@@ -166,7 +187,10 @@ fn uniform_m_steps(attached: bool) -> ([f32; 4], [f32; 4]) {
     let st = candle_core::Tensor::from_slice(&s, (1, s.len()), &dev).unwrap();
     let dist = |agent: &Agent| {
         let (mu, ls) = agent.long.actor.dist(&st).unwrap();
-        let (m, l) = (mu.tanh().unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap(), ls.flatten_all().unwrap().to_vec1::<f32>().unwrap());
+        let (m, l) = (
+            mu.tanh().unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap(),
+            ls.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
+        );
         [m[0], m[1], l[0], l[1]]
     };
     let before = dist(&agent);
@@ -177,7 +201,10 @@ fn uniform_m_steps(attached: bool) -> ([f32; 4], [f32; 4]) {
         let c = if attached {
             let (mu, ls) = agent.long.actor.dist(&st).unwrap();
             let eps = candle_core::Tensor::from_vec(rng.normals(n * 2), (n, 2), &dev).unwrap();
-            (mu.broadcast_as((n, 2)).unwrap() + (ls.exp().unwrap().broadcast_as((n, 2)).unwrap() * eps).unwrap()).unwrap().tanh().unwrap()
+            (mu.broadcast_as((n, 2)).unwrap() + (ls.exp().unwrap().broadcast_as((n, 2)).unwrap() * eps).unwrap())
+                .unwrap()
+                .tanh()
+                .unwrap()
         } else {
             agent.sample_candidates(&s).unwrap()
         };
@@ -195,9 +222,17 @@ fn uniform_weights_leave_the_policy_where_it_is() {
     // (the floor); detached, tanh(mean) within 0.4 of its start and log std above -0.5.
     let (before, after) = uniform_m_steps(false);
     let (_, collapsed) = uniform_m_steps(true);
-    assert!(collapsed[..2].iter().all(|m| m.abs() > 0.95) && collapsed[2..].iter().all(|l| *l < -1.4), "the check can see the collapse: {collapsed:?}");
+    assert!(
+        collapsed[..2].iter().all(|m| m.abs() > 0.95) && collapsed[2..].iter().all(|l| *l < -1.4),
+        "the check can see the collapse: {collapsed:?}"
+    );
     for d in 0..2 {
-        assert!(after[d].abs() < 0.6 && (after[d] - before[d]).abs() < 0.5, "tanh(mean) {d}: {} -> {}", before[d], after[d]);
+        assert!(
+            after[d].abs() < 0.6 && (after[d] - before[d]).abs() < 0.5,
+            "tanh(mean) {d}: {} -> {}",
+            before[d],
+            after[d]
+        );
         assert!(after[2 + d] > -1.0, "log std {d}: {} -> {}", before[2 + d], after[2 + d]);
     }
 }
@@ -222,9 +257,17 @@ fn the_short_actor_gradient_is_taken_before_the_critic_moves() {
     assert!(batches.short.len > 0);
     a.update_on(&batches).unwrap();
     b.update_on(&batches).unwrap();
-    let short = |x: &Agent| x.short.actor_params.named.iter().map(|(_, v)| v.as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap()).collect::<Vec<_>>();
+    let short = |x: &Agent| {
+        x.short
+            .actor_params
+            .named
+            .iter()
+            .map(|(_, v)| v.as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap())
+            .collect::<Vec<_>>()
+    };
     assert_eq!(short(&a), short(&b));
-    let critic = |x: &Agent| x.long.critic_params.named[0].1.as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    let critic =
+        |x: &Agent| x.long.critic_params.named[0].1.as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap();
     assert_ne!(critic(&a), critic(&b), "the critics did move differently");
 }
 
@@ -264,7 +307,11 @@ fn the_normaliser_is_fitted_once_and_frozen() {
     let mut env = ToyEnv::new();
     train(&mut agent, &mut env, 2, 600, &mut Quiet).unwrap();
     let first = agent.world.normaliser.clone();
-    assert_ne!(first, brainsad::agent::nets::Normaliser::identity(brainsad::env::observation::OBS_DIM), "fitted at the first update");
+    assert_ne!(
+        first,
+        brainsad::agent::nets::Normaliser::identity(brainsad::env::observation::OBS_DIM),
+        "fitted at the first update"
+    );
     assert!(first.std.iter().all(|s| *s >= 0.1), "floored: {:?}", first.std);
     train(&mut agent, &mut env, 4, 700, &mut Quiet).unwrap();
     assert_eq!(agent.world.normaliser, first, "never refitted");
@@ -280,7 +327,14 @@ fn the_parts_train_in_section_3_4s_order() {
     let mut agent = Agent::new(cfg, 61).unwrap();
     struct Losses(Vec<brainsad::agent::offline::LossTrace>, Vec<bool>);
     impl Observer for Losses {
-        fn step(&mut self, _: u32, _: u32, _: &brainsad::env::Observation, decision: &brainsad::episode::Decision, _: &brainsad::env::Transition) -> brainsad::Result<()> {
+        fn step(
+            &mut self,
+            _: u32,
+            _: u32,
+            _: &brainsad::env::Observation,
+            decision: &brainsad::episode::Decision,
+            _: &brainsad::env::Transition,
+        ) -> brainsad::Result<()> {
             let t = decision.trace.as_ref().expect("Brain-SAD's trace");
             if t.is_long() {
                 self.1.push(t.actor_loss().is_some());
@@ -309,7 +363,14 @@ fn evaluation_is_frozen_and_acts_with_the_mean() {
     use brainsad::agent::train::evaluate;
     struct Seen(Vec<([f32; brainsad::env::observation::OBS_DIM], [f32; 2], bool)>);
     impl Observer for Seen {
-        fn step(&mut self, _: u32, _: u32, obs: &brainsad::env::Observation, decision: &brainsad::episode::Decision, _: &brainsad::env::Transition) -> brainsad::Result<()> {
+        fn step(
+            &mut self,
+            _: u32,
+            _: u32,
+            obs: &brainsad::env::Observation,
+            decision: &brainsad::episode::Decision,
+            _: &brainsad::env::Transition,
+        ) -> brainsad::Result<()> {
             let t = decision.trace.as_ref().expect("Brain-SAD's trace");
             self.0.push((obs.state, t.action, t.is_long()));
             Ok(())
@@ -339,7 +400,14 @@ struct BoundCheck {
 }
 
 impl Observer for BoundCheck {
-    fn step(&mut self, _: u32, _: u32, obs: &brainsad::env::Observation, decision: &brainsad::episode::Decision, _: &brainsad::env::Transition) -> brainsad::Result<()> {
+    fn step(
+        &mut self,
+        _: u32,
+        _: u32,
+        obs: &brainsad::env::Observation,
+        decision: &brainsad::episode::Decision,
+        _: &brainsad::env::Transition,
+    ) -> brainsad::Result<()> {
         let trace = decision.trace.as_ref().expect("Brain-SAD's trace");
         assert!(!trace.is_long(), "combo 8 never selects the long-term policy");
         // The bound recomputed from the physical neighbour data, independently of the agent.
@@ -368,7 +436,14 @@ fn combo_8_never_exceeds_the_braking_bound() {
 
 fn weights(agent: &Agent) -> Vec<Vec<f32>> {
     let mut out = Vec::new();
-    for p in [&agent.world.params, &agent.long.actor_params, &agent.long.critic_params, &agent.short.critic_params, &agent.short.actor_params, &agent.gate.params] {
+    for p in [
+        &agent.world.params,
+        &agent.long.actor_params,
+        &agent.long.critic_params,
+        &agent.short.critic_params,
+        &agent.short.actor_params,
+        &agent.gate.params,
+    ] {
         for (_, v) in &p.named {
             out.push(v.as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap());
         }
@@ -378,7 +453,14 @@ fn weights(agent: &Agent) -> Vec<Vec<f32>> {
 
 struct Actions(Vec<[f32; 2]>);
 impl Observer for Actions {
-    fn step(&mut self, _: u32, _: u32, _: &brainsad::env::Observation, decision: &brainsad::episode::Decision, _: &brainsad::env::Transition) -> brainsad::Result<()> {
+    fn step(
+        &mut self,
+        _: u32,
+        _: u32,
+        _: &brainsad::env::Observation,
+        decision: &brainsad::episode::Decision,
+        _: &brainsad::env::Transition,
+    ) -> brainsad::Result<()> {
         let trace = decision.trace.as_ref().expect("Brain-SAD's trace");
         self.0.push(trace.action);
         Ok(())
@@ -414,7 +496,8 @@ fn every_network_loss_falls_on_a_fixed_batch() {
     let mut agent = Agent::new(cfg, 8).unwrap();
     train(&mut agent, &mut env, 6, 3000, &mut Quiet).unwrap();
     agent.cfg.ablation.gate = brainsad::agent::config::GateMode::Learned;
-    agent.world.normaliser = brainsad::agent::nets::Normaliser::fit(agent.buffer.states(), brainsad::env::observation::OBS_DIM, 0.1);
+    agent.world.normaliser =
+        brainsad::agent::nets::Normaliser::fit(agent.buffer.states(), brainsad::env::observation::OBS_DIM, 0.1);
     agent.world.fitted_at = agent.buffer.len();
     let batches = agent.sample_batches();
     assert!(batches.long.len > 0 && batches.short.len > 0 && !batches.segment.is_empty());
@@ -436,7 +519,9 @@ fn every_network_loss_falls_on_a_fixed_batch() {
     }
     // The M-step's weighted log-likelihood on fixed candidates and weights.
     let s = batches.all.s[..brainsad::env::observation::OBS_DIM].to_vec();
-    let cands = candle_core::Tensor::from_vec(vec![0.5f32, 0.2, -0.3, 0.4, 0.1, -0.6], (3, 2), &candle_core::Device::Cpu).unwrap();
+    let cands =
+        candle_core::Tensor::from_vec(vec![0.5f32, 0.2, -0.3, 0.4, 0.1, -0.6], (3, 2), &candle_core::Device::Cpu)
+            .unwrap();
     let w = [0.7, 0.2, 0.1];
     let l0 = agent.m_step(&s, &cands, &w, 0.0).unwrap();
     let mut l = l0;
@@ -465,7 +550,14 @@ fn the_agent_drives_real_sumo_without_saturating() {
         short: Vec<u32>,
     }
     impl Observer for Check {
-        fn step(&mut self, _: u32, step: u32, _: &brainsad::env::Observation, decision: &brainsad::episode::Decision, _: &brainsad::env::Transition) -> brainsad::Result<()> {
+        fn step(
+            &mut self,
+            _: u32,
+            step: u32,
+            _: &brainsad::env::Observation,
+            decision: &brainsad::episode::Decision,
+            _: &brainsad::env::Transition,
+        ) -> brainsad::Result<()> {
             let t = decision.trace.as_ref().expect("Brain-SAD's trace");
             self.steps += 1;
             self.saturated += (t.action[0].abs() > 0.97 && t.action[1] > 0.97) as usize;
@@ -487,9 +579,17 @@ fn the_agent_drives_real_sumo_without_saturating() {
     assert_eq!(stats.len(), 4);
     assert!(check.losses > 20 && check.fear_ok);
     for (s, short) in stats.iter().zip(&check.short) {
-        assert!((s.short_share.unwrap() - *short as f64 / s.steps as f64).abs() < 1e-12, "{s:?} vs {short} short steps");
+        assert!(
+            (s.short_share.unwrap() - *short as f64 / s.steps as f64).abs() < 1e-12,
+            "{s:?} vs {short} short steps"
+        );
     }
-    assert!((check.saturated as f64) < 0.2 * check.steps as f64, "{} of {} steps at (+-1, +1)", check.saturated, check.steps);
+    assert!(
+        (check.saturated as f64) < 0.2 * check.steps as f64,
+        "{} of {} steps at (+-1, +1)",
+        check.saturated,
+        check.steps
+    );
 }
 
 #[test]
@@ -501,7 +601,10 @@ fn a_checkpoint_restores_weights_and_state() {
     agent.save(&dir).unwrap();
     let mut loaded = Agent::load(&dir).unwrap();
     assert_eq!(weights(&agent), weights(&loaded));
-    assert_eq!((agent.long.lambda, agent.long.eta, agent.steps, agent.updates), (loaded.long.lambda, loaded.long.eta, loaded.steps, loaded.updates));
+    assert_eq!(
+        (agent.long.lambda, agent.long.eta, agent.steps, agent.updates),
+        (loaded.long.lambda, loaded.long.eta, loaded.steps, loaded.updates)
+    );
     assert_eq!(agent.world.normaliser, loaded.world.normaliser);
     assert_eq!(agent.cfg, loaded.cfg);
     // Same state, same generator: the same imagination, Fear and gate on the next step.

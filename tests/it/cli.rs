@@ -4,7 +4,11 @@ use crate::common::*;
 
 fn run_cli(args: &[&str]) -> (i32, String, String) {
     let o = bin().args(args).output().unwrap();
-    (o.status.code().unwrap_or(-1), String::from_utf8_lossy(&o.stdout).into(), String::from_utf8_lossy(&o.stderr).into())
+    (
+        o.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&o.stdout).into(),
+        String::from_utf8_lossy(&o.stderr).into(),
+    )
 }
 
 #[test]
@@ -65,7 +69,10 @@ fn a_bad_scene_file_names_the_file_line_and_key() {
 fn scene_build_prints_where_the_files_are() {
     let (code, out, err) = run_cli(&["scene", "build", "B"]);
     assert_eq!(code, 0, "{err}");
-    assert!(out.contains("scene B built in") && out.contains("scene.net.xml") && out.contains("scene.sumocfg"), "{out}");
+    assert!(
+        out.contains("scene B built in") && out.contains("scene.net.xml") && out.contains("scene.sumocfg"),
+        "{out}"
+    );
 }
 
 #[test]
@@ -73,7 +80,14 @@ fn plan_into_a_closed_pipe_exits_quietly() {
     // `brainsad plan ... | head`: the reader is gone before plan writes its lines.
     let spec = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/paper.yaml");
     let dir = tempdir("closed-pipe");
-    let mut child = bin().current_dir(&dir).arg("plan").arg(&spec).stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped()).spawn().unwrap();
+    let mut child = bin()
+        .current_dir(&dir)
+        .arg("plan")
+        .arg(&spec)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
     drop(child.stdout.take());
     let o = child.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);

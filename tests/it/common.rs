@@ -2,13 +2,13 @@
 
 use std::sync::OnceLock;
 
-use brainsad::env::{Ending, Environment};
-use brainsad::scene::prepare::{self, CustomEgo};
-use brainsad::episode::csv::rollout;
-use brainsad::episode::EpisodeStats;
 use brainsad::env::scripted::{Idm, Scripted};
 use brainsad::env::sumo::{self, Sumo};
 use brainsad::env::sumo_env::{EnvOptions, SumoEnv};
+use brainsad::env::{Ending, Environment};
+use brainsad::episode::csv::rollout;
+use brainsad::episode::EpisodeStats;
+use brainsad::scene::prepare::{self, CustomEgo};
 
 pub fn sumo() -> &'static Sumo {
     static SUMO: OnceLock<Sumo> = OnceLock::new();

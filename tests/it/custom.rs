@@ -3,9 +3,9 @@
 
 use std::path::Path;
 
+use brainsad::env::sumo_env::{EnvOptions, SumoEnv};
 use brainsad::env::{Ending, Environment};
 use brainsad::scene::prepare::{prepare, CustomEgo};
-use brainsad::env::sumo_env::{EnvOptions, SumoEnv};
 
 use crate::common::*;
 
@@ -118,7 +118,18 @@ fn write_third_party(dir: &Path) -> std::path::PathBuf {
     let st = s
         .command(&s.netconvert)
         .current_dir(dir)
-        .args(["-n", "x.nod.xml", "-e", "x.edg.xml", "-o", "x.net.xml", "--no-turnarounds", "true", "--no-warnings", "true"])
+        .args([
+            "-n",
+            "x.nod.xml",
+            "-e",
+            "x.edg.xml",
+            "-o",
+            "x.net.xml",
+            "--no-turnarounds",
+            "true",
+            "--no-warnings",
+            "true",
+        ])
         .status()
         .unwrap();
     assert!(st.success());
@@ -160,7 +171,11 @@ fn a_third_party_scenario_runs_as_shipped_with_its_ego_limits() {
     let custom = CustomEgo { id: Some("Auto".into()), ..CustomEgo::default() };
     let scene = prepare(cfg.to_str().unwrap(), sumo(), &custom).unwrap();
     // One notice per mended thing: the LC2013 rewrite, the unregulated junction.
-    assert!(scene.notices.iter().any(|n| n.contains("LC2013 rewritten to SL2015") && n.contains("x.rou.xml")), "{:?}", scene.notices);
+    assert!(
+        scene.notices.iter().any(|n| n.contains("LC2013 rewritten to SL2015") && n.contains("x.rou.xml")),
+        "{:?}",
+        scene.notices
+    );
     assert!(scene.notices.iter().any(|n| n.contains("'unregulated' (J1)")), "{:?}", scene.notices);
     // The ego's own vType limits, not brainsad's defaults.
     assert_eq!((scene.ego_accel, scene.ego_decel, scene.ego_max_speed, scene.ego_lat_speed), (2.0, 5.0, 12.0, 1.2));

@@ -1,13 +1,13 @@
 //! The metrics on real SUMO episodes: Median-TTC tells a reckless driver from a cautious one on
 //! the same seeds.
 
-use brainsad::env::Environment;
-use brainsad::experiment::metrics::Metrics;
-use brainsad::scene::prepare::{self, CustomEgo};
 use brainsad::env::scripted::Scripted;
 use brainsad::env::sumo_env::{EnvOptions, SumoEnv};
-use brainsad::experiment::tables::TableWriter;
+use brainsad::env::Environment;
 use brainsad::episode::EpisodeStats;
+use brainsad::experiment::metrics::Metrics;
+use brainsad::experiment::tables::TableWriter;
+use brainsad::scene::prepare::{self, CustomEgo};
 
 use crate::common::*;
 
@@ -29,7 +29,19 @@ fn drive(name: &str, policy: impl Fn(&SumoEnv) -> Scripted, episodes: u32) -> Me
             steps += 1;
             tables.step(e, steps, &brainsad::episode::Decision::action(a), &t);
             if let Some(ending) = t.ending {
-                let stats = EpisodeStats { short_share: None, episode: e, seed: 100 + e as u64, steps, ending, total_reward: 0.0, total_cost: 0.0, long_steps: 0, mean_fear: f64::NAN, start_time: 0.0, end_time: t.info.time };
+                let stats = EpisodeStats {
+                    short_share: None,
+                    episode: e,
+                    seed: 100 + e as u64,
+                    steps,
+                    ending,
+                    total_reward: 0.0,
+                    total_cost: 0.0,
+                    long_steps: 0,
+                    mean_fear: f64::NAN,
+                    start_time: 0.0,
+                    end_time: t.info.time,
+                };
                 tables.end_episode(&stats).unwrap();
                 break;
             }

@@ -2,8 +2,8 @@
 //! scripted policies crash or arrive where the scenes are designed to make them; rollouts are
 //! deterministic per seed.
 
-use brainsad::env::{Ending, Environment};
 use brainsad::env::scripted::Scripted;
+use brainsad::env::{Ending, Environment};
 
 use crate::common::*;
 
@@ -108,7 +108,10 @@ fn the_realised_lateral_move_per_step_is_the_commanded_one() {
             }
             eprintln!("scene {name} steer {steer:+.1}: commanded {commanded:+.4} m/step, realised {moves:.4?}");
             for m in &moves {
-                assert!((m - commanded).abs() < 2e-4, "{name} steer {steer}: realised {m:.4} m, commanded {commanded:.4} m");
+                assert!(
+                    (m - commanded).abs() < 2e-4,
+                    "{name} steer {steer}: realised {m:.4} m, commanded {commanded:.4} m"
+                );
             }
         }
     }
@@ -127,7 +130,14 @@ fn the_predicted_ttc_follows_the_lanes_through_scene_b_junction() {
     // The ego: front 7 m before the junction on S2C_0 (x = 1.6, north) at 10 m/s.
     let s2c = net.lane("S2C_0").unwrap();
     let (ego_front, ego_len) = (s2c.length - 7.0, 5.0);
-    let ego = Pose { x: 1.6, y: s2c.shape[1].1 - 7.0 - 0.5 * ego_len, heading: std::f64::consts::FRAC_PI_2, length: ego_len, width: 1.8, speed: 10.0 };
+    let ego = Pose {
+        x: 1.6,
+        y: s2c.shape[1].1 - 7.0 - 0.5 * ego_len,
+        heading: std::f64::consts::FRAC_PI_2,
+        length: ego_len,
+        width: 1.8,
+        speed: 10.0,
+    };
     let route = ["C2N".to_string()];
     let predictor = TtcPredictor::new(Track::along(&ego, &net.path_ahead("S2C_0", ego_front, Some(&route), 100.0)));
     // The oncoming car: front 6 m into :C_1_1 (its steepest part), heading along the lane.
@@ -138,7 +148,14 @@ fn the_predicted_ttc_follows_the_lanes_through_scene_b_junction() {
     let heading = (next.1 - front.1).atan2(next.0 - front.0);
     let off_south = (heading + std::f64::consts::FRAC_PI_2).to_degrees();
     assert!(off_south > 10.0, "{} points {off_south:.1} deg off south", lane.id);
-    let other = Pose { x: front.0 - 2.5 * heading.cos(), y: front.1 - 2.5 * heading.sin(), heading, length: 5.0, width: 1.8, speed: 10.0 };
+    let other = Pose {
+        x: front.0 - 2.5 * heading.cos(),
+        y: front.1 - 2.5 * heading.sin(),
+        heading,
+        length: 5.0,
+        width: 1.8,
+        speed: 10.0,
+    };
     let straight = predicted_ttc(&ego, &other);
     let along = predictor.ttc(&Track::along(&other, &ahead));
     eprintln!("oncoming car on {}: straight-line TTC {straight:.2} s, along its lane {along}", lane.id);
@@ -177,7 +194,11 @@ fn oncoming_straight_through_cars_are_no_conflict_in_scene_b() {
                         straight_finite += 1;
                     }
                 }
-                assert!(ttc.is_infinite(), "seed {seed}, {:.1} s: oncoming {id} on {lane} has predicted TTC {ttc}", t.info.time);
+                assert!(
+                    ttc.is_infinite(),
+                    "seed {seed}, {:.1} s: oncoming {id} on {lane} has predicted TTC {ttc}",
+                    t.info.time
+                );
             }
             obs = t.obs;
         }

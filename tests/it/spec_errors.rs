@@ -19,13 +19,19 @@ fn cases() -> Vec<(&'static str, String)> {
         ("a name with a control character", format!("name: \"a\\x07b\"\n{ok}")),
         ("a name hundreds of characters long", format!("name: {}\n{ok}", "n".repeat(300))),
         ("a variant name with a separator", format!("name: x\n{ok}matrix:\n  variants:\n    - {{name: a/b}}\n")),
-        ("a variant listed twice", format!("name: x\n{ok}matrix:\n  variants:\n    - {{name: w}}\n    - {{name: w}}\n")),
+        (
+            "a variant listed twice",
+            format!("name: x\n{ok}matrix:\n  variants:\n    - {{name: w}}\n    - {{name: w}}\n"),
+        ),
         ("ensemble_size 0 and no methods", "name: x\nagent: {ensemble_size: 0}\n".into()),
         ("a negative learning rate", format!("name: x\n{ok}agent:\n  hidden: 32\n  lr_model: -0.001\n")),
         ("a negative count", format!("name: x\n{ok}agent: {{hidden: 32, ensemble_size: -1}}\n")),
         ("an unknown agent key and no methods", "name: x\nagent: {hiden: 3}\n".into()),
         ("an unknown ablation key", format!("name: x\n{ok}agent: {{ablation: {{gat: random}}}}\n")),
-        ("a variant's value out of range", format!("name: x\n{ok}matrix:\n  variants:\n    - {{name: w, agent: {{tau: 2}}}}\n")),
+        (
+            "a variant's value out of range",
+            format!("name: x\n{ok}matrix:\n  variants:\n    - {{name: w, agent: {{tau: 2}}}}\n"),
+        ),
         ("an include cycle", "name: x\ninclude: [a.yaml]\n".into()),
         ("a spec that includes itself", "name: x\ninclude: [spec.yaml]\n".into()),
         ("no rounds", format!("name: x\n{ok}rounds: 0\n")),
@@ -52,11 +58,16 @@ fn every_malformed_spec_is_refused_with_its_file_key_and_fix_and_nothing_written
         assert!(err.starts_with("brainsad: error: ") && !err.contains("panicked"), "{what}: {err}");
         let (plan_code, _, plan_err) = run_in(&dir, &["plan", p.to_str().unwrap()]);
         assert_eq!((plan_code, &plan_err), (2, &err), "{what}: plan and sweep agree");
-        let mut left: Vec<String> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().to_string()).collect();
+        let mut left: Vec<String> =
+            std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().to_string()).collect();
         left.sort();
         assert_eq!(left, ["a.yaml", "b.yaml", "spec.yaml"], "{what}: nothing is written");
-        let shown = if text.len() > 200 { format!("{}... ({} bytes)\n", &text[..60], text.len()) } else { text.clone() };
-        report += &format!("## {what}\n{shown}-> exit {code}: {}\n", err.trim_end().replace(&dir.display().to_string(), "DIR"));
+        let shown =
+            if text.len() > 200 { format!("{}... ({} bytes)\n", &text[..60], text.len()) } else { text.clone() };
+        report += &format!(
+            "## {what}\n{shown}-> exit {code}: {}\n",
+            err.trim_end().replace(&dir.display().to_string(), "DIR")
+        );
     }
     snapshot("spec_errors.txt", &report);
 }

@@ -13,18 +13,28 @@ use crate::sweep::{metrics_of, run_in, spec_path, write_spec};
 fn count_of(out: &str, what: &str) -> usize {
     let line = out.lines().find(|l| l.starts_with("sweep ")).unwrap_or_else(|| panic!("no summary in {out}"));
     let Some(at) = line.find(what) else { return 0 };
-    line[..at].trim_end().rsplit(|c: char| c == ' ' || c == ':').next().unwrap().parse().unwrap()
+    line[..at].trim_end().rsplit([' ', ':']).next().unwrap().parse().unwrap()
 }
 
 fn claims_in(dir: &Path) -> Vec<PathBuf> {
-    std::fs::read_dir(dir).map(|rd| rd.flatten().map(|e| e.path()).filter(|p| p.extension().is_some_and(|x| x == "claim")).collect()).unwrap_or_default()
+    std::fs::read_dir(dir)
+        .map(|rd| rd.flatten().map(|e| e.path()).filter(|p| p.extension().is_some_and(|x| x == "claim")).collect())
+        .unwrap_or_default()
 }
 
 #[test]
 fn two_sweeps_of_one_spec_at_once_make_every_run_exactly_once() {
     let spec = spec_path("smoke.yaml");
     let dir = tempdir("two-sweeps");
-    let start = || bin().current_dir(&dir).args(["sweep", spec.to_str().unwrap(), "-j", "1"]).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    let start = || {
+        bin()
+            .current_dir(&dir)
+            .args(["sweep", spec.to_str().unwrap(), "-j", "1"])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
     let (first, second) = (start(), start());
     let (first, second) = (first.wait_with_output().unwrap(), second.wait_with_output().unwrap());
     let mut done_now = 0;
@@ -33,7 +43,13 @@ fn two_sweeps_of_one_spec_at_once_make_every_run_exactly_once() {
         assert_eq!(o.status.code(), Some(0), "{out}\n{}", String::from_utf8_lossy(&o.stderr));
         assert_eq!(count_of(&out, "failed"), 0, "{out}");
         // Each sweep accounts for all four runs: made, found done, or left to the other.
-        assert_eq!(count_of(&out, "runs done now") + count_of(&out, "already done") + count_of(&out, "running in another process"), 4, "{out}");
+        assert_eq!(
+            count_of(&out, "runs done now")
+                + count_of(&out, "already done")
+                + count_of(&out, "running in another process"),
+            4,
+            "{out}"
+        );
         done_now += count_of(&out, "runs done now");
     }
     assert_eq!(done_now, 4, "every run made exactly once between the two sweeps");
@@ -66,18 +82,32 @@ fn a_live_claim_is_running_and_skipped_and_a_dead_one_is_redone() {
     std::fs::create_dir_all(&run_dir).unwrap();
     std::fs::write(run_dir.join("partial"), "mine").unwrap();
     let (_, out, _) = run_in(&dir, &[&["plan", spec][..], &one].concat());
-    assert!(out.lines().nth(1).unwrap().ends_with("running") && out.contains("1 runs in elsewhere: 0 new, 0 done, 0 failed, 1 running, 0 stale"), "{out}");
+    assert!(
+        out.lines().nth(1).unwrap().ends_with("running")
+            && out.contains("1 runs in elsewhere: 0 new, 0 done, 0 failed, 1 running, 0 stale"),
+        "{out}"
+    );
     let (code, out, err) = run_in(&dir, &[&["sweep", spec][..], &one].concat());
     assert_eq!(code, 0, "{out}{err}");
-    assert!(out.contains("0 runs done now, 0 already done, 0 failed, 1 running in another process and skipped -> elsewhere"), "{out}");
-    assert_eq!(std::fs::read_to_string(run_dir.join("partial")).unwrap(), "mine", "a claimed run's directory is left alone");
+    assert!(
+        out.contains(
+            "0 runs done now, 0 already done, 0 failed, 1 running in another process and skipped -> elsewhere"
+        ),
+        "{out}"
+    );
+    assert_eq!(
+        std::fs::read_to_string(run_dir.join("partial")).unwrap(),
+        "mine",
+        "a claimed run's directory is left alone"
+    );
     drop(claim);
     // Its claimant died (a pid that has exited, on this host): the run is stale and redone.
     let mut gone = Command::new("true").spawn().unwrap();
     let pid = gone.id();
     gone.wait().unwrap();
     let now = brainsad::experiment::claim::unix_now();
-    let dead = format!("host: {}\npid: {pid}\nstart: {now}\nheartbeat: {now}\n", brainsad::experiment::claim::this_host());
+    let dead =
+        format!("host: {}\npid: {pid}\nstart: {now}\nheartbeat: {now}\n", brainsad::experiment::claim::this_host());
     std::fs::write(brainsad::experiment::claim::claim_path(&run_dir), dead).unwrap();
     let (_, out, _) = run_in(&dir, &[&["plan", spec][..], &one].concat());
     assert!(out.lines().nth(1).unwrap().ends_with("stale"), "{out}");
@@ -113,14 +143,22 @@ fn ctrl_c_to_the_process_group_mid_episode_exits_130_and_keeps_completed_runs() 
     let pgid = child.id();
     let dirs = || brainsad::experiment::run::find_runs(&results);
     // Wait until the scripted run is done and the learning run has played an episode.
-    let learning_started = || dirs().iter().any(|d| d.to_string_lossy().contains("combo-01") && std::fs::read_to_string(d.join("log.txt")).is_ok_and(|l| l.contains("episode 0 ")));
+    let learning_started = || {
+        dirs().iter().any(|d| {
+            d.to_string_lossy().contains("combo-01")
+                && std::fs::read_to_string(d.join("log.txt")).is_ok_and(|l| l.contains("episode 0 "))
+        })
+    };
     while !learning_started() {
         std::thread::sleep(Duration::from_millis(50));
     }
     // Its SUMO runs in a process group of its own, so the group's SIGINT does not reach it
     // (SUMO would start "trying to exit gracefully" on it) and the episode ends normally.
     let sumos = children_of(pgid);
-    assert!(!sumos.is_empty() && sumos.iter().all(|(pid, pgrp, comm)| comm == "sumo" && pgrp == pid && *pgrp != pgid), "{sumos:?}");
+    assert!(
+        !sumos.is_empty() && sumos.iter().all(|(pid, pgrp, comm)| comm == "sumo" && pgrp == pid && *pgrp != pgid),
+        "{sumos:?}"
+    );
     assert!(Command::new("kill").args(["-s", "INT", "--", &format!("-{pgid}")]).status().unwrap().success());
     let o = child.wait_with_output().unwrap();
     let (out, err) = (String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
@@ -148,7 +186,13 @@ fn children_of(parent: u32) -> Vec<(u32, u32, String)> {
         // "pid (comm) state ppid pgrp ...": the name may hold spaces, so split at the last ')'.
         let (Some(open), Some(close)) = (stat.find('('), stat.rfind(')')) else { continue };
         let rest: Vec<&str> = stat[close + 1..].split_whitespace().collect();
-        let (Ok(pid), Some(Ok(ppid)), Some(Ok(pgrp))) = (stat[..open].trim().parse::<u32>(), rest.get(1).map(|s| s.parse::<u32>()), rest.get(2).map(|s| s.parse::<u32>())) else { continue };
+        let (Ok(pid), Some(Ok(ppid)), Some(Ok(pgrp))) = (
+            stat[..open].trim().parse::<u32>(),
+            rest.get(1).map(|s| s.parse::<u32>()),
+            rest.get(2).map(|s| s.parse::<u32>()),
+        ) else {
+            continue;
+        };
         if ppid == parent {
             out.push((pid, pgrp, stat[open + 1..close].to_string()));
         }
@@ -159,9 +203,10 @@ fn children_of(parent: u32) -> Vec<(u32, u32, String)> {
 /// Kills the sweep's SUMO once a run (not an old failed one) has finished an episode.
 fn kill_sumo_mid_run(sweep_pid: u32, results: &Path) {
     let started = || {
-        brainsad::experiment::run::find_runs(results)
-            .iter()
-            .any(|d| !d.join("FAILED").exists() && std::fs::read_to_string(d.join("log.txt")).is_ok_and(|l| l.contains("episode 0 ")))
+        brainsad::experiment::run::find_runs(results).iter().any(|d| {
+            !d.join("FAILED").exists()
+                && std::fs::read_to_string(d.join("log.txt")).is_ok_and(|l| l.contains("episode 0 "))
+        })
     };
     while !started() {
         std::thread::sleep(Duration::from_millis(20));
@@ -174,9 +219,21 @@ fn kill_sumo_mid_run(sweep_pid: u32, results: &Path) {
 #[test]
 fn a_sumo_crash_is_transient_retried_and_recorded_with_its_class() {
     let dir = tempdir("transient");
-    let spec = write_spec(&dir, "name: tr\nscenes: [A]\nmethods: [scripted-idm]\nepisodes: 40\nmax_steps: 300\neval_episodes: 0\n");
+    let spec = write_spec(
+        &dir,
+        "name: tr\nscenes: [A]\nmethods: [scripted-idm]\nepisodes: 40\nmax_steps: 300\neval_episodes: 0\n",
+    );
     let results = dir.join("results/tr");
-    let sweep = |extra: &[&str]| bin().current_dir(&dir).args(["sweep", spec.to_str().unwrap(), "-j", "1"]).args(extra).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    let sweep = |extra: &[&str]| {
+        bin()
+            .current_dir(&dir)
+            .args(["sweep", spec.to_str().unwrap(), "-j", "1"])
+            .args(extra)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
     // No retries: the crash is recorded, as a transient failure, with SUMO's lost connection.
     let child = sweep(&["--retries", "0"]);
     kill_sumo_mid_run(child.id(), &results);
@@ -186,7 +243,10 @@ fn a_sumo_crash_is_transient_retried_and_recorded_with_its_class() {
     assert!(out.contains("(transient failure, 1 attempt)"), "{out}");
     let run = &brainsad::experiment::run::find_runs(&results)[0];
     let failed = std::fs::read_to_string(run.join("FAILED")).unwrap();
-    assert!(failed.starts_with("class: transient\nattempts: 1\n") && failed.contains("connection to SUMO lost"), "{failed}");
+    assert!(
+        failed.starts_with("class: transient\nattempts: 1\n") && failed.contains("connection to SUMO lost"),
+        "{failed}"
+    );
     // The log's last lines: the episodes before the crash, then the error.
     assert!(failed.contains("episode 0 seed") && failed.contains("attempt 1 failed (transient)"), "{failed}");
     // One retry: the second attempt, on a fresh SUMO, completes the run.

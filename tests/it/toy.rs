@@ -13,10 +13,10 @@
 //! agent above 50% must brake for the obstacle and go again; and a saturated steer leaves the
 //! road within 15 steps.
 
-use brainsad::env::{Action, Ending, Environment, Observation, StepInfo, Transition};
 use brainsad::env::geometry::Pose;
 use brainsad::env::observation::{Neighbour, OBS_DIM, SPEED_SCALE};
 use brainsad::env::reward;
+use brainsad::env::{Action, Ending, Environment, Observation, StepInfo, Transition};
 use brainsad::rng::Rng;
 
 pub const GOAL: f64 = 80.0;
@@ -48,7 +48,7 @@ impl ToyEnv {
         ToyEnv { x: 0.0, y: 0.0, push: 0, v: 5.0, t: 0.0, steps: 0, obstacle: false }
     }
     fn gap(&self) -> Option<f64> {
-        (self.obstacle && self.t < OBSTACLE_FOR).then(|| OBSTACLE_AT - self.x - CAR)
+        (self.obstacle && self.t < OBSTACLE_FOR).then_some(OBSTACLE_AT - self.x - CAR)
     }
     fn observe(&self) -> Observation {
         let mut neighbours: [Neighbour; 6] = std::array::from_fn(|i| Neighbour::empty(i, RADIUS));
@@ -63,10 +63,18 @@ impl ToyEnv {
             };
         }
         let ego = Pose { x: self.x, y: self.y, heading: 0.0, length: CAR, width: 1.8, speed: self.v };
-        let state = brainsad::env::observation::state_vector(&neighbours, &ego, RADIUS, self.y / (HALF_ROAD - 0.5 * WIDTH));
+        let state =
+            brainsad::env::observation::state_vector(&neighbours, &ego, RADIUS, self.y / (HALF_ROAD - 0.5 * WIDTH));
         assert_eq!(state.len(), OBS_DIM);
         let _ = SPEED_SCALE;
-        Observation { state, neighbours, ego_speed: self.v, speed_limit: 15.0, to_junction: f64::INFINITY, in_junction: false }
+        Observation {
+            state,
+            neighbours,
+            ego_speed: self.v,
+            speed_limit: 15.0,
+            to_junction: f64::INFINITY,
+            in_junction: false,
+        }
     }
 }
 

@@ -67,7 +67,10 @@ fn a_run_writes_one_named_recording_per_recorded_episode() {
             "/actions/executed/accel",
             "/scene/vehicles",
         ] {
-            let e = r.entities.get(entity).unwrap_or_else(|| panic!("no {entity} in {:?}", r.entities.keys().collect::<Vec<_>>()));
+            let e = r
+                .entities
+                .get(entity)
+                .unwrap_or_else(|| panic!("no {entity} in {:?}", r.entities.keys().collect::<Vec<_>>()));
             assert_eq!(e.rows, steps, "{entity} of episode {ep}");
             for t in ["step", "sim_time", "run_step"] {
                 assert!(e.timelines.contains(t), "{entity} lacks timeline {t}: {:?}", e.timelines);
@@ -79,7 +82,11 @@ fn a_run_writes_one_named_recording_per_recorded_episode() {
         assert_eq!(r.entities["/signals/gate_threshold"].rows, 2);
         assert_eq!(r.entities["/events/ending"].rows, 1);
         let path_rows = (per_episode[ep] / 10 + 1) as usize;
-        assert!((path_rows - 1..=path_rows).contains(&r.entities["/scene/ego_path"].rows), "{:?}", r.entities["/scene/ego_path"]);
+        assert!(
+            (path_rows - 1..=path_rows).contains(&r.entities["/scene/ego_path"].rows),
+            "{:?}",
+            r.entities["/scene/ego_path"]
+        );
         assert!(r.entities["/scene/road"].is_static && r.entities["/scene/road"].rows == 0);
         // An episode that never switched says so; one that did has as many switch events.
         let switches: usize = r.properties["episode/policy_switches"].parse().unwrap();
@@ -100,9 +107,20 @@ fn a_run_writes_one_named_recording_per_recorded_episode() {
     // `brainsad view --print` lists them; without a viewer, `view` says how to install one.
     let o = bin().args(["view", "--print"]).arg(agent_run).output().unwrap();
     let out = String::from_utf8_lossy(&o.stdout);
-    assert!(o.status.success() && out.contains("/signals/fear") && out.contains("recording \"B · combo-01-full · r0 · ep 2"), "{out}");
+    assert!(
+        o.status.success()
+            && out.contains("/signals/fear")
+            && out.contains("recording \"B · combo-01-full · r0 · ep 2"),
+        "{out}"
+    );
     let empty = tempdir("trace-empty");
-    let o = bin().env("BRAINSAD_CACHE", empty.join("no-cache")).env("PATH", "/usr/bin:/bin").args(["view"]).arg(&rrd).output().unwrap();
+    let o = bin()
+        .env("BRAINSAD_CACHE", empty.join("no-cache"))
+        .env("PATH", "/usr/bin:/bin")
+        .args(["view"])
+        .arg(&rrd)
+        .output()
+        .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     if !Path::new("/usr/bin/rerun").exists() {
         assert_eq!(o.status.code(), Some(1), "{err}");
@@ -138,7 +156,12 @@ fn the_real_viewer_renders_a_smoke_run_headless() {
         let o = std::process::Command::new("bash").arg(&script).output().unwrap();
         if !o.status.success() {
             use std::io::Write as _;
-            let _ = writeln!(std::io::stderr(), "SKIPPED the_real_viewer_renders_a_smoke_run_headless: {} failed: {}", script.display(), String::from_utf8_lossy(&o.stderr));
+            let _ = writeln!(
+                std::io::stderr(),
+                "SKIPPED the_real_viewer_renders_a_smoke_run_headless: {} failed: {}",
+                script.display(),
+                String::from_utf8_lossy(&o.stderr)
+            );
             return;
         }
     }
@@ -189,7 +212,11 @@ fn the_real_viewer_renders_a_smoke_run_headless() {
     // The default layout's scene view (the left 40%, from under the top bar to the events)
     // draws the grey road and the red ego.
     let scene = |pred: &dyn Fn([u8; 3]) -> bool| {
-        (0..h as usize).filter(|y| *y > h as usize / 20 && *y < h as usize * 73 / 100).flat_map(|y| (0..w as usize * 4 / 10).map(move |x| (x, y))).filter(|(x, y)| pred(px[y * w as usize + x])).count()
+        (0..h as usize)
+            .filter(|y| *y > h as usize / 20 && *y < h as usize * 73 / 100)
+            .flat_map(|y| (0..w as usize * 4 / 10).map(move |x| (x, y)))
+            .filter(|(x, y)| pred(px[y * w as usize + x]))
+            .count()
     };
     let road = scene(&|[r, g, b]| r > 110 && r < 190 && r.abs_diff(g) < 12 && g.abs_diff(b) < 12);
     let ego = scene(&|[r, g, b]| r > 170 && g < 70 && b < 70);

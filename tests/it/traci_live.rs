@@ -3,8 +3,8 @@
 
 use std::time::Duration;
 
-use brainsad::env::{Ending, Environment};
 use brainsad::env::scripted::Scripted;
+use brainsad::env::{Ending, Environment};
 use brainsad::Error;
 use traci::ids::{DOM_SIMULATION, VAR_COLLISIONS};
 use traci::{TraciError, Value};
@@ -99,7 +99,13 @@ fn vehicle_add_move_colour_and_remove_through_our_client() {
     env.reset(3).unwrap();
     let c = env.client_mut();
     let mut b = Batch::new();
-    b.route_add("probe_route", &["E2C".to_string(), "C2W".to_string()]).vehicle_add("probe", "probe_route", "car", "now", "5");
+    b.route_add("probe_route", &["E2C".to_string(), "C2W".to_string()]).vehicle_add(
+        "probe",
+        "probe_route",
+        "car",
+        "now",
+        "5",
+    );
     c.execute_ok(&b).unwrap();
     c.step(0.0).unwrap();
     let mut b = Batch::new();
@@ -130,16 +136,19 @@ fn fifty_parallel_starts_each_reach_their_own_sumo() {
     let s = sumo();
     let scene = brainsad::scene::prepare::prepare("A", s, &brainsad::scene::prepare::CustomEgo::default()).unwrap();
     let args = Arc::new(scene.sumo_args(0));
-    let envs: Arc<Vec<(String, String)>> = Arc::new(s.home.iter().map(|h| ("SUMO_HOME".to_string(), h.display().to_string())).collect());
+    let envs: Arc<Vec<(String, String)>> =
+        Arc::new(s.home.iter().map(|h| ("SUMO_HOME".to_string(), h.display().to_string())).collect());
     let log_dir = tempdir("fifty-starts");
     let started = Arc::new(Barrier::new(N));
     let killed = Arc::new(Barrier::new(N));
     let handles: Vec<_> = (0..N)
         .map(|_| {
-            let (args, envs, log_dir, started, killed, program) = (args.clone(), envs.clone(), log_dir.clone(), started.clone(), killed.clone(), s.sumo.clone());
+            let (args, envs, log_dir, started, killed, program) =
+                (args.clone(), envs.clone(), log_dir.clone(), started.clone(), killed.clone(), s.sumo.clone());
             std::thread::spawn(move || {
                 started.wait();
-                let mut c = traci::Client::launch_with_env(&program, &args, &log_dir, &envs).expect("every start succeeds");
+                let mut c =
+                    traci::Client::launch_with_env(&program, &args, &log_dir, &envs).expect("every start succeeds");
                 c.set_timeout(Duration::from_secs(60)).unwrap();
                 c.step(0.0).unwrap();
                 let (port, pid) = {
@@ -167,13 +176,19 @@ fn fifty_parallel_starts_each_reach_their_own_sumo() {
 fn a_taken_port_is_retried_and_a_bad_config_is_not() {
     let s = sumo();
     let scene = brainsad::scene::prepare::prepare("A", s, &brainsad::scene::prepare::CustomEgo::default()).unwrap();
-    let envs: Vec<(String, String)> = s.home.iter().map(|h| ("SUMO_HOME".to_string(), h.display().to_string())).collect();
+    let envs: Vec<(String, String)> =
+        s.home.iter().map(|h| ("SUMO_HOME".to_string(), h.display().to_string())).collect();
     let log_dir = tempdir("taken-port");
     let taken = std::net::TcpListener::bind(("127.0.0.1", 0)).unwrap();
     let port = taken.local_addr().unwrap().port();
-    let (proc, _stream) = traci::SumoProcess::spawn_trying_ports(&s.sumo, &scene.sumo_args(0), &log_dir, &envs, &[port, port]).unwrap();
+    let (proc, _stream) =
+        traci::SumoProcess::spawn_trying_ports(&s.sumo, &scene.sumo_args(0), &log_dir, &envs, &[port, port]).unwrap();
     assert!(proc.port() != port, "started on a free port after the bind failures");
-    assert_eq!(traci::process::listener_of(port, std::process::id()), Some(traci::process::Listener::Child), "the taken port is still ours");
+    assert_eq!(
+        traci::process::listener_of(port, std::process::id()),
+        Some(traci::process::Listener::Child),
+        "the taken port is still ours"
+    );
     drop(proc);
     let mut bad = scene.sumo_args(0);
     bad.push("--no-such-option".into());

@@ -176,7 +176,16 @@ impl Batch {
         self.set(DOM_VEHICLE, CMD_CHANGESUBLANE, veh, &Value::Double(lat_dist))
     }
     /// Place the vehicle at (x, y) with heading `angle` (degrees, 0 = north, clockwise).
-    pub fn vehicle_move_to_xy(&mut self, veh: &str, edge: &str, lane: i32, x: f64, y: f64, angle: f64, keep_route: i8) -> &mut Self {
+    pub fn vehicle_move_to_xy(
+        &mut self,
+        veh: &str,
+        edge: &str,
+        lane: i32,
+        x: f64,
+        y: f64,
+        angle: f64,
+        keep_route: i8,
+    ) -> &mut Self {
         let v = Value::Compound(vec![
             Value::String(edge.into()),
             Value::Int(lane),
@@ -315,7 +324,6 @@ pub(crate) fn read_variable_value(r: &mut Reader<'_>, cmd: u8, var: u8) -> Resul
     r.value()
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -335,9 +343,8 @@ mod tests {
         let mut b = Batch::new();
         b.vehicle_set_parameter("e", "k", "v");
         // 1 len + 1 id + 1 var + (4+1) id + 1 tag + 4 count + 2 x (1 tag + 4 + 1) = 25
-        let expect = vec![
-            25, 0xc4, 0x7e, 0, 0, 0, 1, b'e', 0x0F, 0, 0, 0, 2, 0x0C, 0, 0, 0, 1, b'k', 0x0C, 0, 0, 0, 1, b'v',
-        ];
+        let expect =
+            vec![25, 0xc4, 0x7e, 0, 0, 0, 1, b'e', 0x0F, 0, 0, 0, 2, 0x0C, 0, 0, 0, 1, b'k', 0x0C, 0, 0, 0, 1, b'v'];
         assert_eq!(b.bytes(), &expect[..]);
     }
 

@@ -40,7 +40,12 @@ impl Client {
     }
 
     /// [`Client::launch`] with environment variables for SUMO (e.g. `SUMO_HOME`).
-    pub fn launch_with_env(sumo: &Path, args: &[String], log_dir: &Path, envs: &[(String, String)]) -> Result<Self, TraciError> {
+    pub fn launch_with_env(
+        sumo: &Path,
+        args: &[String],
+        log_dir: &Path,
+        envs: &[(String, String)],
+    ) -> Result<Self, TraciError> {
         let (process, stream) = SumoProcess::spawn_with_env(sumo, args, log_dir, envs)?;
         Self::from_stream(stream, Some(process))
     }
@@ -53,9 +58,7 @@ impl Client {
     }
 
     fn from_stream(stream: TcpStream, process: Option<SumoProcess>) -> Result<Self, TraciError> {
-        stream
-            .set_nodelay(true)
-            .map_err(|source| TraciError::Io { context: "setting TCP_NODELAY".into(), source })?;
+        stream.set_nodelay(true).map_err(|source| TraciError::Io { context: "setting TCP_NODELAY".into(), source })?;
         let mut c = Client {
             stream,
             process,
@@ -150,7 +153,11 @@ impl Client {
         let out = self.execute(batch)?;
         for r in &out {
             if let Response::Failed { command, status, message } = r {
-                return Err(TraciError::Command { command: command.clone(), status: *status, message: message.clone() });
+                return Err(TraciError::Command {
+                    command: command.clone(),
+                    status: *status,
+                    message: message.clone(),
+                });
             }
         }
         Ok(out)

@@ -16,8 +16,8 @@
 use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
 use std::net::{TcpListener, TcpStream};
-use std::path::{Path, PathBuf};
 use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -43,7 +43,8 @@ fn free_port() -> Result<u16, TraciError> {
     loop {
         let l = TcpListener::bind(("127.0.0.1", 0))
             .map_err(|source| TraciError::Io { context: "finding a free loopback port".into(), source })?;
-        let port = l.local_addr().map_err(|source| TraciError::Io { context: "reading the port".into(), source })?.port();
+        let port =
+            l.local_addr().map_err(|source| TraciError::Io { context: "reading the port".into(), source })?.port();
         // The kernel may hand a just-released port to another thread of this process while
         // that thread's SUMO is still starting on it: take only ports nobody here holds.
         if reserve(port) {
@@ -224,7 +225,11 @@ impl SumoProcess {
                 Some(Listener::Child) | None => true, // ours, or no /proc to tell
                 Some(Listener::Other | Listener::Nobody) => false,
             };
-            let attempt = if ready { TcpStream::connect(("127.0.0.1", self.port)) } else { Err(std::io::ErrorKind::NotConnected.into()) };
+            let attempt = if ready {
+                TcpStream::connect(("127.0.0.1", self.port))
+            } else {
+                Err(std::io::ErrorKind::NotConnected.into())
+            };
             match attempt {
                 Ok(s) => return Ok(s),
                 Err(_) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(20)),
@@ -290,7 +295,8 @@ mod tests {
     fn listening_sockets_from_a_proc_table() {
         // Port 0x1F90 = 8080 listening (0A) with inode 4242; the same port in an established
         // connection (01) and another listening port (0x07E8 = 2024) do not count.
-        let table = "  sl  local_address rem_address   st tx_queue rx_queue tr tm->when retrnsmt   uid  timeout inode\n\
+        let table =
+            "  sl  local_address rem_address   st tx_queue rx_queue tr tm->when retrnsmt   uid  timeout inode\n\
    0: 0100007F:1F90 00000000:0000 0A 00000000:00000000 00:00000000 00000000     0        0 4242 1 0 100 0 0 10 0\n\
    1: 0100007F:1F90 0100007F:D431 01 00000000:00000000 00:00000000 00000000     0        0 4343 1 0 20 4 30 10 -1\n\
    2: 00000000:07E8 00000000:0000 0A 00000000:00000000 00:00000000 00000000     0        0 352 1 0 100 0 0 10 0\n";

@@ -192,9 +192,7 @@ mod tests {
         w.u8(VAR_ANGLE).u8(RTYPE_OK).value(&Value::Double(90.0));
         let mut framed = Vec::new();
         frame_command(&mut framed, 0xe4, &w.buf);
-        let SubscriptionResult::Variable(v) = read_subscription(&mut Reader::new(&framed)).unwrap() else {
-            panic!()
-        };
+        let SubscriptionResult::Variable(v) = read_subscription(&mut Reader::new(&framed)).unwrap() else { panic!() };
         assert_eq!(v.values[0].1, Err("no such var".to_string()));
         assert_eq!(v.f64(VAR_ANGLE), Some(90.0));
     }

@@ -164,9 +164,7 @@ impl Writer {
             }
             Value::Position2D(x, y) => self.u8(tag::POSITION_2D).f64(*x).f64(*y),
             Value::Position3D(x, y, z) => self.u8(tag::POSITION_3D).f64(*x).f64(*y).f64(*z),
-            Value::RoadMap(edge, pos, lane) => {
-                self.u8(tag::POSITION_ROADMAP).string(edge).f64(*pos).u8(*lane)
-            }
+            Value::RoadMap(edge, pos, lane) => self.u8(tag::POSITION_ROADMAP).string(edge).f64(*pos).u8(*lane),
             Value::Polygon(points) => {
                 self.u8(tag::POLYGON).u8(points.len() as u8);
                 for (x, y) in points {
@@ -254,8 +252,7 @@ impl<'a> Reader<'a> {
     pub fn string(&mut self) -> Result<String, TraciError> {
         let n = self.count("string length")?;
         let bytes = self.take(n)?;
-        String::from_utf8(bytes.to_vec())
-            .map_err(|_| TraciError::Protocol("string is not UTF-8".into()))
+        String::from_utf8(bytes.to_vec()).map_err(|_| TraciError::Protocol("string is not UTF-8".into()))
     }
     /// Reads a command header; returns (command id, body length).
     pub fn command_header(&mut self) -> Result<(u8, usize), TraciError> {

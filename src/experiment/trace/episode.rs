@@ -6,11 +6,11 @@
 
 use rerun::{BarChart, Color, LineStrips2D, Points2D, RecordingStream, Scalars, TextLog};
 
-use crate::agent::{PolicyStep, StepTrace};
 use crate::agent::offline::LossTrace;
+use crate::agent::{PolicyStep, StepTrace};
+use crate::env::geometry::Pose;
 use crate::env::Ending;
 use crate::error::Result;
-use crate::env::geometry::Pose;
 
 use super::layout::to_view;
 use super::rr;
@@ -171,11 +171,21 @@ pub fn log_episode(rec: &RecordingStream, episode: u32, steps: &[StepRecord], li
                 }
             }
             if last_long.is_some_and(|l| l != long) {
-                let text = format!("policy switch to {} at step {} (Fear {:.3}, g_PFC {:.3})", policy_name(long), s.step, t.fear, t.gate);
-                rec.log("events/policy_switch", &TextLog::new(text).with_level(rerun::TextLogLevel::INFO)).map_err(rr)?;
+                let text = format!(
+                    "policy switch to {} at step {} (Fear {:.3}, g_PFC {:.3})",
+                    policy_name(long),
+                    s.step,
+                    t.fear,
+                    t.gate
+                );
+                rec.log("events/policy_switch", &TextLog::new(text).with_level(rerun::TextLogLevel::INFO))
+                    .map_err(rr)?;
                 switches.push(here);
                 switch_labels.push(format!("→ {}", policy_name(long)));
-                let marks = Points2D::new(switches.clone()).with_radii([1.5]).with_colors([Color::from_rgb(40, 160, 80)]).with_labels(switch_labels.clone());
+                let marks = Points2D::new(switches.clone())
+                    .with_radii([1.5])
+                    .with_colors([Color::from_rgb(40, 160, 80)])
+                    .with_labels(switch_labels.clone());
                 rec.log("scene/markers/policy_switch", &marks).map_err(rr)?;
             }
             last_long = Some(long);
@@ -213,17 +223,26 @@ pub fn log_episode(rec: &RecordingStream, episode: u32, steps: &[StepRecord], li
         boxes_per_step.push(1 + s.others.len());
         // The path so far, every 10th step and at the end (each log holds the whole path).
         if s.step % 10 == 0 || s.ending.is_some() {
-            rec.log("scene/ego_path", &LineStrips2D::new([path.clone()]).with_colors([Color::from_rgb(220, 30, 30)])).map_err(rr)?;
+            rec.log("scene/ego_path", &LineStrips2D::new([path.clone()]).with_colors([Color::from_rgb(220, 30, 30)]))
+                .map_err(rr)?;
         }
         if let Some(e) = s.ending {
             if e == Ending::Collision {
-                let text = format!("collision at step {} ({:.1}, {:.1}) at {:.1} m/s", s.step, s.ego.x, s.ego.y, s.speed);
+                let text =
+                    format!("collision at step {} ({:.1}, {:.1}) at {:.1} m/s", s.step, s.ego.x, s.ego.y, s.speed);
                 rec.log("events/collision", &TextLog::new(text).with_level(rerun::TextLogLevel::ERROR)).map_err(rr)?;
-                let mark = Points2D::new([here]).with_radii([4.0]).with_colors([Color::from_rgb(255, 0, 0)]).with_labels(["collision"]);
+                let mark = Points2D::new([here])
+                    .with_radii([4.0])
+                    .with_colors([Color::from_rgb(255, 0, 0)])
+                    .with_labels(["collision"]);
                 rec.log("scene/markers/collision", &mark).map_err(rr)?;
             }
             if let Some(long) = last_long.filter(|_| switches.is_empty()) {
-                let text = format!("note: this episode never switched policy ({} for all {} steps)", policy_name(long), s.step);
+                let text = format!(
+                    "note: this episode never switched policy ({} for all {} steps)",
+                    policy_name(long),
+                    s.step
+                );
                 rec.log("events/note", &TextLog::new(text).with_level(rerun::TextLogLevel::WARN)).map_err(rr)?;
             }
             rec.log("events/ending", &TextLog::new(format!("episode {episode}: {}", e.as_str()))).map_err(rr)?;
@@ -231,7 +250,8 @@ pub fn log_episode(rec: &RecordingStream, episode: u32, steps: &[StepRecord], li
     }
     cols.send(rec, steps, live.then_some(episode))?;
     let all: Vec<usize> = (0..steps.len()).collect();
-    let vehicles = LineStrips2D::update_fields().with_strips(boxes).with_colors(box_colors).columns(boxes_per_step).map_err(rr)?;
+    let vehicles =
+        LineStrips2D::update_fields().with_strips(boxes).with_colors(box_colors).columns(boxes_per_step).map_err(rr)?;
     rec.send_columns("scene/vehicles", time_columns(steps, &all, live.then_some(episode)), vehicles).map_err(rr)?;
     Ok(switches.len())
 }

@@ -8,7 +8,10 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use rerun::blueprint::components::{PanelState, PlayState};
-use rerun::blueprint::{BarChartView, Blueprint, BlueprintPanel, SelectionPanel, ContainerLike, Horizontal, Spatial2DView, TextLogView, TimePanel, TimeSeriesView, Vertical};
+use rerun::blueprint::{
+    BarChartView, Blueprint, BlueprintPanel, ContainerLike, Horizontal, SelectionPanel, Spatial2DView, TextLogView,
+    TimePanel, TimeSeriesView, Vertical,
+};
 use rerun::log::LogMsg;
 use rerun::sink::{LogSink, SinkFlushError};
 
@@ -31,11 +34,19 @@ pub fn to_view(x: f64, y: f64) -> [f32; 2] {
 /// network when it has no junction lanes. A crossing at the origin whose internal lanes span
 /// x, y in [-6, 6] gives [-36, 36, -36, 36].
 pub fn focus_window(net: &Network) -> [f64; 4] {
-    let pts: Vec<(f64, f64)> = net.edges.values().filter(|e| e.internal).flat_map(|e| e.lanes.iter().flat_map(|l| l.shape.iter().copied())).collect();
+    let pts: Vec<(f64, f64)> = net
+        .edges
+        .values()
+        .filter(|e| e.internal)
+        .flat_map(|e| e.lanes.iter().flat_map(|l| l.shape.iter().copied()))
+        .collect();
     let (x0, y0, x1, y1) = if pts.is_empty() {
         net.bounds
     } else {
-        pts.iter().fold((f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY), |(a, b, c, d), &(x, y)| (a.min(x), b.min(y), c.max(x), d.max(y)))
+        pts.iter()
+            .fold((f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY), |(a, b, c, d), &(x, y)| {
+                (a.min(x), b.min(y), c.max(x), d.max(y))
+            })
     };
     let m = FOCUS_MARGIN;
     // SUMO's y range [y0, y1] is [-y1, -y0] in the viewer's frame.
@@ -72,22 +83,38 @@ pub fn blueprint(timeline: &str) -> Blueprint {
     ])
     .with_row_shares([3.0, 1.0]);
     let signals = Vertical::new([
-        series("Fear, g_PFC (0.5 = switch threshold), policy (1 long-term, 0 short-term)", &["/signals/fear", "/signals/gate", "/signals/gate_threshold", "/signals/policy"]),
+        series(
+            "Fear, g_PFC (0.5 = switch threshold), policy (1 long-term, 0 short-term)",
+            &["/signals/fear", "/signals/gate", "/signals/gate_threshold", "/signals/policy"],
+        ),
         series("NE and 5-HT (eq 4)", &["/signals/ne", "/signals/serotonin"]),
-        series("Steer (-1 left .. 1 right): executed, risk, safe", &["/actions/executed/steer", "/actions/risk/steer", "/actions/safe/steer"]),
-        series("Acceleration (-1 brake .. 1 full): executed, risk, safe", &["/actions/executed/accel", "/actions/risk/accel", "/actions/safe/accel"]),
+        series(
+            "Steer (-1 left .. 1 right): executed, risk, safe",
+            &["/actions/executed/steer", "/actions/risk/steer", "/actions/safe/steer"],
+        ),
+        series(
+            "Acceleration (-1 brake .. 1 full): executed, risk, safe",
+            &["/actions/executed/accel", "/actions/risk/accel", "/actions/safe/accel"],
+        ),
     ]);
     let outcome = Vertical::new([
         series("Speed and limit (m/s), min TTC (s, capped at 10)", &["/ego/**"]),
         series("Reward and cost per step", &["/reward/step", "/cost/step"]),
         series("Reward and cost, cumulative", &["/reward/cumulative", "/cost/cumulative"]),
-        BarChartView::new("Candidate weights (long-term posterior, eq 10)").with_contents(["/actions/candidate_weights"]).into(),
+        BarChartView::new("Candidate weights (long-term posterior, eq 10)")
+            .with_contents(["/actions/candidate_weights"])
+            .into(),
     ]);
     Blueprint::new(Horizontal::new([scene.into(), signals.into(), outcome.into()]).with_column_shares([0.4, 0.3, 0.3]))
         .with_auto_views(false)
         .with_blueprint_panel(BlueprintPanel::new().with_state(PanelState::Collapsed))
         .with_selection_panel(SelectionPanel::new().with_state(PanelState::Collapsed))
-        .with_time_panel(TimePanel::new().with_timeline(timeline).with_play_state(PlayState::Following).with_state(PanelState::Collapsed))
+        .with_time_panel(
+            TimePanel::new()
+                .with_timeline(timeline)
+                .with_play_state(PlayState::Following)
+                .with_state(PanelState::Collapsed),
+        )
 }
 
 /// Forwards to a shared sink (the run's one file, or a viewer) and adds the scene view's
@@ -111,14 +138,23 @@ impl SceneSink {
         let parts: Vec<&str> = view.trim_start_matches('/').split('/').collect();
         let named = parts.len() == 2
             && parts[0] == "view"
-            && chunk.component_descriptors().any(|d| chunk.raw_component_array(d.component).is_some_and(|a| super::strings(a.as_ref()).iter().any(|s| s == SCENE_VIEW)));
+            && chunk.component_descriptors().any(|d| {
+                chunk
+                    .raw_component_array(d.component)
+                    .is_some_and(|a| super::strings(a.as_ref()).iter().any(|s| s == SCENE_VIEW))
+            });
         if !named {
             return None;
         }
         let [x0, x1, y0, y1] = self.window;
-        let bounds = rerun::external::re_sdk_types::blueprint::archetypes::VisualBounds2D::new(Bounds(rerun::datatypes::Range2D { x_range: [x0, x1].into(), y_range: [y0, y1].into() }));
+        let bounds = rerun::external::re_sdk_types::blueprint::archetypes::VisualBounds2D::new(Bounds(
+            rerun::datatypes::Range2D { x_range: [x0, x1].into(), y_range: [y0, y1].into() },
+        ));
         let time = rerun::TimePoint::default().with(rerun::Timeline::new_sequence("blueprint"), 0);
-        let chunk = rerun::log::Chunk::builder(format!("{view}/VisualBounds2D")).with_archetype(rerun::log::RowId::new(), time, &bounds).build().ok()?;
+        let chunk = rerun::log::Chunk::builder(format!("{view}/VisualBounds2D"))
+            .with_archetype(rerun::log::RowId::new(), time, &bounds)
+            .build()
+            .ok()?;
         Some(LogMsg::ArrowMsg(store.clone(), chunk.to_arrow_msg().ok()?))
     }
 }
@@ -160,8 +196,26 @@ mod tests {
         // Whole network only while there are no junction lanes.
         assert_eq!(focus_window(&net), [-330.0, 330.0, -330.0, 330.0]);
         let lane = |shape: Vec<(f64, f64)>| Lane { id: "l".into(), index: 0, width: 3.2, length: 10.0, shape };
-        net.edges.insert(":C_0".into(), Edge { id: ":C_0".into(), internal: true, lanes: vec![lane(vec![(-6.0, 2.0), (4.0, 10.0)])], from: String::new(), to: String::new() });
-        net.edges.insert("in".into(), Edge { id: "in".into(), internal: false, lanes: vec![lane(vec![(0.0, -300.0), (0.0, -10.0)])], from: String::new(), to: String::new() });
+        net.edges.insert(
+            ":C_0".into(),
+            Edge {
+                id: ":C_0".into(),
+                internal: true,
+                lanes: vec![lane(vec![(-6.0, 2.0), (4.0, 10.0)])],
+                from: String::new(),
+                to: String::new(),
+            },
+        );
+        net.edges.insert(
+            "in".into(),
+            Edge {
+                id: "in".into(),
+                internal: false,
+                lanes: vec![lane(vec![(0.0, -300.0), (0.0, -10.0)])],
+                from: String::new(),
+                to: String::new(),
+            },
+        );
         // x in [-6, 4] -> [-36, 34]; SUMO y in [2, 10] is [-10, -2] in the viewer -> [-40, 28].
         assert_eq!(focus_window(&net), [-36.0, 34.0, -40.0, 28.0]);
         assert_eq!(to_view(3.0, 7.5), [3.0, -7.5]);

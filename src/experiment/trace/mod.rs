@@ -21,9 +21,9 @@ use rerun::{Color, LineStrips2D, RecordingStream, SeriesLines};
 use serde::{Deserialize, Serialize};
 
 use crate::agent::offline::LossTrace;
+use crate::env::network::Network;
 use crate::env::{Ending, Transition};
 use crate::error::{Error, Result};
-use crate::env::network::Network;
 
 use episode::{log_episode, StepRecord, SERIES};
 use layout::{SceneSink, Shared};
@@ -107,15 +107,24 @@ pub(crate) fn rr(e: impl std::fmt::Display) -> Error {
 
 /// A recording stream named `name` on `sink`, with the static road, the series' names and
 /// colours, the properties, and the default blueprint opening on `timeline`.
-fn open_recording(name: String, sink: SceneSink, lanes: &[Vec<[f32; 2]>], meta: &RecordingMeta, timeline: &str, make_active: bool) -> Result<RecordingStream> {
+fn open_recording(
+    name: String,
+    sink: SceneSink,
+    lanes: &[Vec<[f32; 2]>],
+    meta: &RecordingMeta,
+    timeline: &str,
+    make_active: bool,
+) -> Result<RecordingStream> {
     let app = rerun::external::re_log_types::ApplicationId::new_or_unknown(meta.app.clone());
     let builder = rerun::RecordingStreamBuilder::new(app).recording_name(name);
     let (_, store_info, recording_info, batcher, hooks, _) = builder.into_args();
     let rec = RecordingStream::new(store_info, recording_info, batcher, hooks, Box::new(sink)).map_err(rr)?;
     layout::blueprint(timeline).send(&rec, BlueprintActivation { make_active, make_default: true }).map_err(rr)?;
-    rec.log_static("scene/road", &LineStrips2D::new(lanes.to_vec()).with_colors([Color::from_rgb(150, 150, 150)])).map_err(rr)?;
+    rec.log_static("scene/road", &LineStrips2D::new(lanes.to_vec()).with_colors([Color::from_rgb(150, 150, 150)]))
+        .map_err(rr)?;
     for (path, name, [r, g, b]) in SERIES {
-        rec.log_static(*path, &SeriesLines::new().with_names([*name]).with_colors([Color::from_rgb(*r, *g, *b)])).map_err(rr)?;
+        rec.log_static(*path, &SeriesLines::new().with_names([*name]).with_colors([Color::from_rgb(*r, *g, *b)]))
+            .map_err(rr)?;
     }
     let mut props = rerun::AnyValues::default();
     for (k, v) in &meta.properties {
@@ -128,18 +137,36 @@ fn open_recording(name: String, sink: SceneSink, lanes: &[Vec<[f32; 2]>], meta: 
 impl TraceWriter {
     /// Opens the targets and keeps the road map of `net`. `risk` = (dist_r, TTC_r) of eq 12,
     /// `radius` the sensing radius.
-    pub fn create(targets: &TraceTargets, cfg: TraceConfig, meta: RecordingMeta, episodes: u32, net: &Network, risk: (f64, f64), radius: f64) -> Result<Self> {
-        let lanes: Vec<Vec<[f32; 2]>> =
-            net.edges.values().flat_map(|e| e.lanes.iter().map(|l| l.shape.iter().map(|(x, y)| layout::to_view(*x, *y)).collect())).collect();
+    pub fn create(
+        targets: &TraceTargets,
+        cfg: TraceConfig,
+        meta: RecordingMeta,
+        episodes: u32,
+        net: &Network,
+        risk: (f64, f64),
+        radius: f64,
+    ) -> Result<Self> {
+        let lanes: Vec<Vec<[f32; 2]>> = net
+            .edges
+            .values()
+            .flat_map(|e| e.lanes.iter().map(|l| l.shape.iter().map(|(x, y)| layout::to_view(*x, *y)).collect()))
+            .collect();
         let window = layout::focus_window(net);
         let file = match &targets.file {
-            Some(p) => Some(Arc::new(rerun::sink::FileSink::new(p).map_err(|e| Error::Model(format!("{}: {e}", p.display())))?)),
+            Some(p) => Some(Arc::new(
+                rerun::sink::FileSink::new(p).map_err(|e| Error::Model(format!("{}: {e}", p.display())))?,
+            )),
             None => None,
         };
         let live = match &targets.live {
             Some(url) => {
-                let rerun::external::re_uri::RedapUri::Proxy(uri) = url.parse().map_err(|e| Error::Usage(format!("--live {url}: {e} (expected e.g. {DEFAULT_LIVE_URL})")))? else {
-                    return Err(Error::Usage(format!("--live {url}: not a viewer's proxy address (expected e.g. {DEFAULT_LIVE_URL})")));
+                let rerun::external::re_uri::RedapUri::Proxy(uri) = url
+                    .parse()
+                    .map_err(|e| Error::Usage(format!("--live {url}: {e} (expected e.g. {DEFAULT_LIVE_URL})")))?
+                else {
+                    return Err(Error::Usage(format!(
+                        "--live {url}: not a viewer's proxy address (expected e.g. {DEFAULT_LIVE_URL})"
+                    )));
                 };
                 Some(Live { uri, rec: None })
             }
@@ -224,7 +251,9 @@ impl TraceWriter {
         if !self.cfg.enabled {
             return false;
         }
-        let regular = episode == 0 || episode + 1 == self.episodes || (self.cfg.every > 0 && episode % self.cfg.every == 0);
+        let regular = episode == 0
+            || episode + 1 == self.episodes
+            || (self.cfg.every > 0 && episode.is_multiple_of(self.cfg.every));
         if regular {
             return true;
         }
@@ -244,8 +273,18 @@ impl TraceWriter {
         if let Some(live) = self.live.as_mut() {
             let started = std::time::Instant::now();
             if live.rec.is_none() {
-                let sink = SceneSink { inner: Arc::new(rerun::sink::GrpcSink::new(live.uri.clone())), window: layout::include(self.window, &path) };
-                live.rec = Some(open_recording(format!("{} · live", self.meta.run_label), sink, &self.lanes, &self.meta, "run_step", true)?);
+                let sink = SceneSink {
+                    inner: Arc::new(rerun::sink::GrpcSink::new(live.uri.clone())),
+                    window: layout::include(self.window, &path),
+                };
+                live.rec = Some(open_recording(
+                    format!("{} · live", self.meta.run_label),
+                    sink,
+                    &self.lanes,
+                    &self.meta,
+                    "run_step",
+                    true,
+                )?);
             }
             if let Some(rec) = &live.rec {
                 log_episode(rec, episode, &steps, true)?;
@@ -264,8 +303,14 @@ impl TraceWriter {
         let facts = rerun::AnyValues::default()
             .with_component::<rerun::components::Text>("episode", [rerun::components::Text::from(episode.to_string())])
             .with_component::<rerun::components::Text>("ending", [rerun::components::Text::from(ending.as_str())])
-            .with_component::<rerun::components::Text>("steps", [rerun::components::Text::from(steps.len().to_string())])
-            .with_component::<rerun::components::Text>("policy_switches", [rerun::components::Text::from(switches.to_string())]);
+            .with_component::<rerun::components::Text>(
+                "steps",
+                [rerun::components::Text::from(steps.len().to_string())],
+            )
+            .with_component::<rerun::components::Text>(
+                "policy_switches",
+                [rerun::components::Text::from(switches.to_string())],
+            );
         rec.send_property("episode", &facts).map_err(rr)?;
         rec.flush_blocking().map_err(rr)
     }
@@ -368,7 +413,8 @@ pub fn blueprint_paths(path: &Path) -> Result<std::collections::BTreeSet<String>
         let msg = msg.map_err(|e| Error::Model(format!("{}: {e}", path.display())))?;
         if let rerun::log::LogMsg::ArrowMsg(store, arrow) = msg {
             if !store.is_recording() {
-                let chunk = rerun::log::Chunk::from_arrow_msg(&arrow).map_err(|e| Error::Model(format!("{}: {e}", path.display())))?;
+                let chunk = rerun::log::Chunk::from_arrow_msg(&arrow)
+                    .map_err(|e| Error::Model(format!("{}: {e}", path.display())))?;
                 out.insert(chunk.entity_path().to_string());
             }
         }
