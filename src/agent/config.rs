@@ -246,60 +246,51 @@ impl Default for AgentConfig {
     }
 }
 
-/// The named presets of Tables 1-2.
-pub const COMBOS: &[&str] = &[
-    "combo-01-full",
-    "combo-02-fear-deviation-only",
-    "combo-03-fear-collision-only",
-    "combo-04-no-imagination",
-    "combo-05-long-only",
-    "combo-06-long-no-fear-cost",
-    "combo-07-long-no-trust-region",
-    "combo-08-short-only",
-    "combo-09-short-no-brake-bound",
-    "combo-10-no-fear-boundary",
+/// The combos of Tables 1-2, in order (combo n at n - 1): each name and its overlay on the
+/// default config, the file `ablations/<name>.yaml` (the one combo table: specs, presets and
+/// reports read it).
+pub const COMBOS: [(&str, &str); 10] = [
+    ("combo-01-full", include_str!("../../ablations/combo-01-full.yaml")),
+    ("combo-02-fear-deviation-only", include_str!("../../ablations/combo-02-fear-deviation-only.yaml")),
+    ("combo-03-fear-collision-only", include_str!("../../ablations/combo-03-fear-collision-only.yaml")),
+    ("combo-04-no-imagination", include_str!("../../ablations/combo-04-no-imagination.yaml")),
+    ("combo-05-long-only", include_str!("../../ablations/combo-05-long-only.yaml")),
+    ("combo-06-long-no-fear-cost", include_str!("../../ablations/combo-06-long-no-fear-cost.yaml")),
+    ("combo-07-long-no-trust-region", include_str!("../../ablations/combo-07-long-no-trust-region.yaml")),
+    ("combo-08-short-only", include_str!("../../ablations/combo-08-short-only.yaml")),
+    ("combo-09-short-no-brake-bound", include_str!("../../ablations/combo-09-short-no-brake-bound.yaml")),
+    ("combo-10-no-fear-boundary", include_str!("../../ablations/combo-10-no-fear-boundary.yaml")),
 ];
 
-impl AgentConfig {
-    /// The default config with combo `n` (1-10) applied.
-    pub fn combo(n: usize) -> Option<Self> {
-        let mut c = AgentConfig::default();
-        let a = &mut c.ablation;
-        match n {
-            1 => {}
-            2 => c.beta = 0.0,
-            3 => c.beta = 1.0,
-            4 => {
-                a.gate = GateMode::Random;
-                a.fear_in_cost = false;
+/// Merges the YAML mapping `over` into `base`, mapping by mapping (a scalar or a list replaces).
+pub fn merge_yaml(base: &mut serde_yaml::Value, over: &serde_yaml::Value) {
+    match (base, over) {
+        (serde_yaml::Value::Mapping(b), serde_yaml::Value::Mapping(o)) => {
+            for (k, v) in o {
+                match b.get_mut(k) {
+                    Some(slot) if slot.is_mapping() && v.is_mapping() => merge_yaml(slot, v),
+                    _ => {
+                        b.insert(k.clone(), v.clone());
+                    }
+                }
             }
-            5 => a.gate = GateMode::LongOnly,
-            6 => {
-                a.gate = GateMode::LongOnly;
-                a.fear_cost_multiplier = false;
-            }
-            7 => {
-                a.gate = GateMode::LongOnly;
-                a.fear_cost_multiplier = false;
-                a.trust_region = false;
-            }
-            8 => a.gate = GateMode::ShortOnly,
-            9 => {
-                a.gate = GateMode::ShortOnly;
-                a.projection = ProjectionMode::BoxOnly;
-            }
-            10 => {
-                a.gate = GateMode::ShortOnly;
-                a.projection = ProjectionMode::None;
-            }
-            _ => return None,
         }
-        Some(c)
+        (b, o) => *b = o.clone(),
+    }
+}
+
+impl AgentConfig {
+    /// The default config with combo `n` (1-10) applied: its overlay from [`COMBOS`].
+    pub fn combo(n: usize) -> Option<Self> {
+        let (_, overlay) = COMBOS.get(n.checked_sub(1)?)?;
+        let mut value = serde_yaml::to_value(AgentConfig::default()).expect("config serialises");
+        merge_yaml(&mut value, &serde_yaml::from_str(overlay).expect("the combos' overlays are YAML"));
+        Some(serde_yaml::from_value(value).expect("the combos' overlays are configs"))
     }
 
     /// A preset by name (`combo-08-short-only`, or just `combo-08`).
     pub fn preset(name: &str) -> Option<Self> {
-        let n = COMBOS.iter().position(|c| *c == name || c.starts_with(&format!("{name}-")))?;
+        let n = COMBOS.iter().position(|(c, _)| *c == name || c.starts_with(&format!("{name}-")))?;
         Self::combo(n + 1)
     }
 

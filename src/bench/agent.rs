@@ -62,8 +62,6 @@ fn random_observation(rng: &mut Rng) -> Observation {
 }
 
 pub fn run(args: &BenchAgentArgs) -> Result<()> {
-    // candle's CPU matmuls run on rayon's pool; this must be set before the pool starts.
-    std::env::set_var("RAYON_NUM_THREADS", args.threads.to_string());
     let dev = Device::Cpu;
     let cfg = AgentConfig::default();
     let (k, n, l, h) = (cfg.ensemble_size, cfg.candidates, cfg.horizon, cfg.hidden);

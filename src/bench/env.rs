@@ -11,10 +11,9 @@ use std::time::Instant;
 
 use clap::Args;
 
-use crate::env::scripted::{Idm, Scripted};
+use crate::env::scripted::Scripted;
 use crate::env::sumo::{self, Sumo};
 use crate::env::sumo_env::{EnvOptions, SumoEnv, DT};
-use crate::env::Environment;
 use crate::episode::{run_episodes, Episodes, Mode, Quiet};
 use crate::error::{Error, Result};
 use crate::profile::{Phase, Profile};
@@ -126,7 +125,7 @@ pub fn run(sumo_flag: Option<&Path>, args: &BenchEnvArgs) -> Result<()> {
     };
     let mut env =
         SumoEnv::new(&sumo, scene.clone(), EnvOptions { record_poses: !args.sensing_only, ..EnvOptions::default() })?;
-    let mut policy = Scripted::Idm { idm: Idm::default(), max_accel: env.max_accel(), max_brake: env.max_brake() };
+    let mut policy = Scripted::idm(&env, false);
 
     // (0) our environment: full observations (ego, sensing radius, every vehicle's pose),
     // timed per episode over its environment steps (the loop's `Environment` phase).

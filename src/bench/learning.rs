@@ -206,7 +206,7 @@ pub fn tabulate(planned: &[PlannedRun], size: u32) -> Result<(String, String)> {
     Ok((md, csv))
 }
 
-pub fn run(args: &BenchLearningArgs, sumo_flag: Option<&Path>) -> Result<()> {
+pub fn run(args: &BenchLearningArgs, sumo_flag: Option<&Path>, stop: &crate::experiment::Stop) -> Result<()> {
     if !args.no_run {
         let sweep = SweepArgs {
             spec: args.spec.clone(),
@@ -220,7 +220,7 @@ pub fn run(args: &BenchLearningArgs, sumo_flag: Option<&Path>) -> Result<()> {
             slurm: Default::default(),
             select: Default::default(),
         };
-        let s = crate::experiment::sweep::sweep(&sweep, sumo_flag)?;
+        let s = crate::experiment::sweep::sweep(&sweep, sumo_flag, stop)?;
         if s.interrupted {
             return Err(Error::Interrupted);
         }
@@ -234,7 +234,7 @@ pub fn run(args: &BenchLearningArgs, sumo_flag: Option<&Path>) -> Result<()> {
     }
     let report = crate::report::ReportArgs {
         spec: args.spec.clone(),
-        format: vec!["md".into(), "csv".into(), "json".into()],
+        format: vec![crate::report::Format::Md, crate::report::Format::Csv, crate::report::Format::Json],
         out: Some(out.join("report")),
         recompute: false,
         select: Default::default(),

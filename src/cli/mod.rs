@@ -7,10 +7,9 @@ use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
-use crate::env::scripted::{Idm, Scripted, SplitMix64};
+use crate::env::scripted::{Scripted, SplitMix64};
 use crate::env::sumo::{self, Sumo};
 use crate::env::sumo_env::{EnvOptions, SumoEnv};
-use crate::env::Environment;
 use crate::error::{Error, Result};
 use crate::scene;
 use crate::scene::prepare::{self, CustomEgo};
@@ -154,6 +153,27 @@ impl ScenarioArgs {
     }
 }
 
+/// Installs the process's one Ctrl-C / SIGTERM handler: it asks the running command to stop
+/// (after the running episodes), saying `message` once.
+fn install_stop(message: Option<&'static str>) -> crate::experiment::Stop {
+    let stop = crate::experiment::Stop::default();
+    let (requested, interrupted) = (stop.requested.clone(), stop.interrupted.clone());
+    let _ = ctrlc::set_handler(move || {
+        if let Some(m) = message {
+            eprintln!("{m}");
+        }
+        interrupted.store(true, std::sync::atomic::Ordering::SeqCst);
+        requested.store(true, std::sync::atomic::Ordering::SeqCst);
+    });
+    stop
+}
+
+/// Sets how many threads candle's CPU matmuls use (rayon's global pool and candle read
+/// RAYON_NUM_THREADS): once, here, before any pool starts.
+fn set_matmul_threads(n: usize) {
+    std::env::set_var("RAYON_NUM_THREADS", n.to_string());
+}
+
 pub fn run(cli: Cli) -> Result<()> {
     let sumo_flag = cli.sumo.as_deref();
     match cli.command {
@@ -176,7 +196,13 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Scene(SceneCommand::Rollout(args)) => rollout(sumo_flag, args),
         Command::Plan(args) => crate::experiment::sweep::plan(&args),
         Command::Sweep(args) => {
-            let s = crate::experiment::sweep::sweep(&args, sumo_flag)?;
+            let stop = if args.backend == crate::experiment::sweep::Backend::Slurm {
+                install_stop(None)
+            } else {
+                set_matmul_threads(crate::experiment::sweep::matmul_threads(args.jobs));
+                install_stop(Some("\nbrainsad: stopping after the running episodes (completed runs are kept)"))
+            };
+            let s = crate::experiment::sweep::sweep(&args, sumo_flag, &stop)?;
             if s.interrupted {
                 return Err(Error::Interrupted);
             }
@@ -185,13 +211,23 @@ pub fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
-        Command::Run(args) => crate::experiment::run_one::run(&args, sumo_flag),
+        Command::Run(args) => {
+            let stop = install_stop(Some("brainsad: stopping after the running episode (the run is left to redo)"));
+            crate::experiment::run_one::run(&args, sumo_flag, &stop)
+        }
         Command::Status(args) => crate::experiment::run_one::status(&args),
         Command::Report(args) => crate::report::report(&args),
         Command::View(args) => crate::cli::view::view(&args),
         Command::Bench(BenchCommand::Env(args)) => crate::bench::env::run(sumo_flag, &args),
-        Command::Bench(BenchCommand::Agent(args)) => crate::bench::agent::run(&args),
-        Command::Bench(BenchCommand::Learning(args)) => crate::bench::learning::run(&args, sumo_flag),
+        Command::Bench(BenchCommand::Agent(args)) => {
+            set_matmul_threads(args.threads);
+            crate::bench::agent::run(&args)
+        }
+        Command::Bench(BenchCommand::Learning(args)) => {
+            set_matmul_threads(crate::experiment::sweep::matmul_threads(args.jobs));
+            let stop = install_stop(Some("\nbrainsad: stopping after the running episodes (completed runs are kept)"));
+            crate::bench::learning::run(&args, sumo_flag, &stop)
+        }
         Command::Bench(BenchCommand::Train(args)) => crate::bench::train::run(&args, sumo_flag),
     }
 }
@@ -224,14 +260,8 @@ fn rollout(sumo_flag: Option<&std::path::Path>, args: RolloutArgs) -> Result<()>
     let mut policy = match args.policy {
         PolicyKind::Constant => Scripted::Constant(action),
         PolicyKind::Random => Scripted::Random(SplitMix64::new(args.seed)),
-        PolicyKind::Idm => {
-            Scripted::Idm { idm: Idm::default(), max_accel: env.max_accel(), max_brake: env.max_brake() }
-        }
-        PolicyKind::Cautious => Scripted::Idm {
-            idm: Idm { yield_oncoming: true, ..Idm::default() },
-            max_accel: env.max_accel(),
-            max_brake: env.max_brake(),
-        },
+        PolicyKind::Idm => Scripted::idm(&env, false),
+        PolicyKind::Cautious => Scripted::idm(&env, true),
     };
     let mut file = match &args.out {
         Some(p) => Some(std::io::BufWriter::new(std::fs::File::create(p).map_err(|e| Error::io(p, e))?)),

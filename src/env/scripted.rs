@@ -98,6 +98,16 @@ pub enum Scripted {
 }
 
 impl Scripted {
+    /// The IDM driver for `env`'s ego: `cautious` also waits for oncoming traffic near a
+    /// junction (`scripted-cautious`); otherwise it follows and yields (`scripted-idm`).
+    pub fn idm(env: &dyn crate::env::Environment, cautious: bool) -> Self {
+        Scripted::Idm {
+            idm: Idm { yield_oncoming: cautious, ..Idm::default() },
+            max_accel: env.max_accel(),
+            max_brake: env.max_brake(),
+        }
+    }
+
     pub fn act(&mut self, obs: &Observation) -> Action {
         match self {
             Scripted::Constant(a) => *a,

@@ -28,7 +28,10 @@ pub const COMFORT_MIN: f64 = -3.0;
 pub const COMFORT_MAX: f64 = 2.0;
 /// Speed-limit tolerance, m/s.
 pub const SLC_TOLERANCE: f64 = 0.01;
-pub const DT: f64 = 0.1;
+/// The environment's step length, s.
+pub use crate::env::sumo_env::DT;
+/// Predicted TTC is capped here (s) where it is drawn (traces and curves).
+pub const TTC_CAP: f64 = 10.0;
 
 /// A round's metrics. `None` where the definition has nothing to average.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]

@@ -15,3 +15,16 @@ pub mod spec_check;
 pub mod sweep;
 pub mod tables;
 pub mod trace;
+
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+
+/// How a running command is asked to stop: `requested` (no new runs; running ones end after
+/// their episode) and `interrupted` (it was Ctrl-C or SIGTERM, not `--fail-fast`). The command
+/// line installs the one signal handler that sets both (`cli::install_stop`); library code
+/// only reads them, and `--fail-fast` sets `requested`.
+#[derive(Debug, Clone, Default)]
+pub struct Stop {
+    pub requested: Arc<AtomicBool>,
+    pub interrupted: Arc<AtomicBool>,
+}

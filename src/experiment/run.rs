@@ -6,6 +6,7 @@
 //! with a live claim (`crate::experiment::claim`) is `running`; a directory with none of these is stale
 //! (killed mid-run) and is redone.
 
+use crate::experiment::spec::DEFAULT_VARIANT;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -15,10 +16,10 @@ use serde::Serialize;
 
 use crate::agent::offline::LossTrace;
 use crate::agent::Agent;
-use crate::env::scripted::{Idm, Scripted};
+use crate::env::scripted::Scripted;
 use crate::env::sumo::Sumo;
 use crate::env::sumo_env::{EnvOptions, SumoEnv};
-use crate::env::{Environment, Observation, Transition};
+use crate::env::{Observation, Transition};
 use crate::episode::{run_episodes, Decision, EpisodeStats, Episodes, Mode, Observer, Policy};
 use crate::error::{Error, Result};
 use crate::experiment::claim::ClaimState;
@@ -235,8 +236,11 @@ fn no_progress(_: u32, _: u32, _: f64) {}
 
 /// The recordings' name and properties for `run`.
 fn recording_meta(run: &RunSpec, commit: &str, dirty: bool) -> RecordingMeta {
-    let method =
-        if run.variant == "default" { run.method.label() } else { format!("{}-{}", run.method.label(), run.variant) };
+    let method = if run.variant == DEFAULT_VARIANT {
+        run.method.label()
+    } else {
+        format!("{}-{}", run.method.label(), run.variant)
+    };
     let run_label = format!("{} · {method} · r{}", run.scene.label(), run.round);
     let commit = if dirty { format!("{commit} (dirty)") } else { commit.to_string() };
     let properties = [
@@ -379,10 +383,7 @@ pub fn execute(
 fn build_policy(run: &RunSpec, env: &SumoEnv) -> Result<Box<dyn Policy>> {
     Ok(match &run.method {
         Method::BrainSad { .. } => Box::new(Agent::new(run.agent.clone(), run.seed)?),
-        Method::Scripted { policy } => {
-            let idm = Idm { yield_oncoming: policy == "cautious", ..Idm::default() };
-            Box::new(Scripted::Idm { idm, max_accel: env.max_accel(), max_brake: env.max_brake() })
-        }
+        Method::Scripted { policy } => Box::new(Scripted::idm(env, policy == "cautious")),
     })
 }
 

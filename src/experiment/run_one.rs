@@ -6,8 +6,7 @@
 //! failures' reasons and the last Slurm submission.
 
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 use clap::Args;
@@ -80,20 +79,13 @@ fn pick(args: &RunArgs, planned: Vec<PlannedRun>) -> Result<PlannedRun> {
         .ok_or_else(|| Error::Flag(format!("--id {id}: none of the {n} runs of {spec} (with these --only/--output) has that id; `brainsad plan {spec}` lists them")))
 }
 
-pub fn run(args: &RunArgs, sumo_flag: Option<&std::path::Path>) -> Result<()> {
+pub fn run(args: &RunArgs, sumo_flag: Option<&std::path::Path>, stop_signal: &crate::experiment::Stop) -> Result<()> {
     let (_, planned) = sweep::plan_runs(&args.spec, &args.select)?;
     let mut r = pick(args, planned)?;
     let sumo = crate::env::sumo::locate(sumo_flag)?;
     // Ctrl-C, and SIGTERM (Slurm's scancel, time limit and preemption): stop after the episode,
     // leaving the run to redo; never a DONE for an unfinished run.
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = stop.clone();
-        let _ = ctrlc::set_handler(move || {
-            eprintln!("brainsad: stopping after the running episode (the run is left to redo)");
-            stop.store(true, Ordering::SeqCst);
-        });
-    }
+    let stop = &*stop_signal.requested;
     let slug = r.run.slug();
     eprintln!("brainsad: run {slug} ({}) in {} on {}", r.id, r.dir.display(), crate::experiment::claim::this_host());
     let progress = |k: u32, n: u32, sr: f64| eprintln!("{slug}: episode {k}/{n}, success rate {:.0}%", 100.0 * sr);

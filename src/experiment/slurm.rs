@@ -12,7 +12,6 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use clap::Args;
@@ -423,7 +422,11 @@ fn follow(
 }
 
 /// `brainsad sweep --backend slurm`.
-pub fn sweep(args: &SweepArgs, sumo_flag: Option<&Path>) -> Result<SweepSummary> {
+pub fn sweep(
+    args: &SweepArgs,
+    sumo_flag: Option<&Path>,
+    stop_signal: &crate::experiment::Stop,
+) -> Result<SweepSummary> {
     if args.jobs.is_some() || args.fail_fast {
         return Err(Error::Flag(
             "-j and --fail-fast are flags of the local backend; with --backend slurm use --array-parallelism N".into(),
@@ -456,11 +459,7 @@ pub fn sweep(args: &SweepArgs, sumo_flag: Option<&Path>) -> Result<SweepSummary>
         println!("sweep {spec}: nothing to submit: {already_done} of {} runs done, {skipped_failed} failed (--rerun-failed redoes them) -> {}", planned.len(), out.display());
         return Ok(summary);
     }
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = stop.clone();
-        let _ = ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst));
-    }
+    let stop = &*stop_signal.requested;
     let mut ours: Vec<String> = Vec::new();
     let mut attempt = 0;
     loop {

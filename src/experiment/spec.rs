@@ -6,12 +6,16 @@
 //! and what is expected; the checks beyond the schema live in `spec_check`, the include chain
 //! (cycles, depth) here.
 
+/// The variant of a spec without `matrix.variants`: no agent overrides, and no suffix in run
+/// names, labels or reports.
+pub const DEFAULT_VARIANT: &str = "default";
+
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-use crate::agent::config::AgentConfig;
+use crate::agent::config::{merge_yaml, AgentConfig, COMBOS};
 use crate::error::{Error, Result};
 use crate::experiment::spec_check;
 
@@ -177,18 +181,6 @@ pub struct RunSpec {
 }
 
 /// The ablation overlays of ablations/, embedded.
-pub const COMBO_OVERLAYS: &[(&str, &str)] = &[
-    ("combo-01-full", include_str!("../../ablations/combo-01-full.yaml")),
-    ("combo-02-fear-deviation-only", include_str!("../../ablations/combo-02-fear-deviation-only.yaml")),
-    ("combo-03-fear-collision-only", include_str!("../../ablations/combo-03-fear-collision-only.yaml")),
-    ("combo-04-no-imagination", include_str!("../../ablations/combo-04-no-imagination.yaml")),
-    ("combo-05-long-only", include_str!("../../ablations/combo-05-long-only.yaml")),
-    ("combo-06-long-no-fear-cost", include_str!("../../ablations/combo-06-long-no-fear-cost.yaml")),
-    ("combo-07-long-no-trust-region", include_str!("../../ablations/combo-07-long-no-trust-region.yaml")),
-    ("combo-08-short-only", include_str!("../../ablations/combo-08-short-only.yaml")),
-    ("combo-09-short-no-brake-bound", include_str!("../../ablations/combo-09-short-no-brake-bound.yaml")),
-    ("combo-10-no-fear-boundary", include_str!("../../ablations/combo-10-no-fear-boundary.yaml")),
-];
 pub const SCRIPTED: &[&str] = &["scripted-idm", "scripted-cautious"];
 
 /// Levenshtein distance, for "did you mean".
@@ -270,12 +262,12 @@ fn resolve_agent(
             });
         }
     }
-    let overlay = COMBO_OVERLAYS.iter().find(|(n, _)| *n == combo).map(|(_, t)| *t).unwrap_or("{}");
+    let overlay = COMBOS.iter().find(|(n, _)| *n == combo).map(|(_, t)| *t).unwrap_or("{}");
     let mut value = serde_yaml::to_value(AgentConfig::default()).expect("config serialises");
     let overlay: serde_yaml::Value = serde_yaml::from_str(overlay).expect("overlays are valid YAML");
-    merge(&mut value, &overlay);
+    merge_yaml(&mut value, &overlay);
     for (_, m) in overrides {
-        merge(&mut value, &serde_yaml::Value::Mapping((*m).clone()));
+        merge_yaml(&mut value, &serde_yaml::Value::Mapping((*m).clone()));
     }
     let config: AgentConfig = serde_yaml::from_value(value).map_err(|e| {
         let keys: Vec<String> = overrides.iter().map(|(k, _)| k.to_string()).collect();
@@ -291,28 +283,12 @@ fn resolve_agent(
     Ok(config)
 }
 
-fn merge(base: &mut serde_yaml::Value, over: &serde_yaml::Value) {
-    match (base, over) {
-        (serde_yaml::Value::Mapping(b), serde_yaml::Value::Mapping(o)) => {
-            for (k, v) in o {
-                match b.get_mut(k) {
-                    Some(slot) if slot.is_mapping() && v.is_mapping() => merge(slot, v),
-                    _ => {
-                        b.insert(k.clone(), v.clone());
-                    }
-                }
-            }
-        }
-        (b, o) => *b = o.clone(),
-    }
-}
-
 /// A method name to a method: `combo-08`, `combo-08-short-only`, `scripted-idm`.
 pub fn parse_method(name: &str) -> Option<Method> {
     if let Some(p) = name.strip_prefix("scripted-") {
         return matches!(p, "idm" | "cautious").then(|| Method::Scripted { policy: p.to_string() });
     }
-    COMBO_OVERLAYS
+    COMBOS
         .iter()
         .find(|(n, _)| *n == name || n.starts_with(&format!("{name}-")))
         .map(|(n, _)| Method::BrainSad { combo: n.to_string() })
@@ -380,7 +356,7 @@ fn check(spec: &Spec, text: &str, path: &Path) -> Result<()> {
         }
     }
     // The agent blocks, checked even when no method would use them.
-    let default_variant = Variant { name: "default".into(), agent: serde_yaml::Mapping::new() };
+    let default_variant = Variant { name: DEFAULT_VARIANT.into(), agent: serde_yaml::Mapping::new() };
     let variants: Vec<(usize, &Variant)> = if spec.matrix.variants.is_empty() {
         vec![(0, &default_variant)]
     } else {
@@ -394,7 +370,7 @@ fn check(spec: &Spec, text: &str, path: &Path) -> Result<()> {
             &[("agent", &spec.agent), (&format!("matrix.variants[{i}].agent"), &v.agent)],
         )?;
     }
-    let all_methods: Vec<&str> = COMBO_OVERLAYS.iter().map(|(n, _)| *n).chain(SCRIPTED.iter().copied()).collect();
+    let all_methods: Vec<&str> = COMBOS.iter().map(|(n, _)| *n).chain(SCRIPTED.iter().copied()).collect();
     let builtin: Vec<&str> = crate::scene::BUILTIN.iter().map(|(n, _)| *n).collect();
     let missing = |key: &str, expected: String| {
         let state = if text.lines().any(|l| l.starts_with(&format!("{key}:"))) { "is empty" } else { "is missing" };
@@ -481,7 +457,7 @@ fn expand(spec: &Spec, path: &Path, text: &str, chain: &mut Vec<PathBuf>) -> Res
         };
         scenes.push((s.clone(), arg));
     }
-    let all_methods: Vec<&str> = COMBO_OVERLAYS.iter().map(|(n, _)| *n).chain(SCRIPTED.iter().copied()).collect();
+    let all_methods: Vec<&str> = COMBOS.iter().map(|(n, _)| *n).chain(SCRIPTED.iter().copied()).collect();
     let mut methods = Vec::new();
     for (i, m) in spec.methods.iter().enumerate() {
         match parse_method(m) {
@@ -494,7 +470,7 @@ fn expand(spec: &Spec, path: &Path, text: &str, chain: &mut Vec<PathBuf>) -> Res
             }
         }
     }
-    let default_variant = Variant { name: "default".into(), agent: serde_yaml::Mapping::new() };
+    let default_variant = Variant { name: DEFAULT_VARIANT.into(), agent: serde_yaml::Mapping::new() };
     let variants: Vec<&Variant> =
         if spec.matrix.variants.is_empty() { vec![&default_variant] } else { spec.matrix.variants.iter().collect() };
     let matches = |c: &Cell, scene: &str, method: &Method, variant: &str| {
@@ -591,7 +567,7 @@ impl RunSpec {
     }
     /// `<scene>-<method>[-<variant>]-r<round>`
     pub fn slug(&self) -> String {
-        let v = if self.variant == "default" { String::new() } else { format!("-{}", self.variant) };
+        let v = if self.variant == DEFAULT_VARIANT { String::new() } else { format!("-{}", self.variant) };
         format!("{}-{}{v}-r{}", self.scene.label(), self.method.label(), self.round)
     }
     pub fn dir_name(&self) -> String {
@@ -610,10 +586,9 @@ mod tests {
 
     #[test]
     fn overlays_equal_the_code_presets() {
-        for (i, (name, _)) in COMBO_OVERLAYS.iter().enumerate() {
+        for (i, (name, _)) in COMBOS.iter().enumerate() {
             let from_file = resolve_agent(Path::new("x"), "", name, &[]).unwrap();
             assert_eq!(from_file, AgentConfig::combo(i + 1).unwrap(), "{name}");
-            assert_eq!(*name, crate::agent::config::COMBOS[i]);
         }
     }
 

@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::Mutex;
 use std::time::Duration;
 
 use clap::Args;
@@ -308,9 +308,20 @@ pub enum Outcome {
     Interrupted,
 }
 
-pub fn sweep(args: &SweepArgs, sumo_flag: Option<&Path>) -> Result<SweepSummary> {
+/// The rayon threads each of a local sweep's runs may use for its matmuls: the cores shared
+/// among the `--jobs` runs at once (the command line sets it once, before any pool starts).
+pub fn matmul_threads(jobs: Option<usize>) -> usize {
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2);
+    (cores / jobs.unwrap_or(cores).max(1)).max(1)
+}
+
+pub fn sweep(
+    args: &SweepArgs,
+    sumo_flag: Option<&Path>,
+    stop_signal: &crate::experiment::Stop,
+) -> Result<SweepSummary> {
     if args.backend == Backend::Slurm {
-        return crate::experiment::slurm::sweep(args, sumo_flag);
+        return crate::experiment::slurm::sweep(args, sumo_flag, stop_signal);
     }
     crate::experiment::slurm::reject_slurm_flags(&args.slurm)?;
     let (out, mut planned) = plan_runs(&args.spec, &args.select)?;
@@ -333,20 +344,9 @@ pub fn sweep(args: &SweepArgs, sumo_flag: Option<&Path>) -> Result<SweepSummary>
     let skipped_failed = planned.len() - todo.len() - already_done;
     let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2);
     let jobs = args.jobs.unwrap_or(cores).max(1);
-    // Candle's matmuls use rayon's global pool; each run may split them over cores / jobs.
-    std::env::set_var("RAYON_NUM_THREADS", (cores / jobs).max(1).to_string());
     // `stop`: no new runs, and running ones end after their episode (Ctrl-C or --fail-fast);
     // `interrupted`: it was Ctrl-C.
-    let stop = Arc::new(AtomicBool::new(false));
-    let interrupted = Arc::new(AtomicBool::new(false));
-    {
-        let (stop, interrupted) = (stop.clone(), interrupted.clone());
-        let _ = ctrlc::set_handler(move || {
-            eprintln!("\nbrainsad: stopping after the running episodes (completed runs are kept)");
-            interrupted.store(true, Ordering::SeqCst);
-            stop.store(true, Ordering::SeqCst);
-        });
-    }
+    let (stop, interrupted) = (&*stop_signal.requested, &*stop_signal.interrupted);
     let bars = MultiProgress::new();
     let main = bars.add(ProgressBar::new(todo.len() as u64));
     main.set_style(

@@ -4,6 +4,7 @@
 //! done rounds' metrics and the commits that made them. `--recompute` rewrites the done runs'
 //! metrics.json from their tables first.
 
+use crate::experiment::spec::DEFAULT_VARIANT;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
@@ -55,7 +56,7 @@ pub struct Cell {
 
 impl Cell {
     pub fn label(&self) -> String {
-        if self.variant == "default" {
+        if self.variant == DEFAULT_VARIANT {
             self.method.clone()
         } else {
             format!("{} ({})", self.method, self.variant)

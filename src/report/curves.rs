@@ -14,6 +14,7 @@
 //! The best episode is the paper's (Fig. 9 caption): the highest cumulative reward in the round
 //! with the highest mean cumulative reward.
 
+use crate::experiment::spec::DEFAULT_VARIANT;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -27,8 +28,7 @@ use crate::experiment::spec::RunSpec;
 
 /// Episodes in the trailing window of the SR and collision-rate curves.
 pub const WINDOW: usize = 10;
-/// Predicted TTC is drawn capped here (s), as the metrics cap it.
-const TTC_CAP: f64 = 10.0;
+use crate::experiment::metrics::TTC_CAP;
 const SIZE_CURVES: (u32, u32) = (1200, 860);
 const SIZE_EPISODE: (u32, u32) = (1200, 900);
 
@@ -494,7 +494,7 @@ pub fn write_figures(runs: &[PathBuf], out: &Path) -> Result<usize> {
         let p = dir.join(CONFIG);
         let text = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
         let run: RunSpec = serde_yaml::from_str(&text).map_err(|e| Error::scene(&p, e.to_string()))?;
-        let v = if run.variant == "default" { String::new() } else { format!(" ({})", run.variant) };
+        let v = if run.variant == DEFAULT_VARIANT { String::new() } else { format!(" ({})", run.variant) };
         let label = format!("{}{v}", run.method.label());
         scenes.entry(run.scene.label()).or_default().entry(label).or_default().push(read_round(dir, run.round)?);
     }

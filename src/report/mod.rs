@@ -22,13 +22,24 @@ pub use collect::{Cell, Round};
 pub use render::{render, Rendered};
 pub use stats::{paired, t975, Summary};
 
+/// A report's output format (`--format`).
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    /// report.md: the tables and the figures' links.
+    Md,
+    /// One CSV per table.
+    Csv,
+    /// report.json: every cell.
+    Json,
+}
+
 #[derive(Args, Debug)]
 pub struct ReportArgs {
     /// The experiment spec whose runs are reported (its plan, read from its output directory).
     pub spec: PathBuf,
     /// Output formats, comma-separated: md, csv, json.
-    #[arg(long, default_value = "md,csv,json", value_delimiter = ',')]
-    pub format: Vec<String>,
+    #[arg(long, value_enum, default_value = "md,csv,json", value_delimiter = ',')]
+    pub format: Vec<Format>,
     /// Where to write the report (default: <the spec's output>/report).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -103,11 +114,6 @@ pub fn report(args: &ReportArgs) -> Result<()> {
             args.spec.display()
         )));
     }
-    for f in &args.format {
-        if !["md", "csv", "json"].contains(&f.as_str()) {
-            return Err(Error::Usage(format!("--format {f}: expected md, csv and/or json, e.g. --format md,csv,json")));
-        }
-    }
     let (results, mut planned) = crate::experiment::sweep::plan_runs(&args.spec, &args.select)?;
     if args.recompute {
         let failures = collect::recompute(&planned);
@@ -122,13 +128,13 @@ pub fn report(args: &ReportArgs) -> Result<()> {
     std::fs::create_dir_all(&out).map_err(|e| Error::io(&out, e))?;
     let r = render(&args.spec, &results, &planned)?;
     let mut written = Vec::new();
-    if args.format.iter().any(|f| f == "md") {
+    if args.format.contains(&Format::Md) {
         written.push(("report.md".to_string(), r.markdown.clone()));
     }
-    if args.format.iter().any(|f| f == "csv") {
+    if args.format.contains(&Format::Csv) {
         written.extend(r.csv.iter().cloned());
     }
-    if args.format.iter().any(|f| f == "json") {
+    if args.format.contains(&Format::Json) {
         written.push(("report.json".to_string(), r.json.clone()));
     }
     for (name, text) in &written {

@@ -3,6 +3,7 @@
 //! against FULL, the two TTC definitions side by side, training against evaluation, and where
 //! the runs came from; as Markdown, CSV (long form) and JSON.
 
+use crate::experiment::spec::DEFAULT_VARIANT;
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -232,7 +233,7 @@ fn differences(md: &mut String, csv: &mut String, all: &[Cell]) -> Vec<DiffJson>
             md.push_str("\n## Differences against FULL, paired by seed\n\nPer scene: each method's round minus FULL's round on the same seed (same episode seeds), mean ± 95% CI (t over pairs); **bold** where the interval excludes 0.\n");
             any = true;
         }
-        let v = if full.variant == "default" { String::new() } else { format!(", variant {}", full.variant) };
+        let v = if full.variant == DEFAULT_VARIANT { String::new() } else { format!(", variant {}", full.variant) };
         let _ = writeln!(md, "\n### Scene {}{v}\n", full.scene);
         let mut cols: Vec<String> = vec!["method − FULL".into(), "pairs".into()];
         cols.extend(DIFF_COLUMNS.iter().map(|k| format!("Δ {}", metric_def(k).header)));

@@ -29,8 +29,7 @@ use episode::{log_episode, StepRecord, SERIES};
 use layout::{SceneSink, Shared};
 
 pub const TRACE_FILE: &str = "trace.rrd";
-/// TTC values are capped here in the trace, s.
-const TTC_CAP: f64 = 10.0;
+use crate::experiment::metrics::TTC_CAP;
 /// The viewer's default address (`rerun` listens there).
 pub const DEFAULT_LIVE_URL: &str = "rerun+http://127.0.0.1:9876/proxy";
 
