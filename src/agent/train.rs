@@ -10,36 +10,38 @@ use crate::profile::Profile;
 
 /// Trains `agent` for `episodes` episodes; episode e is reset with seed `seed + e`.
 pub fn train(
-    agent: &mut Agent,
+    a: &mut Agent,
     env: &mut dyn Environment,
     episodes: u32,
     seed: u64,
-    observer: &mut dyn Observer,
+    o: &mut dyn Observer,
 ) -> Result<Vec<EpisodeStats>> {
-    with_profile(agent, |agent, profile| {
-        run_episodes(agent, env, Episodes { count: episodes, seed, mode: Mode::Learn }, observer, profile)
-    })
+    round(a, env, Episodes { count: episodes, seed, mode: Mode::Learn }, o)
 }
 
 /// Evaluates the frozen agent for `episodes` episodes from seed `seed`: the mean action of the
 /// long-term policy, the short-term policy without noise, the gate as trained; nothing is
 /// stored and nothing learns. The agent stays frozen afterwards.
 pub fn evaluate(
-    agent: &mut Agent,
+    a: &mut Agent,
     env: &mut dyn Environment,
     episodes: u32,
     seed: u64,
-    observer: &mut dyn Observer,
+    o: &mut dyn Observer,
 ) -> Result<Vec<EpisodeStats>> {
-    agent.freeze();
-    with_profile(agent, |agent, profile| {
-        run_episodes(agent, env, Episodes { count: episodes, seed, mode: Mode::Act }, observer, profile)
-    })
+    a.freeze();
+    round(a, env, Episodes { count: episodes, seed, mode: Mode::Act }, o)
 }
 
-fn with_profile<T>(agent: &mut Agent, f: impl FnOnce(&mut Agent, &mut Profile) -> Result<T>) -> Result<T> {
+/// One round of episodes, the loop's phases merged into the agent's profile.
+fn round(
+    agent: &mut Agent,
+    env: &mut dyn Environment,
+    plan: Episodes,
+    observer: &mut dyn Observer,
+) -> Result<Vec<EpisodeStats>> {
     let mut profile = Profile::new();
-    let out = f(agent, &mut profile);
+    let out = run_episodes(agent, env, plan, observer, &mut profile);
     agent.profile.merge(&profile);
     out
 }

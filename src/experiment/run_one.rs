@@ -92,7 +92,7 @@ pub fn run(args: &RunArgs, sumo_flag: Option<&std::path::Path>, stop_signal: &cr
     let retry_note = |attempt: u32, e: &Error| eprintln!("{slug}: retry {attempt} after: {e}");
     let policy = RunPolicy { retries: args.retries, rerun_failed: args.rerun_failed, live: None };
     let outcome = loop {
-        let o = sweep::make_run(&r, policy.clone(), &sumo, &progress, &retry_note, &stop)?;
+        let o = sweep::make_run(&r, policy.clone(), &sumo, &progress, &retry_note, stop)?;
         if !matches!(o, Outcome::RunningElsewhere) || args.manifest.is_none() || stop.load(Ordering::SeqCst) {
             break o;
         }

@@ -477,7 +477,7 @@ pub fn sweep(
                 .progress_chars("=> "),
         );
         bar.set_prefix(format!("slurm {job}"));
-        let ended = follow(&job, &dir, &todo, every, &stop, &ours, &bar)?;
+        let ended = follow(&job, &dir, &todo, every, stop, &ours, &bar)?;
         bar.finish_and_clear();
         let mut again = Vec::new();
         for (r, e) in todo.iter().zip(ended) {

@@ -378,7 +378,7 @@ pub fn sweep(
                 }
                 running.fetch_add(1, Ordering::SeqCst);
                 update_main(&main);
-                let outcome = match one_run(r, args, &sumo, &bars, &stop) {
+                let outcome = match one_run(r, args, &sumo, &bars, stop) {
                     Ok(o) => o,
                     Err(e) => Outcome::Failed(format!("claiming the run: {e}")),
                 };
