@@ -14,6 +14,12 @@ use std::path::Path;
 use traci::ids::*;
 use traci::{Batch, Client, ContextResult, Response, SubscriptionResult, VariableResult, VehicleState};
 
+/// The TraCI response ids of the subscriptions read back every step: the simulation's
+/// variables (0xeb), a vehicle's variables (0xe4) and the ego's context (0x94).
+const SIMULATION_VARIABLES: u8 = response_of(subscribe_variable_cmd(DOM_SIMULATION));
+const VEHICLE_VARIABLES: u8 = response_of(subscribe_variable_cmd(DOM_VEHICLE));
+const VEHICLE_CONTEXT: u8 = response_of(subscribe_context_cmd(DOM_VEHICLE));
+
 use crate::env::geometry::{boxes_overlap, Pose};
 use crate::env::network::Network;
 use crate::env::observation::{sectors, state_vector, within_radius, Track, TtcPredictor, TTC_HORIZON};
@@ -190,7 +196,7 @@ impl SumoEnv {
     fn sim_strings(subs: &[SubscriptionResult], var: u8) -> &[String] {
         for s in subs {
             if let SubscriptionResult::Variable(v) = s {
-                if v.response == 0xeb {
+                if v.response == SIMULATION_VARIABLES {
                     return v.get(var).and_then(|x| x.as_string_list()).unwrap_or(&[]);
                 }
             }
@@ -209,7 +215,7 @@ impl SumoEnv {
             let time = subs
                 .iter()
                 .find_map(|s| match s {
-                    SubscriptionResult::Variable(v) if v.response == 0xeb => v.f64(VAR_TIME),
+                    SubscriptionResult::Variable(v) if v.response == SIMULATION_VARIABLES => v.f64(VAR_TIME),
                     _ => None,
                 })
                 .unwrap_or(f64::INFINITY);
@@ -234,15 +240,15 @@ impl SumoEnv {
 
     fn absorb(&mut self, result: &SubscriptionResult) -> Result<()> {
         match result {
-            SubscriptionResult::Variable(v) if v.response == 0xe4 && v.object == self.ego_id => {
+            SubscriptionResult::Variable(v) if v.response == VEHICLE_VARIABLES && v.object == self.ego_id => {
                 self.ego = EgoVars::from_result(v)?;
             }
-            SubscriptionResult::Variable(v) if v.response == 0xeb => {
+            SubscriptionResult::Variable(v) if v.response == SIMULATION_VARIABLES => {
                 if let Some(t) = v.f64(VAR_TIME) {
                     self.time = t;
                 }
             }
-            SubscriptionResult::Context(c) if c.response == 0x94 => {
+            SubscriptionResult::Context(c) if c.response == VEHICLE_CONTEXT => {
                 Self::poses_of(c, &mut self.nearby, &mut self.nearby_lanes)?
             }
             _ => {}
@@ -489,8 +495,9 @@ impl Environment for SumoEnv {
         self.steps += 1;
         let arrived = Self::sim_strings(&subs, VAR_ARRIVED_VEHICLES_IDS).iter().any(|v| v == &ego);
         let sumo_collision = Self::sim_strings(&subs, VAR_COLLIDING_VEHICLES_IDS).iter().any(|v| v == &ego);
-        let ego_seen =
-            subs.iter().any(|s| matches!(s, SubscriptionResult::Variable(v) if v.response == 0xe4 && v.object == ego));
+        let ego_seen = subs.iter().any(
+            |s| matches!(s, SubscriptionResult::Variable(v) if v.response == VEHICLE_VARIABLES && v.object == ego),
+        );
         if !ego_seen {
             self.nearby.clear();
         }
@@ -575,5 +582,17 @@ impl Environment for SumoEnv {
     }
     fn max_steps(&self) -> u32 {
         self.opts.max_steps.unwrap_or(self.scene.max_steps)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn response_ids_are_traci_s() {
+        // Subscribing adds 0x30 to a domain's get command (0x20 less for a context), a response
+        // 0x10: simulation 0xab + 0x40 = 0xeb, vehicle 0xa4 + 0x40 = 0xe4, context 0xa4 - 0x10 = 0x94.
+        assert_eq!((SIMULATION_VARIABLES, VEHICLE_VARIABLES, VEHICLE_CONTEXT), (0xeb, 0xe4, 0x94));
     }
 }
