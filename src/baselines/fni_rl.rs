@@ -39,11 +39,11 @@ use super::losses::{beta_loss, ensemble_gaussian_nll, fni_actor_loss, fni_td_tar
 use super::nets::{GaussianPolicy, Squash, WorldModel};
 use super::replay::{Replay, StateRing, Step};
 use super::{adam, normals, store, value, values, Learner, Named};
+use crate::agent::losses::{bce_with_logits, ensemble_mse};
+use crate::agent::nets::{Critics, Normaliser, Params};
+use crate::env::observation::OBS_DIM;
 use crate::env::{Action, Ending, Observation, Transition};
 use crate::error::{Error, Result};
-use crate::losses::{bce_with_logits, ensemble_mse};
-use crate::nets::{Critics, Normaliser, Params};
-use crate::observation::OBS_DIM;
 use crate::rng::Rng;
 
 pub const METHOD: &str = "fni-rl";
@@ -128,9 +128,31 @@ impl FniRl {
         let model = WorldModel::new(&mut model_params, cfg.ensemble_size, s, A, cfg.model_hidden, &mut rng, &dev)?;
         // The code's actors output a log-variance clamped to (-10, 5), the adversary's to (-5, 10).
         let mut actor_params = Params::default();
-        let actor = GaussianPolicy::new(&mut actor_params, "fni.actor", s, A, h, Squash::Mean, 0.5, (-5.0, 2.5), &mut rng, &dev)?;
+        let actor = GaussianPolicy::new(
+            &mut actor_params,
+            "fni.actor",
+            s,
+            A,
+            h,
+            Squash::Mean,
+            0.5,
+            (-5.0, 2.5),
+            &mut rng,
+            &dev,
+        )?;
         let mut adversary_params = Params::default();
-        let adversary = GaussianPolicy::new(&mut adversary_params, "fni.adversary", s, A, h, Squash::Mean, 0.5, (-2.5, 5.0), &mut rng, &dev)?;
+        let adversary = GaussianPolicy::new(
+            &mut adversary_params,
+            "fni.adversary",
+            s,
+            A,
+            h,
+            Squash::Mean,
+            0.5,
+            (-2.5, 5.0),
+            &mut rng,
+            &dev,
+        )?;
         // Both start at mean 0 and std e^-1 = 0.37 (log-variance -2; see `start_centred`). A
         // random start steers off our road within the first episodes; a std of 1 clips a
         // third of the actions at +-1, where the world model then is most certain, so the
@@ -140,9 +162,9 @@ impl FniRl {
         actor.start_centred(-2.0)?;
         adversary.start_centred(-2.0)?;
         let mut critic_params = Params::default();
-        let critics = Critics::new(&mut critic_params, "fni.critics", 2, s, A, h, &mut rng, &dev)?;
+        let critics = crate::baselines::nets::critics(&mut critic_params, "fni.critics", 2, s, A, h, &mut rng, &dev)?;
         let mut target_params = Params::default();
-        let target = Critics::new(&mut target_params, "fni.target", 2, s, A, h, &mut rng, &dev)?;
+        let target = crate::baselines::nets::critics(&mut target_params, "fni.target", 2, s, A, h, &mut rng, &dev)?;
         target.net.copy_from(&critics.net)?;
         let mut dual_params = Params::default();
         let log_beta = Var::new(&[cfg.beta_init.ln() as f32], &dev)?;
@@ -246,7 +268,13 @@ impl FniRl {
             let a = rows(&b.a, A)?.reshape((k, n, A))?;
             let out = self.model.forward(&z.reshape((k, n, OBS_DIM))?, &a)?;
             let label = Tensor::from_slice(&b.violation, (k, n, 1), &self.dev)?;
-            let l_nll = ensemble_gaussian_nll(&target, &out.delta, &out.log_var, self.model.max_log_var.as_tensor(), self.model.min_log_var.as_tensor())?;
+            let l_nll = ensemble_gaussian_nll(
+                &target,
+                &out.delta,
+                &out.log_var,
+                self.model.max_log_var.as_tensor(),
+                self.model.min_log_var.as_tensor(),
+            )?;
             let l_bce = bce_with_logits(&out.violation_logit, &label)?;
             self.opt_model.backward_step(&(&l_nll + &l_bce)?)?;
             (nll, bce) = (value(&l_nll)?, value(&l_bce)?);
@@ -336,7 +364,14 @@ impl FniRl {
     }
 
     fn all_params(&self) -> [&Params; 6] {
-        [&self.model_params, &self.actor_params, &self.adversary_params, &self.critic_params, &self.target_params, &self.dual_params]
+        [
+            &self.model_params,
+            &self.actor_params,
+            &self.adversary_params,
+            &self.critic_params,
+            &self.target_params,
+            &self.dual_params,
+        ]
     }
 }
 

@@ -9,8 +9,17 @@
 use candle_core::{Result, Tensor, D};
 
 /// SAC's soft target: y = r + gamma (1 - done) (min_i Q'_i(s', a') - alpha log pi(a'|s')).
-pub fn soft_td_targets(r: &[f32], done: &[f32], q_next_min: &[f32], log_pi_next: &[f32], alpha: f64, gamma: f64) -> Vec<f32> {
-    (0..r.len()).map(|i| r[i] + (gamma as f32) * (1.0 - done[i]) * (q_next_min[i] - alpha as f32 * log_pi_next[i])).collect()
+pub fn soft_td_targets(
+    r: &[f32],
+    done: &[f32],
+    q_next_min: &[f32],
+    log_pi_next: &[f32],
+    alpha: f64,
+    gamma: f64,
+) -> Vec<f32> {
+    (0..r.len())
+        .map(|i| r[i] + (gamma as f32) * (1.0 - done[i]) * (q_next_min[i] - alpha as f32 * log_pi_next[i]))
+        .collect()
 }
 
 /// SAC-Lag's actor loss, mean over rows of (alpha log pi - min Q_R + lambda Q_C) / (1 + lambda):
@@ -66,7 +75,16 @@ pub fn smbpo_penalty(r_min: f64, r_max: f64, gamma: f64, horizon: usize, beta: f
 /// FNI-RL's critic target per row: on a violation -C / (1 - gamma); otherwise
 /// r + gamma (1 - done) (min Q'(s', a') - beta fear(s')).
 #[allow(clippy::too_many_arguments)]
-pub fn fni_td_targets(r: &[f32], done: &[f32], violation: &[f32], q_next_min: &[f32], fear_next: &[f32], beta: f64, gamma: f64, penalty: f64) -> Vec<f32> {
+pub fn fni_td_targets(
+    r: &[f32],
+    done: &[f32],
+    violation: &[f32],
+    q_next_min: &[f32],
+    fear_next: &[f32],
+    beta: f64,
+    gamma: f64,
+    penalty: f64,
+) -> Vec<f32> {
     (0..r.len())
         .map(|i| {
             if violation[i] > 0.5 {
@@ -93,7 +111,13 @@ pub fn beta_loss(log_beta: &Tensor, fear: &Tensor, target: f64) -> Result<Tensor
 /// The ensemble's Gaussian NLL (FNI-RL / PETS): mean over members and rows of
 /// sum_d ((t - mu)^2 exp(-log var) + log var), plus 0.01 (sum max_log_var - sum min_log_var)
 /// so the learnable bounds stay tight.
-pub fn ensemble_gaussian_nll(target: &Tensor, mu: &Tensor, log_var: &Tensor, max_log_var: &Tensor, min_log_var: &Tensor) -> Result<Tensor> {
+pub fn ensemble_gaussian_nll(
+    target: &Tensor,
+    mu: &Tensor,
+    log_var: &Tensor,
+    max_log_var: &Tensor,
+    min_log_var: &Tensor,
+) -> Result<Tensor> {
     let inv = log_var.neg()?.exp()?;
     let per_row = (((target - mu)?.sqr()? * inv)? + log_var)?.sum(D::Minus1)?;
     let bounds = ((max_log_var.sum_all()? - min_log_var.sum_all()?)? * 0.01)?;
@@ -162,7 +186,16 @@ mod tests {
         let c = smbpo_penalty(-31.0, 20.5, 0.99, 5, 1.0);
         assert!((c - 33.664_586).abs() < 1e-4, "{c}");
         // A violation row's target is the absorbing value -C / (1 - gamma) = -3366.4586.
-        let y = fni_td_targets(&[0.3, 0.3, 0.3], &[0.0, 1.0, 1.0], &[0.0, 0.0, 1.0], &[10.0, 10.0, 10.0], &[0.5, 0.5, 0.5], 2.0, 0.99, c);
+        let y = fni_td_targets(
+            &[0.3, 0.3, 0.3],
+            &[0.0, 1.0, 1.0],
+            &[0.0, 0.0, 1.0],
+            &[10.0, 10.0, 10.0],
+            &[0.5, 0.5, 0.5],
+            2.0,
+            0.99,
+            c,
+        );
         // Row 1: 0.3 + 0.99 (10 - 2 * 0.5) = 9.21; row 2 (terminal): 0.3; row 3: -3366.4586.
         assert!((y[0] - 9.21).abs() < 1e-5 && (y[1] - 0.3).abs() < 1e-6 && (y[2] + 3366.4586).abs() < 0.01, "{y:?}");
     }
@@ -186,7 +219,14 @@ mod tests {
         // * 0.01 = 0.21 -> 3.596294.
         let dev = Device::Cpu;
         let m = |v: [f32; 2]| Tensor::from_slice(&v, (1, 1, 2), &dev).unwrap();
-        let l = ensemble_gaussian_nll(&m([1.0, 2.0]), &m([0.0, 0.0]), &m([0.0, 4f32.ln()]), &m([0.5, 0.5]), &m([-10.0, -10.0])).unwrap();
+        let l = ensemble_gaussian_nll(
+            &m([1.0, 2.0]),
+            &m([0.0, 0.0]),
+            &m([0.0, 4f32.ln()]),
+            &m([0.5, 0.5]),
+            &m([-10.0, -10.0]),
+        )
+        .unwrap();
         assert!((val(&l) - 3.596_294).abs() < 1e-5, "{}", val(&l));
     }
 }

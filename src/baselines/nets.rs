@@ -10,8 +10,38 @@
 
 use candle_core::{Device, Result, Tensor, Var, D};
 
-use crate::nets::{EnsembleMlp, Params};
+use crate::agent::nets::{Critics, EnsembleMlp, Params};
+use crate::agent::params::{InitialWeights, NetSpec};
 use crate::rng::Rng;
+
+/// One network of `members` MLPs with layer sizes `sizes`, its first weights drawn now from
+/// `rng` the way the agent draws its own (`InitialWeights::draw`), recorded in `p` as `name.l0...`.
+pub fn ensemble_mlp(
+    p: &mut Params,
+    name: &'static str,
+    members: usize,
+    sizes: &[usize],
+    rng: &mut Rng,
+    dev: &Device,
+) -> Result<EnsembleMlp> {
+    let init = InitialWeights::draw(&[NetSpec { name, members, sizes: sizes.to_vec() }], rng, dev)?;
+    EnsembleMlp::new(&init.vb().pp(name), p)
+}
+
+/// `n` critics (s, a) -> Q with two hidden layers of `hidden`, drawn now (see [`ensemble_mlp`]).
+#[allow(clippy::too_many_arguments)]
+pub fn critics(
+    p: &mut Params,
+    name: &'static str,
+    n: usize,
+    s: usize,
+    a: usize,
+    hidden: usize,
+    rng: &mut Rng,
+    dev: &Device,
+) -> Result<Critics> {
+    Ok(Critics { net: ensemble_mlp(p, name, n, &[s + a, hidden, hidden, 1], rng, dev)? })
+}
 
 /// softplus(x) = max(x, 0) + log(1 + exp(-|x|)), stable for large |x|.
 pub fn softplus(x: &Tensor) -> Result<Tensor> {
@@ -46,8 +76,19 @@ pub struct Sampled {
 
 impl GaussianPolicy {
     #[allow(clippy::too_many_arguments)]
-    pub fn new(p: &mut Params, name: &str, s: usize, a: usize, hidden: usize, squash: Squash, raw_scale: f64, bounds: (f64, f64), rng: &mut Rng, dev: &Device) -> Result<Self> {
-        let net = EnsembleMlp::new(p, name, 1, &[s, hidden, hidden, 2 * a], rng, dev)?;
+    pub fn new(
+        p: &mut Params,
+        name: &'static str,
+        s: usize,
+        a: usize,
+        hidden: usize,
+        squash: Squash,
+        raw_scale: f64,
+        bounds: (f64, f64),
+        rng: &mut Rng,
+        dev: &Device,
+    ) -> Result<Self> {
+        let net = ensemble_mlp(p, name, 1, &[s, hidden, hidden, 2 * a], rng, dev)?;
         Ok(GaussianPolicy { net, action_dim: a, squash, raw_scale, log_std_min: bounds.0, log_std_max: bounds.1 })
     }
     /// Sets the output layer to weights 0, mean bias 0 and raw log-scale bias `raw_bias`: at
@@ -128,16 +169,33 @@ fn member_forward(mlp: &EnsembleMlp, m: usize, x: &Tensor) -> Result<Tensor> {
 }
 
 impl WorldModel {
-    pub fn new(p: &mut Params, k: usize, s: usize, a: usize, hidden: usize, rng: &mut Rng, dev: &Device) -> Result<Self> {
-        let trunk = EnsembleMlp::new(p, "world.trunk", k, &[s + a, hidden, hidden], rng, dev)?;
-        let mean_head = EnsembleMlp::new(p, "world.mean", k, &[hidden, hidden, s], rng, dev)?;
-        let log_var_head = EnsembleMlp::new(p, "world.log_var", k, &[hidden, hidden, s], rng, dev)?;
-        let violation_head = EnsembleMlp::new(p, "world.violation", k, &[hidden, 1], rng, dev)?;
+    pub fn new(
+        p: &mut Params,
+        k: usize,
+        s: usize,
+        a: usize,
+        hidden: usize,
+        rng: &mut Rng,
+        dev: &Device,
+    ) -> Result<Self> {
+        let trunk = ensemble_mlp(p, "world.trunk", k, &[s + a, hidden, hidden], rng, dev)?;
+        let mean_head = ensemble_mlp(p, "world.mean", k, &[hidden, hidden, s], rng, dev)?;
+        let log_var_head = ensemble_mlp(p, "world.log_var", k, &[hidden, hidden, s], rng, dev)?;
+        let violation_head = ensemble_mlp(p, "world.violation", k, &[hidden, 1], rng, dev)?;
         let max_log_var = Var::from_tensor(&Tensor::full(0.5f32, (1, 1, s), dev)?)?;
         let min_log_var = Var::from_tensor(&Tensor::full(-10f32, (1, 1, s), dev)?)?;
         p.named.push(("world.max_log_var".into(), max_log_var.clone()));
         p.named.push(("world.min_log_var".into(), min_log_var.clone()));
-        Ok(WorldModel { members: k, state_dim: s, trunk, mean_head, log_var_head, violation_head, max_log_var, min_log_var })
+        Ok(WorldModel {
+            members: k,
+            state_dim: s,
+            trunk,
+            mean_head,
+            log_var_head,
+            violation_head,
+            max_log_var,
+            min_log_var,
+        })
     }
 
     fn heads(&self, h: &Tensor, member: Option<usize>) -> Result<ModelOut> {
@@ -163,7 +221,11 @@ impl WorldModel {
         let x = Tensor::cat(&[z, a], D::Minus1)?.unsqueeze(0)?;
         let h = member_forward(&self.trunk, m, &x)?.relu()?;
         let out = self.heads(&h, Some(m))?;
-        Ok(ModelOut { delta: out.delta.squeeze(0)?, log_var: out.log_var.squeeze(0)?, violation_logit: out.violation_logit.squeeze(0)? })
+        Ok(ModelOut {
+            delta: out.delta.squeeze(0)?,
+            log_var: out.log_var.squeeze(0)?,
+            violation_logit: out.violation_logit.squeeze(0)?,
+        })
     }
 }
 
@@ -179,7 +241,8 @@ mod tests {
         // log pi = -0.803710 per dimension, -1.607420 for two.
         let dev = Device::Cpu;
         let mut p = Params::default();
-        let pol = GaussianPolicy::new(&mut p, "pi", 3, 2, 4, Squash::Sample, 1.0, (-20.0, 2.0), &mut Rng::new(1), &dev).unwrap();
+        let pol = GaussianPolicy::new(&mut p, "pi", 3, 2, 4, Squash::Sample, 1.0, (-20.0, 2.0), &mut Rng::new(1), &dev)
+            .unwrap();
         for (_, v) in &p.named {
             v.set(&v.as_tensor().zeros_like().unwrap()).unwrap();
         }
@@ -201,14 +264,26 @@ mod tests {
         let dev = Device::Cpu;
         let mut p = Params::default();
         let m = WorldModel::new(&mut p, 3, 4, 2, 8, &mut Rng::new(2), &dev).unwrap();
-        let z = Tensor::from_vec(Rng::new(3).normals(3 * 5 * 4).iter().map(|x| x * 50.0).collect::<Vec<_>>(), (3, 5, 4), &dev).unwrap();
+        let z = Tensor::from_vec(
+            Rng::new(3).normals(3 * 5 * 4).iter().map(|x| x * 50.0).collect::<Vec<_>>(),
+            (3, 5, 4),
+            &dev,
+        )
+        .unwrap();
         let a = Tensor::from_vec(Rng::new(4).normals(3 * 5 * 2), (3, 5, 2), &dev).unwrap();
         let all = m.forward(&z, &a).unwrap();
         let lv = all.log_var.flatten_all().unwrap().to_vec1::<f32>().unwrap();
         assert!(lv.iter().all(|v| *v > -10.0 && *v < 0.5), "{lv:?}");
         // Member 1 alone on member 1's inputs gives member 1's rows of the batched pass.
         let one = m.forward_member(1, &z.get(1).unwrap(), &a.get(1).unwrap()).unwrap();
-        let diff = (one.delta - all.delta.get(1).unwrap()).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+        let diff = (one.delta - all.delta.get(1).unwrap())
+            .unwrap()
+            .abs()
+            .unwrap()
+            .max_all()
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap();
         assert!(diff < 1e-4, "{diff}");
     }
 }

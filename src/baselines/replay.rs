@@ -2,7 +2,7 @@
 //! sampling into flat batches, the running reward range (FNI-RL's SMBPO penalty reads it), and a
 //! ring of imagined states (FNI-RL's virtual buffer).
 
-use crate::observation::OBS_DIM;
+use crate::env::observation::OBS_DIM;
 use crate::rng::Rng;
 
 #[derive(Debug, Clone, PartialEq)]
@@ -118,10 +118,12 @@ impl StateRing {
         if len == 0 {
             return Vec::new();
         }
-        (0..n).flat_map(|_| {
-            let i = rng.below(len);
-            self.data[i * OBS_DIM..(i + 1) * OBS_DIM].iter().copied()
-        }).collect()
+        (0..n)
+            .flat_map(|_| {
+                let i = rng.below(len);
+                self.data[i * OBS_DIM..(i + 1) * OBS_DIM].iter().copied()
+            })
+            .collect()
     }
 }
 

@@ -20,11 +20,11 @@ use super::losses::{alpha_loss, discounted_budget, lambda_loss, sac_lag_actor_lo
 use super::nets::{GaussianPolicy, Squash};
 use super::replay::{Replay, Step};
 use super::{adam, normals, store, value, values, Learner, Named};
+use crate::agent::losses::{ensemble_mse, td_targets};
+use crate::agent::nets::{Critics, Params};
+use crate::env::observation::OBS_DIM;
 use crate::env::{Action, Ending, Observation, Transition};
 use crate::error::{Error, Result};
-use crate::losses::{ensemble_mse, td_targets};
-use crate::nets::{Critics, Params};
-use crate::observation::OBS_DIM;
 use crate::rng::Rng;
 
 pub const METHOD: &str = "sac-lag";
@@ -80,13 +80,28 @@ impl SacLag {
         let mut rng = Rng::new(seed);
         let (s, h) = (OBS_DIM, cfg.hidden);
         let mut actor_params = Params::default();
-        let actor = GaussianPolicy::new(&mut actor_params, "sac.actor", s, A, h, Squash::Sample, 1.0, (cfg.log_std_min, cfg.log_std_max), &mut rng, &dev)?;
+        let actor = GaussianPolicy::new(
+            &mut actor_params,
+            "sac.actor",
+            s,
+            A,
+            h,
+            Squash::Sample,
+            1.0,
+            (cfg.log_std_min, cfg.log_std_max),
+            &mut rng,
+            &dev,
+        )?;
         let mut critic_params = Params::default();
-        let reward_critics = Critics::new(&mut critic_params, "sac.reward_critics", 2, s, A, h, &mut rng, &dev)?;
-        let cost_critic = Critics::new(&mut critic_params, "sac.cost_critic", 1, s, A, h, &mut rng, &dev)?;
+        let reward_critics =
+            crate::baselines::nets::critics(&mut critic_params, "sac.reward_critics", 2, s, A, h, &mut rng, &dev)?;
+        let cost_critic =
+            crate::baselines::nets::critics(&mut critic_params, "sac.cost_critic", 1, s, A, h, &mut rng, &dev)?;
         let mut target_params = Params::default();
-        let reward_target = Critics::new(&mut target_params, "sac.reward_target", 2, s, A, h, &mut rng, &dev)?;
-        let cost_target = Critics::new(&mut target_params, "sac.cost_target", 1, s, A, h, &mut rng, &dev)?;
+        let reward_target =
+            crate::baselines::nets::critics(&mut target_params, "sac.reward_target", 2, s, A, h, &mut rng, &dev)?;
+        let cost_target =
+            crate::baselines::nets::critics(&mut target_params, "sac.cost_target", 1, s, A, h, &mut rng, &dev)?;
         reward_target.net.copy_from(&reward_critics.net)?;
         cost_target.net.copy_from(&cost_critic.net)?;
         let mut dual_params = Params::default();
@@ -214,7 +229,11 @@ impl Learner for SacLag {
         };
         let (q, qc) = self.values_at(&s, &action)?;
         let a = values(&action)?;
-        let signals = SIGNALS.iter().copied().zip([self.alpha()?, self.lambda_value()?, value(&q)?, value(&qc)?, log_prob]).collect();
+        let signals = SIGNALS
+            .iter()
+            .copied()
+            .zip([self.alpha()?, self.lambda_value()?, value(&q)?, value(&qc)?, log_prob])
+            .collect();
         Ok(([a[0].clamp(-1.0, 1.0), a[1].clamp(-1.0, 1.0)], signals))
     }
     fn stored(&self) -> usize {
@@ -242,7 +261,13 @@ impl Learner for SacLag {
     }
     fn save(&self, dir: &Path) -> Result<()> {
         store::save_params(dir, &[&self.actor_params, &self.critic_params, &self.target_params, &self.dual_params])?;
-        let state = SacLagState { config: self.cfg.clone(), steps: self.steps, updates: self.updates, episode: self.episode, rng: self.rng.clone() };
+        let state = SacLagState {
+            config: self.cfg.clone(),
+            steps: self.steps,
+            updates: self.updates,
+            episode: self.episode,
+            rng: self.rng.clone(),
+        };
         store::write_state(dir, METHOD, state)
     }
 }

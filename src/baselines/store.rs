@@ -9,9 +9,9 @@ use std::path::Path;
 use serde::de::DeserializeOwned;
 use serde::Serialize;
 
-use crate::checkpoint::WEIGHTS_FILE;
+use crate::agent::checkpoint::WEIGHTS_FILE;
+use crate::agent::nets::Params;
 use crate::error::{Error, Result};
-use crate::nets::Params;
 
 pub const STATE_FILE: &str = "baseline_state.json";
 
@@ -32,10 +32,16 @@ pub fn save_params(dir: &Path, params: &[&Params]) -> Result<()> {
 /// tensor names itself and the file.
 pub fn load_params(dir: &Path, params: &[&Params]) -> Result<()> {
     let path = dir.join(WEIGHTS_FILE);
-    let tensors = candle_core::safetensors::load(&path, &candle_core::Device::Cpu).map_err(|e| Error::Model(format!("{}: {e}", path.display())))?;
+    let tensors = candle_core::safetensors::load(&path, &candle_core::Device::Cpu)
+        .map_err(|e| Error::Model(format!("{}: {e}", path.display())))?;
     for p in params {
         for (name, v) in &p.named {
-            let t = tensors.get(name).ok_or_else(|| Error::Model(format!("{}: no tensor '{name}' (a checkpoint of another method or config?)", path.display())))?;
+            let t = tensors.get(name).ok_or_else(|| {
+                Error::Model(format!(
+                    "{}: no tensor '{name}' (a checkpoint of another method or config?)",
+                    path.display()
+                ))
+            })?;
             v.set(t).map_err(|e| Error::Model(format!("{}: '{name}': {e}", path.display())))?;
         }
     }
@@ -65,7 +71,10 @@ pub fn read_state<T: DeserializeOwned>(dir: &Path, method: &str) -> Result<T> {
     let json: serde_json::Value = serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
     let found = json.get("method").and_then(|m| m.as_str()).ok_or_else(|| bad("no \"method\" key".into()))?;
     if found != method {
-        return Err(Error::Model(format!("{}: a '{found}' checkpoint, not '{method}': load it as that method", path.display())));
+        return Err(Error::Model(format!(
+            "{}: a '{found}' checkpoint, not '{method}': load it as that method",
+            path.display()
+        )));
     }
     let tagged: Tagged<T> = serde_json::from_value(json).map_err(|e| bad(e.to_string()))?;
     Ok(tagged.state)

@@ -3,9 +3,10 @@
 //! metrics; ours are mean ± the 95% confidence interval over rounds (t), next to the paper's
 //! published values as their own column group; paired differences against FULL per scene on the
 //! shared seeds; training and evaluation apart; as Markdown, CSV and JSON, plus the training
-//! curves ([`crate::curves`]).
+//! curves ([`crate::report::curves`]).
 
 mod collect;
+pub mod curves;
 mod paper;
 mod render;
 mod stats;
@@ -15,19 +16,30 @@ use std::path::PathBuf;
 use clap::Args;
 
 use crate::error::{Error, Result};
-use crate::metrics::Metrics;
+use crate::experiment::metrics::Metrics;
 
 pub use collect::{Cell, Round};
 pub use render::{render, Rendered};
 pub use stats::{paired, t975, Summary};
+
+/// A report's output format (`--format`).
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    /// report.md: the tables and the figures' links.
+    Md,
+    /// One CSV per table.
+    Csv,
+    /// report.json: every cell.
+    Json,
+}
 
 #[derive(Args, Debug)]
 pub struct ReportArgs {
     /// The experiment spec whose runs are reported (its plan, read from its output directory).
     pub spec: PathBuf,
     /// Output formats, comma-separated: md, csv, json.
-    #[arg(long, default_value = "md,csv,json", value_delimiter = ',')]
-    pub format: Vec<String>,
+    #[arg(long, value_enum, default_value = "md,csv,json", value_delimiter = ',')]
+    pub format: Vec<Format>,
     /// Where to write the report (default: <the spec's output>/report).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -37,7 +49,7 @@ pub struct ReportArgs {
     pub recompute: bool,
     /// The runs' directory and a subset of them, as for `sweep` (--output DIR, --only ...).
     #[command(flatten)]
-    pub select: crate::sweep::Selection,
+    pub select: crate::experiment::sweep::Selection,
 }
 
 /// A metric as the report shows it.
@@ -62,12 +74,27 @@ pub const METRIC_DEFS: &[MetricDef] = &[
     MetricDef { key: "SLC", header: "SLC (%)", decimals: 2, get: |m| Some(m.slc) },
     MetricDef { key: "Comfortable", header: "Comfortable (%)", decimals: 2, get: |m| m.comfortable },
     MetricDef { key: "Median-TTC", header: "Median-TTC (s)", decimals: 4, get: |m| m.median_ttc },
-    MetricDef { key: "no approach", header: "no approaching neighbour (% of steps)", decimals: 1, get: |m| m.no_approach },
+    MetricDef {
+        key: "no approach",
+        header: "no approaching neighbour (% of steps)",
+        decimals: 1,
+        get: |m| m.no_approach,
+    },
     MetricDef { key: "short-term", header: "short-term share (% of steps)", decimals: 1, get: |m| m.short_share },
-    MetricDef { key: "Median-TTC (conflicts)", header: "median predicted TTC, conflict steps (s)", decimals: 4, get: |m| m.conflict_median_ttc },
+    MetricDef {
+        key: "Median-TTC (conflicts)",
+        header: "median predicted TTC, conflict steps (s)",
+        decimals: 4,
+        get: |m| m.conflict_median_ttc,
+    },
     MetricDef { key: "no conflict", header: "no predicted conflict (% of steps)", decimals: 1, get: |m| m.no_conflict },
     MetricDef { key: "RECT (conflicts)", header: "RECT on predicted TTC (s)", decimals: 4, get: |m| m.conflict_rect },
-    MetricDef { key: "unrecovered (conflicts)", header: "its unrecovered spells (%)", decimals: 1, get: |m| m.conflict_rect_unrecovered },
+    MetricDef {
+        key: "unrecovered (conflicts)",
+        header: "its unrecovered spells (%)",
+        decimals: 1,
+        get: |m| m.conflict_rect_unrecovered,
+    },
 ];
 
 pub fn metric_def(key: &str) -> &'static MetricDef {
@@ -87,32 +114,27 @@ pub fn report(args: &ReportArgs) -> Result<()> {
             args.spec.display()
         )));
     }
-    for f in &args.format {
-        if !["md", "csv", "json"].contains(&f.as_str()) {
-            return Err(Error::Usage(format!("--format {f}: expected md, csv and/or json, e.g. --format md,csv,json")));
-        }
-    }
-    let (results, mut planned) = crate::sweep::plan_runs(&args.spec, &args.select)?;
+    let (results, mut planned) = crate::experiment::sweep::plan_runs(&args.spec, &args.select)?;
     if args.recompute {
         let failures = collect::recompute(&planned);
-        let done = planned.iter().filter(|r| r.status == crate::run::Status::Done).count();
+        let done = planned.iter().filter(|r| r.status == crate::experiment::run::Status::Done).count();
         println!("recomputed the metrics of {} of {done} done runs", done - failures.len());
         for (slug, why) in &failures {
             eprintln!("brainsad: not recomputed {slug}: {why}");
         }
-        planned = crate::sweep::plan_runs(&args.spec, &args.select)?.1;
+        planned = crate::experiment::sweep::plan_runs(&args.spec, &args.select)?.1;
     }
     let out = args.out.clone().unwrap_or_else(|| results.join("report"));
     std::fs::create_dir_all(&out).map_err(|e| Error::io(&out, e))?;
     let r = render(&args.spec, &results, &planned)?;
     let mut written = Vec::new();
-    if args.format.iter().any(|f| f == "md") {
+    if args.format.contains(&Format::Md) {
         written.push(("report.md".to_string(), r.markdown.clone()));
     }
-    if args.format.iter().any(|f| f == "csv") {
+    if args.format.contains(&Format::Csv) {
         written.extend(r.csv.iter().cloned());
     }
-    if args.format.iter().any(|f| f == "json") {
+    if args.format.contains(&Format::Json) {
         written.push(("report.json".to_string(), r.json.clone()));
     }
     for (name, text) in &written {
@@ -120,7 +142,8 @@ pub fn report(args: &ReportArgs) -> Result<()> {
         std::fs::write(&p, text).map_err(|e| Error::io(&p, e))?;
     }
     // The figures of exactly these runs.
-    let figures = crate::curves::write_figures(&planned.iter().map(|r| r.dir.clone()).collect::<Vec<_>>(), &out)?;
+    let figures =
+        crate::report::curves::write_figures(&planned.iter().map(|r| r.dir.clone()).collect::<Vec<_>>(), &out)?;
     println!("{}", r.summary);
     println!("report written to {} ({} files, {} figures, each as SVG and PNG)", out.display(), written.len(), figures);
     Ok(())

@@ -86,13 +86,21 @@ fn assert_learned(name: &str, log: &Log, seed: u64) {
         })
         .collect();
     let (sr, cr, early_sr) = (rate(late, Ending::Success), rate(late, Ending::Collision), rate(early, Ending::Success));
-    assert!(sr > blind_sr && sr >= early_sr + 0.2, "{name} seed {seed}: late SR {sr:.2}, early {early_sr:.2}, blind {blind_sr:.2}: {table:?}");
+    assert!(
+        sr > blind_sr && sr >= early_sr + 0.2,
+        "{name} seed {seed}: late SR {sr:.2}, early {early_sr:.2}, blind {blind_sr:.2}: {table:?}"
+    );
     assert!(cr <= blind_cr - 0.2, "{name} seed {seed}: late collision rate {cr:.2}, blind {blind_cr:.2}: {table:?}");
 }
 
 /// SAC-Lag sized for the toy test: 64-wide networks, batch 64, 500 random warm-up steps.
 fn small_sac() -> SacLagConfig {
-    SacLagConfig { hidden: 64, batch_size: 64, schedule: Schedule { warmup_steps: 500, ..Schedule::default() }, ..SacLagConfig::default() }
+    SacLagConfig {
+        hidden: 64,
+        batch_size: 64,
+        schedule: Schedule { warmup_steps: 500, ..Schedule::default() },
+        ..SacLagConfig::default()
+    }
 }
 
 /// FNI-RL sized for the toy test: 3 members, H 3, 64-wide networks, one solver update a step,
@@ -139,7 +147,7 @@ fn fni_rl_learns_the_toy_task() {
     assert_learned("fni-rl", &log, seed);
 }
 
-fn weights(p: &brainsad::nets::Params) -> Vec<Vec<f32>> {
+fn weights(p: &brainsad::agent::nets::Params) -> Vec<Vec<f32>> {
     p.named.iter().map(|(_, v)| v.as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap()).collect()
 }
 
@@ -175,14 +183,21 @@ fn baseline_checkpoints_restore_weights_and_state() {
     let dir = crate::common::tempdir("baseline-checkpoints");
     let mut env = ToyEnv::new();
     let obs = env.reset(99).unwrap();
-    let mut sac = SacLag::new(SacLagConfig { schedule: Schedule { warmup_steps: 50, ..Schedule::default() }, ..small_sac() }, 11).unwrap();
+    let mut sac =
+        SacLag::new(SacLagConfig { schedule: Schedule { warmup_steps: 50, ..Schedule::default() }, ..small_sac() }, 11)
+            .unwrap();
     drive(&mut sac, &mut env, 2, 10);
     let sac_dir = dir.join("sac");
     sac.save(&sac_dir).unwrap();
     let mut back = SacLag::load(&sac_dir).unwrap();
-    assert_eq!((back.steps, back.updates, back.episode, &back.cfg, &back.rng), (sac.steps, sac.updates, sac.episode, &sac.cfg, &sac.rng));
+    assert_eq!(
+        (back.steps, back.updates, back.episode, &back.cfg, &back.rng),
+        (sac.steps, sac.updates, sac.episode, &sac.cfg, &sac.rng)
+    );
     // Debug text compares NaN signals (log pi of the mean action) as equal.
-    let same = |a: &mut dyn Learner, b: &mut dyn Learner, explore| assert_eq!(format!("{:?}", a.act(&obs, explore).unwrap()), format!("{:?}", b.act(&obs, explore).unwrap()));
+    let same = |a: &mut dyn Learner, b: &mut dyn Learner, explore| {
+        assert_eq!(format!("{:?}", a.act(&obs, explore).unwrap()), format!("{:?}", b.act(&obs, explore).unwrap()))
+    };
     same(&mut sac, &mut back, false);
     same(&mut sac, &mut back, true);
 
@@ -192,7 +207,10 @@ fn baseline_checkpoints_restore_weights_and_state() {
     let fni_dir = dir.join("fni");
     fni.save(&fni_dir).unwrap();
     let mut back = FniRl::load(&fni_dir).unwrap();
-    assert_eq!((back.model_fits, back.steps, back.updates, back.last_safe_steps), (fni.model_fits, fni.steps, fni.updates, fni.last_safe_steps));
+    assert_eq!(
+        (back.model_fits, back.steps, back.updates, back.last_safe_steps),
+        (fni.model_fits, fni.steps, fni.updates, fni.last_safe_steps)
+    );
     assert_eq!(back.normaliser, fni.normaliser);
     // Same weights, normaliser and generator: the same action and the same imagined fear.
     same(&mut fni, &mut back, true);
@@ -210,14 +228,23 @@ fn both_baselines_drive_real_sumo() {
     // Two short episodes of scene A each, updates running from step 64: every loss and signal
     // finite (drive checks), FNI-RL's fear defined once its model is fitted, SAC's lambda >= 0.
     let mut env = crate::common::env("A");
-    let mut sac = SacLag::new(SacLagConfig { schedule: Schedule { warmup_steps: 64, ..Schedule::default() }, ..small_sac() }, 1).unwrap();
+    let mut sac =
+        SacLag::new(SacLagConfig { schedule: Schedule { warmup_steps: 64, ..Schedule::default() }, ..small_sac() }, 1)
+            .unwrap();
     let log = drive(&mut sac, &mut env, 2, 1);
     assert!(log.updates > 0 && sac.lambda_value().unwrap() >= 0.0);
-    let mut fni = FniRl::new(FniRlConfig { model_warmup_episodes: 1, schedule: Schedule { warmup_steps: 64, ..small_fni().schedule }, ..small_fni() }, 1).unwrap();
+    let mut fni = FniRl::new(
+        FniRlConfig {
+            model_warmup_episodes: 1,
+            schedule: Schedule { warmup_steps: 64, ..small_fni().schedule },
+            ..small_fni()
+        },
+        1,
+    )
+    .unwrap();
     drive(&mut fni, &mut env, 2, 1);
     assert!(fni.model_fits == 1 && fni.updates > 0);
     let obs = env.reset(5).unwrap();
     let (_, signals) = fni.act(&obs, false).unwrap();
     assert!(signals.iter().all(|(_, v)| v.is_finite()) && (0.0..=1.0).contains(&signals[0].1), "{signals:?}");
 }
-

@@ -2,8 +2,8 @@
 //! scripted policies crash or arrive where the scenes are designed to make them; rollouts are
 //! deterministic per seed.
 
+use brainsad::env::scripted::Scripted;
 use brainsad::env::{Ending, Environment};
-use brainsad::scripted::Scripted;
 
 use crate::common::*;
 
@@ -97,7 +97,7 @@ fn the_realised_lateral_move_per_step_is_the_commanded_one() {
         let lat_speed = env.scene().ego_lat_speed;
         let mut prev = env.step([0.0, 0.0]).unwrap().info.lateral_offset;
         for (steer, steps) in [(0.1f32, 5), (-0.1, 5), (0.5, 3), (-0.5, 3), (1.0, 4), (-1.0, 4)] {
-            let commanded = -(steer as f64) * lat_speed * brainsad::sumo_env::DT;
+            let commanded = -(steer as f64) * lat_speed * brainsad::env::sumo_env::DT;
             let mut moves = Vec::new();
             for _ in 0..steps {
                 let t = env.step([steer, 0.0]).unwrap();
@@ -108,7 +108,10 @@ fn the_realised_lateral_move_per_step_is_the_commanded_one() {
             }
             eprintln!("scene {name} steer {steer:+.1}: commanded {commanded:+.4} m/step, realised {moves:.4?}");
             for m in &moves {
-                assert!((m - commanded).abs() < 2e-4, "{name} steer {steer}: realised {m:.4} m, commanded {commanded:.4} m");
+                assert!(
+                    (m - commanded).abs() < 2e-4,
+                    "{name} steer {steer}: realised {m:.4} m, commanded {commanded:.4} m"
+                );
             }
         }
     }
@@ -120,14 +123,21 @@ fn the_realised_lateral_move_per_step_is_the_commanded_one() {
 /// prediction) they ran into its lane.
 #[test]
 fn the_predicted_ttc_follows_the_lanes_through_scene_b_junction() {
-    use brainsad::geometry::Pose;
-    use brainsad::observation::{predicted_ttc, Track, TtcPredictor};
+    use brainsad::env::geometry::Pose;
+    use brainsad::env::observation::{predicted_ttc, Track, TtcPredictor};
     let env = env("B");
     let net = env.network();
     // The ego: front 7 m before the junction on S2C_0 (x = 1.6, north) at 10 m/s.
     let s2c = net.lane("S2C_0").unwrap();
     let (ego_front, ego_len) = (s2c.length - 7.0, 5.0);
-    let ego = Pose { x: 1.6, y: s2c.shape[1].1 - 7.0 - 0.5 * ego_len, heading: std::f64::consts::FRAC_PI_2, length: ego_len, width: 1.8, speed: 10.0 };
+    let ego = Pose {
+        x: 1.6,
+        y: s2c.shape[1].1 - 7.0 - 0.5 * ego_len,
+        heading: std::f64::consts::FRAC_PI_2,
+        length: ego_len,
+        width: 1.8,
+        speed: 10.0,
+    };
     let route = ["C2N".to_string()];
     let predictor = TtcPredictor::new(Track::along(&ego, &net.path_ahead("S2C_0", ego_front, Some(&route), 100.0)));
     // The oncoming car: front 6 m into :C_1_1 (its steepest part), heading along the lane.
@@ -138,7 +148,14 @@ fn the_predicted_ttc_follows_the_lanes_through_scene_b_junction() {
     let heading = (next.1 - front.1).atan2(next.0 - front.0);
     let off_south = (heading + std::f64::consts::FRAC_PI_2).to_degrees();
     assert!(off_south > 10.0, "{} points {off_south:.1} deg off south", lane.id);
-    let other = Pose { x: front.0 - 2.5 * heading.cos(), y: front.1 - 2.5 * heading.sin(), heading, length: 5.0, width: 1.8, speed: 10.0 };
+    let other = Pose {
+        x: front.0 - 2.5 * heading.cos(),
+        y: front.1 - 2.5 * heading.sin(),
+        heading,
+        length: 5.0,
+        width: 1.8,
+        speed: 10.0,
+    };
     let straight = predicted_ttc(&ego, &other);
     let along = predictor.ttc(&Track::along(&other, &ahead));
     eprintln!("oncoming car on {}: straight-line TTC {straight:.2} s, along its lane {along}", lane.id);
@@ -151,7 +168,7 @@ fn the_predicted_ttc_follows_the_lanes_through_scene_b_junction() {
 /// prediction gave many of them one.
 #[test]
 fn oncoming_straight_through_cars_are_no_conflict_in_scene_b() {
-    use brainsad::observation::predicted_ttc;
+    use brainsad::env::observation::predicted_ttc;
     use traci::ids::{DOM_VEHICLE, VAR_LANE_ID};
     let mut env = env("B");
     let (mut seen_in_junction, mut straight_finite) = (0, 0);
@@ -177,7 +194,11 @@ fn oncoming_straight_through_cars_are_no_conflict_in_scene_b() {
                         straight_finite += 1;
                     }
                 }
-                assert!(ttc.is_infinite(), "seed {seed}, {:.1} s: oncoming {id} on {lane} has predicted TTC {ttc}", t.info.time);
+                assert!(
+                    ttc.is_infinite(),
+                    "seed {seed}, {:.1} s: oncoming {id} on {lane} has predicted TTC {ttc}",
+                    t.info.time
+                );
             }
             obs = t.obs;
         }

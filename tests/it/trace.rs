@@ -21,7 +21,7 @@ fn smoke_runs(name: &str, methods: &str) -> Vec<PathBuf> {
     .unwrap();
     let o = bin().current_dir(&dir).args(["sweep", spec.to_str().unwrap(), "-j", "1"]).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    brainsad::run::find_runs(&dir.join("results/t"))
+    brainsad::experiment::run::find_runs(&dir.join("results/t"))
 }
 
 #[test]
@@ -29,13 +29,13 @@ fn a_run_writes_one_named_recording_per_recorded_episode() {
     let runs = smoke_runs("trace", "combo-01-full, scripted-idm");
     let agent_run = runs.iter().find(|d| d.to_string_lossy().contains("combo-01-full")).unwrap();
     let rrd = agent_run.join("trace.rrd");
-    let (_, episodes) = brainsad::tables::read_run(agent_run).unwrap();
+    let (_, episodes) = brainsad::experiment::tables::read_run(agent_run).unwrap();
     let ca = episodes.column("steps").unwrap().u32().unwrap().clone();
     let per_episode: Vec<u32> = (0..ca.len()).map(|i| ca.get(i).unwrap()).collect();
     let endings = episodes.column("ending").unwrap().str().unwrap().clone();
     // Episodes 0 and 2 are recorded (the first, every 2nd, the last); 1 is not. Each is a
     // recording of its own, named after the run, the episode and its ending.
-    let recs = brainsad::trace::recordings(&rrd).unwrap();
+    let recs = brainsad::experiment::trace::recordings(&rrd).unwrap();
     assert_eq!(recs.len(), 2, "{:?}", recs.iter().map(|r| &r.name).collect::<Vec<_>>());
     for (r, ep) in recs.iter().zip([0usize, 2]) {
         assert_eq!(r.name, format!("B · combo-01-full · r0 · ep {ep} · {}", endings.get(ep).unwrap()));
@@ -67,7 +67,10 @@ fn a_run_writes_one_named_recording_per_recorded_episode() {
             "/actions/executed/accel",
             "/scene/vehicles",
         ] {
-            let e = r.entities.get(entity).unwrap_or_else(|| panic!("no {entity} in {:?}", r.entities.keys().collect::<Vec<_>>()));
+            let e = r
+                .entities
+                .get(entity)
+                .unwrap_or_else(|| panic!("no {entity} in {:?}", r.entities.keys().collect::<Vec<_>>()));
             assert_eq!(e.rows, steps, "{entity} of episode {ep}");
             for t in ["step", "sim_time", "run_step"] {
                 assert!(e.timelines.contains(t), "{entity} lacks timeline {t}: {:?}", e.timelines);
@@ -79,7 +82,11 @@ fn a_run_writes_one_named_recording_per_recorded_episode() {
         assert_eq!(r.entities["/signals/gate_threshold"].rows, 2);
         assert_eq!(r.entities["/events/ending"].rows, 1);
         let path_rows = (per_episode[ep] / 10 + 1) as usize;
-        assert!((path_rows - 1..=path_rows).contains(&r.entities["/scene/ego_path"].rows), "{:?}", r.entities["/scene/ego_path"]);
+        assert!(
+            (path_rows - 1..=path_rows).contains(&r.entities["/scene/ego_path"].rows),
+            "{:?}",
+            r.entities["/scene/ego_path"]
+        );
         assert!(r.entities["/scene/road"].is_static && r.entities["/scene/road"].rows == 0);
         // An episode that never switched says so; one that did has as many switch events.
         let switches: usize = r.properties["episode/policy_switches"].parse().unwrap();
@@ -90,19 +97,30 @@ fn a_run_writes_one_named_recording_per_recorded_episode() {
     }
     assert!(recs.iter().any(|r| r.entities.keys().any(|k| k.starts_with("/losses/"))), "offline losses are logged");
     // The default blueprint came along, with the scene view's bounds.
-    let bp = brainsad::trace::blueprint_paths(&rrd).unwrap();
+    let bp = brainsad::experiment::trace::blueprint_paths(&rrd).unwrap();
     assert!(bp.contains("/viewport") && bp.iter().any(|p| p.ends_with("/VisualBounds2D")), "{bp:?}");
     // The scripted run records the scene and the ego but no agent signals.
     let scripted = runs.iter().find(|d| d.to_string_lossy().contains("scripted-idm")).unwrap();
-    let s2 = brainsad::trace::summarize(&scripted.join("trace.rrd")).unwrap();
+    let s2 = brainsad::experiment::trace::summarize(&scripted.join("trace.rrd")).unwrap();
     assert!(s2["/ego/speed"].rows > 0);
     assert!(s2.get("/signals/fear").is_none_or(|e| e.rows == 0), "a scripted run has no fear");
     // `brainsad view --print` lists them; without a viewer, `view` says how to install one.
     let o = bin().args(["view", "--print"]).arg(agent_run).output().unwrap();
     let out = String::from_utf8_lossy(&o.stdout);
-    assert!(o.status.success() && out.contains("/signals/fear") && out.contains("recording \"B · combo-01-full · r0 · ep 2"), "{out}");
+    assert!(
+        o.status.success()
+            && out.contains("/signals/fear")
+            && out.contains("recording \"B · combo-01-full · r0 · ep 2"),
+        "{out}"
+    );
     let empty = tempdir("trace-empty");
-    let o = bin().env("BRAINSAD_CACHE", empty.join("no-cache")).env("PATH", "/usr/bin:/bin").args(["view"]).arg(&rrd).output().unwrap();
+    let o = bin()
+        .env("BRAINSAD_CACHE", empty.join("no-cache"))
+        .env("PATH", "/usr/bin:/bin")
+        .args(["view"])
+        .arg(&rrd)
+        .output()
+        .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     if !Path::new("/usr/bin/rerun").exists() {
         assert_eq!(o.status.code(), Some(1), "{err}");
@@ -112,7 +130,7 @@ fn a_run_writes_one_named_recording_per_recorded_episode() {
 
 /// The cached viewer of scripts/viewer-setup.sh, else one on PATH.
 fn viewer() -> Option<PathBuf> {
-    brainsad::view::viewer()
+    brainsad::cli::view::viewer()
 }
 
 /// Pixels of an RGB(A) PNG: (width, height, rgb triples).
@@ -138,14 +156,19 @@ fn the_real_viewer_renders_a_smoke_run_headless() {
         let o = std::process::Command::new("bash").arg(&script).output().unwrap();
         if !o.status.success() {
             use std::io::Write as _;
-            let _ = writeln!(std::io::stderr(), "SKIPPED the_real_viewer_renders_a_smoke_run_headless: {} failed: {}", script.display(), String::from_utf8_lossy(&o.stderr));
+            let _ = writeln!(
+                std::io::stderr(),
+                "SKIPPED the_real_viewer_renders_a_smoke_run_headless: {} failed: {}",
+                script.display(),
+                String::from_utf8_lossy(&o.stderr)
+            );
             return;
         }
     }
     let (Some(viewer), true) = (viewer(), Path::new("/usr/bin/xvfb-run").exists()) else {
         eprintln!(
             "SKIPPED the_real_viewer_renders_a_smoke_run_headless: needs the Rerun viewer {} and xvfb-run with mesa's Vulkan driver; install them with scripts/viewer-setup.sh (as root for apt-get)",
-            brainsad::view::VIEWER_VERSION
+            brainsad::cli::view::VIEWER_VERSION
         );
         return;
     };
@@ -189,7 +212,11 @@ fn the_real_viewer_renders_a_smoke_run_headless() {
     // The default layout's scene view (the left 40%, from under the top bar to the events)
     // draws the grey road and the red ego.
     let scene = |pred: &dyn Fn([u8; 3]) -> bool| {
-        (0..h as usize).filter(|y| *y > h as usize / 20 && *y < h as usize * 73 / 100).flat_map(|y| (0..w as usize * 4 / 10).map(move |x| (x, y))).filter(|(x, y)| pred(px[y * w as usize + x])).count()
+        (0..h as usize)
+            .filter(|y| *y > h as usize / 20 && *y < h as usize * 73 / 100)
+            .flat_map(|y| (0..w as usize * 4 / 10).map(move |x| (x, y)))
+            .filter(|(x, y)| pred(px[y * w as usize + x]))
+            .count()
     };
     let road = scene(&|[r, g, b]| r > 110 && r < 190 && r.abs_diff(g) < 12 && g.abs_diff(b) < 12);
     let ego = scene(&|[r, g, b]| r > 170 && g < 70 && b < 70);

@@ -1,0 +1,326 @@
+//! The agent's configuration: every hyper-parameter with its documented default, and the
+//! ablation switches of the paper's combos 1-10 (READING-GUIDE.md, "ablation combos"), each a
+//! documented field read at exactly one place in the code, `agent::Switches::of`.
+
+use serde::{Deserialize, Serialize};
+
+/// How the policy is selected each step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GateMode {
+    /// Eq (4): g_PFC from the NE and 5-HT signals, long-term when g > 0.5 (combos 1-3).
+    Learned,
+    /// g_PFC ~ U(0, 1) (combo 4: no scene imagination).
+    Random,
+    /// Always the long-term policy, g = 1 (combos 5-7).
+    LongOnly,
+    /// Always the short-term policy, g = 0 (combos 8-10).
+    ShortOnly,
+}
+
+/// What the short-term policy's action is projected onto.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ProjectionMode {
+    /// Eq (13-15): the box [-1, 1]^2 and the dynamic braking bound b_req (combos 1-8).
+    FearBoundary,
+    /// The box only, no b_req (combo 9).
+    BoxOnly,
+    /// No fear boundary: the raw action, clamped only by the vehicle's physical limits (the
+    /// environment's [-1, 1] scaling) (combo 10).
+    None,
+}
+
+/// The ablation switches. Defaults = combo 1 (FULL).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Ablation {
+    /// Policy selection (`gate::Gate::select`; eq 17 trains only a learned gate).
+    pub gate: GateMode,
+    /// Psi = phi * Q_cost + (1 - phi) * Fear (true) or Psi = Q_cost (false, combo 4).
+    pub fear_in_cost: bool,
+    /// The dynamic fear cost multiplier lambda (true) or lambda = 0 (false, combos 6-7).
+    pub fear_cost_multiplier: bool,
+    /// The KL trust region: eta fitted by the dual and the KL term of eq (11) (true), or a
+    /// fixed eta and no KL term (false, combo 7).
+    pub trust_region: bool,
+    /// Projection of the short-term action (online and in eq 19's next action).
+    pub projection: ProjectionMode,
+}
+
+impl Default for Ablation {
+    fn default() -> Self {
+        Ablation {
+            gate: GateMode::Learned,
+            fear_in_cost: true,
+            fear_cost_multiplier: true,
+            trust_region: true,
+            projection: ProjectionMode::FearBoundary,
+        }
+    }
+}
+
+/// Every hyper-parameter of Brain-SAD. Field docs give the default and its source.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AgentConfig {
+    /// K: ensemble environment models. Default 5.
+    pub ensemble_size: usize,
+    /// L: imagination horizon, steps. Default 5.
+    pub horizon: usize,
+    /// N_c: candidate actions sampled from the long-term policy. Default 32.
+    pub candidates: usize,
+    /// N_q: critics in each critic ensemble. Default 2.
+    pub critics: usize,
+    /// Hidden width of every MLP (two hidden layers). Default 256.
+    pub hidden: usize,
+    /// Learning rates (Adam): ensemble model, critics, long-term actor (online M-step),
+    /// short-term actor, gate parameters. Defaults 1e-3, 3e-4, 1e-4, 3e-4, 1e-2.
+    pub lr_model: f64,
+    pub lr_critic: f64,
+    pub lr_actor: f64,
+    pub lr_short_actor: f64,
+    pub lr_gate: f64,
+    /// gamma: discount. Default 0.99.
+    pub gamma: f64,
+    /// tau: target-network Polyak rate. Default 0.005.
+    pub tau: f64,
+    /// beta (eq 3): weight of collision risk against state deviation in Fear. Default 0.5.
+    /// Combo 2 sets 0, combo 3 sets 1. Read in `fear::fear_signal`'s caller `WorldModel::imagine`.
+    pub beta: f64,
+    /// phi (eq 6): weight of Q_cost against Fear in Psi. Default 0.5.
+    pub phi: f64,
+    /// eps_F (eq 7): bound on E_q[Psi]. Default 0.2.
+    pub eps_fear: f64,
+    /// eps_KL (eq 7): KL trust region of the E-step. Default 0.1.
+    pub eps_kl: f64,
+    /// beta_KL (eq 11): weight of KL(pi_theta || pi_old) in the M-step. Default 10 (with 1,
+    /// Adam's per-step moves drag the policy into tanh saturation before the critics learn).
+    pub kl_weight: f64,
+    /// Floor of the long-term actor's log std, a soft bound (`nets::soft_bound`; keeps
+    /// exploration alive: the weighted maximum-likelihood M-step on finite candidate sets
+    /// shrinks the std). Default -1.5.
+    pub actor_log_std_min: f64,
+    /// Weight of the quadratic penalty on the actor's pre-tanh mean beyond +-2 in the M-step
+    /// (`nets::mean_penalty`); 0 turns it off. Default 1.0.
+    pub actor_mean_penalty: f64,
+    /// eta's start (and its fixed value when the trust region is ablated). Default 1.0.
+    pub eta_init: f64,
+    /// lambda's start. Default 0.0.
+    pub lambda_init: f64,
+    /// lambda's projected dual-ascent rate. Default 0.01.
+    pub lambda_lr: f64,
+    /// dist_r (eq 12): risk-neighbour distance, m. Default 30.
+    pub dist_risk: f64,
+    /// TTC_r (eq 12): risk-neighbour TTC, s. Default 3.
+    pub ttc_risk: f64,
+    /// dist_min (eq 12): the gap to keep when braking, m. Default 2.
+    pub dist_min: f64,
+    /// beta of eq (19): weight of the imitation term against the critic term. Default 0.5.
+    pub imitation_weight: f64,
+    /// Exploration noise std of the short-term actor. Default 0.1.
+    pub short_noise: f64,
+    /// An offline update (eq 20) every this many environment steps. Default 5 (the paper).
+    pub offline_every: usize,
+    /// Offline batch size. Default 64.
+    pub batch_size: usize,
+    /// Buffer states, drawn uniformly, that join the current state in the online E-step and
+    /// M-step (eq 11's s_t ~ Buff): each gets N_c fresh candidates from the old policy, their
+    /// Fear stored with its row, weights by the shared eta. 0: the current state alone. Default 16.
+    pub online_batch: usize,
+    /// Episode segment length for the gate's eq (17). Default 32.
+    pub gate_segment: usize,
+    /// Environment steps before offline updates start. Default 256.
+    pub warmup_steps: usize,
+    /// Section 3.4's training order, in offline updates since the first: the ensemble model
+    /// trains from the first update; the gate (eq 17) once the model has had
+    /// `gate_from_update` updates ("after the model becomes reliable"); the long- and
+    /// short-term critics and the short-term actor (eq 18-19) from `critics_from_update`
+    /// ("when policy selection becomes reliable"); the online M-step (eq 11) from
+    /// `m_step_from_update`, once the critics it reads have trained (before that their
+    /// arbitrary ranking would drag the policy). Defaults 50, 100, 200. Read in
+    /// `Agent::training_stage`.
+    pub gate_from_update: usize,
+    pub critics_from_update: usize,
+    pub m_step_from_update: usize,
+    /// The world model's state normaliser is fitted once, at the first offline update, and then
+    /// frozen (refitting would silently move the model's coordinates); each dimension's std is
+    /// floored here (state units, where the observation is scaled to about [-1, 1]) so a
+    /// dimension that was nearly constant during the warm-up is not inflated in Fear's sigma.
+    /// Default 0.1.
+    pub normaliser_std_floor: f64,
+    /// Replay capacity, rows. Default 1_000_000 (the paper).
+    pub buffer_capacity: usize,
+    /// lambda_1..4 of eq (20). Defaults 1.
+    pub w_model: f64,
+    pub w_gate: f64,
+    pub w_long_critic: f64,
+    pub w_short: f64,
+    /// eq (16)'s p_col target is 1 on the rows within this many steps before a collision or
+    /// leaving the road (a per-step label would be 1 on one row in hundreds, leaving p_col ~ 0).
+    /// Default 30 (3 s, eq 12's TTC_r: a warning 1 s ahead comes too late for any braking to
+    /// help, so Fear and the gate could only react once a crash is certain).
+    pub collision_horizon: usize,
+    /// eq (16)'s lambda: weight of the collision BCE. Default 1.0.
+    pub col_weight: f64,
+    /// eq (17)'s lambda_safe, lambda_Reward, lambda_NE, lambda_5HT. Defaults 1.
+    pub gate_w_safe: f64,
+    pub gate_w_reward: f64,
+    pub gate_w_ne: f64,
+    pub gate_w_5ht: f64,
+    /// Gate parameters' start: eta_NE = eta_5HT, gamma_NE = gamma_5HT, W_5HT = W_NE, bias.
+    /// Defaults 0.9, 0.1, 4, -4/3. With eta + gamma = 1 a steady Fear f gives NE = f and
+    /// 5HT = 1 - f, so g = sigmoid(W (1 - 2f) + bias): the bias puts the switch at f = 1/3
+    /// (READING-GUIDE's fixed-point arithmetic of eq 17: NE > 5HT exactly when Fear > 1/3) and
+    /// W = 4 makes it a switch (g 0.87 at Fear 0.1, 0.21 at Fear 0.5). The paper's literal
+    /// W = 1, bias 0 (g in (0.27, 0.73), switch at Fear 0.5) never switched on scene A: Fear
+    /// stayed in 0.07-0.24 (docs/learning.md). All seven are trained by eq (17)
+    /// (`fear::GateParams`).
+    pub gate_eta_init: f64,
+    pub gate_gamma_init: f64,
+    pub gate_w_init: f64,
+    pub gate_bias_init: f64,
+    /// Newton steps of the eta dual per online step. Default 5.
+    pub eta_steps: usize,
+    /// The ablation switches (combo 1 = FULL by default).
+    pub ablation: Ablation,
+}
+
+impl Default for AgentConfig {
+    fn default() -> Self {
+        AgentConfig {
+            ensemble_size: 5,
+            horizon: 5,
+            candidates: 32,
+            critics: 2,
+            hidden: 256,
+            lr_model: 1e-3,
+            lr_critic: 3e-4,
+            lr_actor: 1e-4,
+            lr_short_actor: 3e-4,
+            lr_gate: 1e-2,
+            gamma: 0.99,
+            tau: 0.005,
+            beta: 0.5,
+            phi: 0.5,
+            eps_fear: 0.2,
+            eps_kl: 0.1,
+            kl_weight: 10.0,
+            actor_log_std_min: -1.5,
+            actor_mean_penalty: 1.0,
+            eta_init: 1.0,
+            lambda_init: 0.0,
+            lambda_lr: 0.01,
+            dist_risk: 30.0,
+            ttc_risk: 3.0,
+            dist_min: 2.0,
+            imitation_weight: 0.5,
+            short_noise: 0.1,
+            offline_every: 5,
+            batch_size: 64,
+            online_batch: 16,
+            gate_segment: 32,
+            warmup_steps: 256,
+            gate_from_update: 50,
+            critics_from_update: 100,
+            m_step_from_update: 200,
+            normaliser_std_floor: 0.1,
+            buffer_capacity: 1_000_000,
+            w_model: 1.0,
+            w_gate: 1.0,
+            w_long_critic: 1.0,
+            w_short: 1.0,
+            collision_horizon: 30,
+            col_weight: 1.0,
+            gate_w_safe: 1.0,
+            gate_w_reward: 1.0,
+            gate_w_ne: 1.0,
+            gate_w_5ht: 1.0,
+            gate_eta_init: 0.9,
+            gate_gamma_init: 0.1,
+            gate_w_init: 4.0,
+            gate_bias_init: -4.0 / 3.0,
+            eta_steps: 5,
+            ablation: Ablation::default(),
+        }
+    }
+}
+
+/// The combos of Tables 1-2, in order (combo n at n - 1): each name and its overlay on the
+/// default config, the file `ablations/<name>.yaml` (the one combo table: specs, presets and
+/// reports read it).
+pub const COMBOS: [(&str, &str); 10] = [
+    ("combo-01-full", include_str!("../../ablations/combo-01-full.yaml")),
+    ("combo-02-fear-deviation-only", include_str!("../../ablations/combo-02-fear-deviation-only.yaml")),
+    ("combo-03-fear-collision-only", include_str!("../../ablations/combo-03-fear-collision-only.yaml")),
+    ("combo-04-no-imagination", include_str!("../../ablations/combo-04-no-imagination.yaml")),
+    ("combo-05-long-only", include_str!("../../ablations/combo-05-long-only.yaml")),
+    ("combo-06-long-no-fear-cost", include_str!("../../ablations/combo-06-long-no-fear-cost.yaml")),
+    ("combo-07-long-no-trust-region", include_str!("../../ablations/combo-07-long-no-trust-region.yaml")),
+    ("combo-08-short-only", include_str!("../../ablations/combo-08-short-only.yaml")),
+    ("combo-09-short-no-brake-bound", include_str!("../../ablations/combo-09-short-no-brake-bound.yaml")),
+    ("combo-10-no-fear-boundary", include_str!("../../ablations/combo-10-no-fear-boundary.yaml")),
+];
+
+/// Merges the YAML mapping `over` into `base`, mapping by mapping (a scalar or a list replaces).
+pub fn merge_yaml(base: &mut serde_yaml::Value, over: &serde_yaml::Value) {
+    match (base, over) {
+        (serde_yaml::Value::Mapping(b), serde_yaml::Value::Mapping(o)) => {
+            for (k, v) in o {
+                match b.get_mut(k) {
+                    Some(slot) if slot.is_mapping() && v.is_mapping() => merge_yaml(slot, v),
+                    _ => {
+                        b.insert(k.clone(), v.clone());
+                    }
+                }
+            }
+        }
+        (b, o) => *b = o.clone(),
+    }
+}
+
+impl AgentConfig {
+    /// The default config with combo `n` (1-10) applied: its overlay from [`COMBOS`].
+    pub fn combo(n: usize) -> Option<Self> {
+        let (_, overlay) = COMBOS.get(n.checked_sub(1)?)?;
+        let mut value = serde_yaml::to_value(AgentConfig::default()).expect("config serialises");
+        merge_yaml(&mut value, &serde_yaml::from_str(overlay).expect("the combos' overlays are YAML"));
+        Some(serde_yaml::from_value(value).expect("the combos' overlays are configs"))
+    }
+
+    /// A preset by name (`combo-08-short-only`, or just `combo-08`).
+    pub fn preset(name: &str) -> Option<Self> {
+        let n = COMBOS.iter().position(|(c, _)| *c == name || c.starts_with(&format!("{name}-")))?;
+        Self::combo(n + 1)
+    }
+
+    /// Is scene imagination needed at all? Not when neither the gate nor Psi reads Fear.
+    pub fn needs_imagination(&self) -> bool {
+        crate::agent::Switches::of(self).imagination
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_by_name_and_number() {
+        assert_eq!(AgentConfig::preset("combo-08").unwrap().ablation.gate, GateMode::ShortOnly);
+        assert_eq!(AgentConfig::preset("combo-10-no-fear-boundary").unwrap().ablation.projection, ProjectionMode::None);
+        assert_eq!(AgentConfig::preset("combo-02").unwrap().beta, 0.0);
+        assert!(AgentConfig::preset("combo-11").is_none());
+        assert_eq!(AgentConfig::combo(1).unwrap(), AgentConfig::default());
+        assert!(!AgentConfig::combo(4).unwrap().needs_imagination());
+    }
+
+    #[test]
+    fn yaml_overrides_reject_unknown_keys() {
+        let c: AgentConfig = serde_yaml::from_str("horizon: 3\nablation: {gate: long_only}\n").unwrap();
+        assert_eq!(c.horizon, 3);
+        assert_eq!(c.ablation.gate, GateMode::LongOnly);
+        assert_eq!(c.candidates, 32);
+        let e = serde_yaml::from_str::<AgentConfig>("horizonn: 3\n").unwrap_err().to_string();
+        assert!(e.contains("horizonn"), "{e}");
+    }
+}
