@@ -1,5 +1,6 @@
-//! The brainsad binary: parse the command line, run it, own the exit code: 0 ok, 1 a run or
-//! the command failed, 2 a usage or spec error (as clap's own), 130 interrupted; output to a
+//! The brainsad binary: parse the command line, run it, own the exit code, from the error's
+//! kind (`brainsad::error::Kind`): 0 ok, 1 runs or the command failed (a data, tool or model
+//! error), 2 a usage or spec error (as clap's own), 130 interrupted; output to a
 //! closed pipe (`brainsad plan spec.yaml | head`) ends the process with 0.
 
 use clap::Parser;
@@ -24,15 +25,12 @@ fn exit_quietly_on_closed_pipe() {
 fn main() {
     exit_quietly_on_closed_pipe();
     let cli = brainsad::cli::Cli::parse();
-    match brainsad::cli::run(cli) {
-        Ok(()) => {}
-        Err(brainsad::Error::Interrupted) => {
+    if let Err(e) = brainsad::cli::run(cli) {
+        if e.kind() == brainsad::error::Kind::Interrupted {
             eprintln!("brainsad: interrupted; completed runs are kept, run the same command again to go on");
-            std::process::exit(130);
-        }
-        Err(e) => {
+        } else {
             eprintln!("brainsad: error: {e}");
-            std::process::exit(e.exit_code());
         }
+        std::process::exit(e.exit_code());
     }
 }

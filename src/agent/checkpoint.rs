@@ -42,8 +42,7 @@ impl Agent {
             }
         }
         let weights = dir.join(WEIGHTS_FILE);
-        candle_core::safetensors::save(&tensors, &weights)
-            .map_err(|e| Error::Model(format!("{}: {e}", weights.display())))?;
+        candle_core::safetensors::save(&tensors, &weights).map_err(|e| Error::checkpoint(&weights, e.to_string()))?;
         let state = AgentState {
             config: self.cfg.clone(),
             lambda: self.long.lambda,
@@ -64,18 +63,18 @@ impl Agent {
     pub fn load(dir: &Path) -> Result<Self> {
         let path = dir.join(STATE_FILE);
         let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
-        let state: AgentState = serde_json::from_str(&text)
-            .map_err(|e| Error::Model(format!("{}: not an agent state: {e}", path.display())))?;
+        let state: AgentState =
+            serde_json::from_str(&text).map_err(|e| Error::checkpoint(&path, format!("not an agent state: {e}")))?;
         let mut agent = Agent::new(state.config.clone(), 0)?;
         let weights = dir.join(WEIGHTS_FILE);
         let tensors = candle_core::safetensors::load(&weights, &candle_core::Device::Cpu)
-            .map_err(|e| Error::Model(format!("{}: {e}", weights.display())))?;
+            .map_err(|e| Error::checkpoint(&weights, e.to_string()))?;
         for p in agent.params() {
             for (name, v) in &p.named {
                 let t = tensors.get(name).ok_or_else(|| {
-                    Error::Model(format!("{}: no tensor '{name}' (a checkpoint of another config?)", weights.display()))
+                    Error::checkpoint(&weights, format!("no tensor '{name}' (a checkpoint of another config?)"))
                 })?;
-                v.set(t).map_err(|e| Error::Model(format!("{}: '{name}': {e}", weights.display())))?;
+                v.set(t).map_err(|e| Error::checkpoint(&weights, format!("'{name}': {e}")))?;
             }
         }
         agent.long.lambda = state.lambda;

@@ -120,7 +120,7 @@ fn rows(v: &[f32], cols: usize) -> CResult<Tensor> {
 
 impl FniRl {
     pub fn new(cfg: FniRlConfig, seed: u64) -> Result<Self> {
-        cfg.validate().map_err(|e| Error::Model(format!("{METHOD} config: {e}")))?;
+        cfg.validate().map_err(|e| Error::Usage(format!("{METHOD} config: {e}")))?;
         let dev = Device::Cpu;
         let mut rng = Rng::new(seed);
         let (s, h) = (OBS_DIM, cfg.hidden);

@@ -81,7 +81,7 @@ impl Default for Schedule {
 impl Schedule {
     /// Updates due after the `steps`-th stored transition.
     pub fn due(&self, steps: usize) -> usize {
-        if steps < self.warmup_steps.max(1) || steps % self.update_every.max(1) != 0 {
+        if steps < self.warmup_steps.max(1) || !steps.is_multiple_of(self.update_every.max(1)) {
             0
         } else {
             self.updates_per_step

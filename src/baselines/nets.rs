@@ -251,7 +251,7 @@ mod tests {
         let out = pol.rsample(&s, &eps).unwrap();
         let a = out.action.flatten_all().unwrap().to_vec1::<f32>().unwrap();
         let lp = out.log_prob.unwrap().to_vec1::<f32>().unwrap();
-        assert!((a[0] - 0.462_117).abs() < 1e-5 && (lp[0] + 1.607_420).abs() < 1e-4, "{a:?} {lp:?}");
+        assert!((a[0] - 0.462_117).abs() < 1e-5 && (lp[0] + 1.607_42).abs() < 1e-4, "{a:?} {lp:?}");
         // FNI-RL's squashing: tanh(0) + e^0 * 0.5 = 0.5, no log-probability.
         let fni = GaussianPolicy { squash: Squash::Mean, ..pol };
         let out = fni.rsample(&s, &eps).unwrap();

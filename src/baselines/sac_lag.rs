@@ -75,7 +75,7 @@ fn row_tensor(v: &[f32], cols: usize) -> CResult<Tensor> {
 
 impl SacLag {
     pub fn new(cfg: SacLagConfig, seed: u64) -> Result<Self> {
-        cfg.validate().map_err(|e| Error::Model(format!("{METHOD} config: {e}")))?;
+        cfg.validate().map_err(|e| Error::Usage(format!("{METHOD} config: {e}")))?;
         let dev = Device::Cpu;
         let mut rng = Rng::new(seed);
         let (s, h) = (OBS_DIM, cfg.hidden);

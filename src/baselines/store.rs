@@ -25,7 +25,7 @@ pub fn save_params(dir: &Path, params: &[&Params]) -> Result<()> {
         }
     }
     let path = dir.join(WEIGHTS_FILE);
-    candle_core::safetensors::save(&tensors, &path).map_err(|e| Error::Model(format!("{}: {e}", path.display())))
+    candle_core::safetensors::save(&tensors, &path).map_err(|e| Error::checkpoint(&path, e.to_string()))
 }
 
 /// Sets every variable of `params` from `dir/weights.safetensors`; a missing or misshapen
@@ -33,16 +33,13 @@ pub fn save_params(dir: &Path, params: &[&Params]) -> Result<()> {
 pub fn load_params(dir: &Path, params: &[&Params]) -> Result<()> {
     let path = dir.join(WEIGHTS_FILE);
     let tensors = candle_core::safetensors::load(&path, &candle_core::Device::Cpu)
-        .map_err(|e| Error::Model(format!("{}: {e}", path.display())))?;
+        .map_err(|e| Error::checkpoint(&path, e.to_string()))?;
     for p in params {
         for (name, v) in &p.named {
             let t = tensors.get(name).ok_or_else(|| {
-                Error::Model(format!(
-                    "{}: no tensor '{name}' (a checkpoint of another method or config?)",
-                    path.display()
-                ))
+                Error::checkpoint(&path, format!("no tensor '{name}' (a checkpoint of another method or config?)"))
             })?;
-            v.set(t).map_err(|e| Error::Model(format!("{}: '{name}': {e}", path.display())))?;
+            v.set(t).map_err(|e| Error::checkpoint(&path, format!("'{name}': {e}")))?;
         }
     }
     Ok(())
@@ -66,15 +63,15 @@ pub fn write_state<T: Serialize>(dir: &Path, method: &str, state: T) -> Result<(
 pub fn read_state<T: DeserializeOwned>(dir: &Path, method: &str) -> Result<T> {
     let path = dir.join(STATE_FILE);
     let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
-    let bad = |e: String| Error::Model(format!("{}: not a {method} checkpoint state: {e}", path.display()));
+    let bad = |e: String| Error::checkpoint(&path, format!("not a {method} checkpoint state: {e}"));
     // The method first, so another method's checkpoint says so rather than listing its keys.
     let json: serde_json::Value = serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
     let found = json.get("method").and_then(|m| m.as_str()).ok_or_else(|| bad("no \"method\" key".into()))?;
     if found != method {
-        return Err(Error::Model(format!(
-            "{}: a '{found}' checkpoint, not '{method}': load it as that method",
-            path.display()
-        )));
+        return Err(Error::checkpoint(
+            &path,
+            format!("a '{found}' checkpoint, not '{method}': load it as that method"),
+        ));
     }
     let tagged: Tagged<T> = serde_json::from_value(json).map_err(|e| bad(e.to_string()))?;
     Ok(tagged.state)

@@ -96,9 +96,9 @@ fn python_comparator(sumo: &Sumo, scene: &PreparedScene, episodes: &[Episode], d
         .arg("--")
         .args(scene.sumo_args(0))
         .output()
-        .map_err(|e| Error::Usage(format!("python3 failed to start: {e}")))?;
+        .map_err(|e| Error::Tool(format!("python3 failed to start: {e}")))?;
     if !out.status.success() {
-        return Err(Error::Usage(format!(
+        return Err(Error::Tool(format!(
             "{} failed: {}",
             script.display(),
             String::from_utf8_lossy(&out.stderr).lines().rev().take(5).collect::<Vec<_>>().join(" | ")
@@ -109,7 +109,7 @@ fn python_comparator(sumo: &Sumo, scene: &PreparedScene, episodes: &[Episode], d
         .lines()
         .rev()
         .find(|l| l.starts_with("RESULT"))
-        .ok_or_else(|| Error::Usage(format!("no RESULT line from {}", script.display())))?;
+        .ok_or_else(|| Error::Tool(format!("no RESULT line from {}", script.display())))?;
     let mut it = line.split_whitespace().skip(1);
     let steps: u64 = it.next().and_then(|s| s.parse().ok()).unwrap_or(0);
     let secs: f64 = it.next().and_then(|s| s.parse().ok()).unwrap_or(f64::NAN);

@@ -49,7 +49,7 @@ pub struct Window {
 }
 
 fn perr(dir: &Path, e: PolarsError) -> Error {
-    Error::Model(format!("{}: {e}", dir.display()))
+    Error::table(dir, e)
 }
 
 fn get(df: &DataFrame, name: &str, i: usize) -> Option<f64> {

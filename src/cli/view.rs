@@ -122,7 +122,7 @@ pub fn view(args: &ViewArgs) -> Result<()> {
             ),
             None => String::new(),
         };
-        return Err(Error::Usage(format!(
+        return Err(Error::Tool(format!(
             "the Rerun viewer is not installed. Install the one matching brainsad's recordings:\n  {}\nthen run this command again{then}",
             install_hint()
         )));
@@ -145,9 +145,9 @@ pub fn view(args: &ViewArgs) -> Result<()> {
     let status = std::process::Command::new(&v)
         .args(&files)
         .status()
-        .map_err(|e| Error::Usage(format!("{} failed to start: {e}", v.display())))?;
+        .map_err(|e| Error::Tool(format!("{} failed to start: {e}", v.display())))?;
     if !status.success() {
-        return Err(Error::Usage(format!("{} exited with {status}", v.display())));
+        return Err(Error::Tool(format!("{} exited with {status}", v.display())));
     }
     Ok(())
 }

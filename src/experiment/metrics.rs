@@ -340,7 +340,7 @@ pub fn compute(steps: &DataFrame, episodes: &DataFrame) -> PolarsResult<Metrics>
 pub fn of_run(dir: &std::path::Path, eval: bool) -> crate::error::Result<RunMetrics> {
     let of = |d: &std::path::Path| -> crate::error::Result<Metrics> {
         let (steps, episodes) = crate::experiment::tables::read_run(d)?;
-        compute(&steps, &episodes).map_err(|e| crate::error::Error::Usage(format!("metrics of {}: {e}", d.display())))
+        compute(&steps, &episodes).map_err(|e| crate::error::Error::data(d, format!("metrics: {e}")))
     };
     Ok(RunMetrics {
         version: METRICS_VERSION,

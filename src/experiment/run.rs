@@ -116,6 +116,12 @@ pub fn failure_class(e: &Error) -> FailureClass {
         | Error::Usage(_)
         | Error::Flag(_)
         | Error::Env(_)
+        | Error::Tool(_)
+        | Error::Data { .. }
+        | Error::Table { .. }
+        | Error::Trace { .. }
+        | Error::Checkpoint { .. }
+        | Error::Tensor(_)
         | Error::Model(_) => FailureClass::Deterministic,
         Error::Interrupted | Error::SweepFailed { .. } => FailureClass::Deterministic,
     }

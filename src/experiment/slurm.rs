@@ -190,11 +190,11 @@ fn shell_quote(s: &str) -> String {
 /// Runs a Slurm command; its stdout, or an error naming the command and what it said.
 fn slurm_cmd(program: &str, args: &[String]) -> Result<String> {
     let out = Command::new(program).args(args).output().map_err(|e| {
-        Error::Usage(format!("{program} could not be started ({e}): the Slurm backend needs Slurm's client commands (sbatch, squeue, scancel) on PATH"))
+        Error::Tool(format!("{program} could not be started ({e}): the Slurm backend needs Slurm's client commands (sbatch, squeue, scancel) on PATH"))
     })?;
     if !out.status.success() {
         let err = String::from_utf8_lossy(&out.stderr);
-        return Err(Error::Usage(format!("{program} {} failed ({}): {}", args.join(" "), out.status, err.trim())));
+        return Err(Error::Tool(format!("{program} {} failed ({}): {}", args.join(" "), out.status, err.trim())));
     }
     Ok(String::from_utf8_lossy(&out.stdout).into_owned())
 }
@@ -205,7 +205,7 @@ fn poll(job: &str) -> Result<Vec<TaskRow>> {
         ["-h", "-t", "all", "-r", "-j", job, "-O", "JobArrayID:40,State:24,Reason:40,exit_code:12"].map(String::from);
     match slurm_cmd("squeue", &args) {
         Ok(text) => Ok(parse_squeue(&text)),
-        Err(Error::Usage(m)) if m.contains("Invalid job id") => Ok(Vec::new()),
+        Err(Error::Tool(m)) if m.contains("Invalid job id") => Ok(Vec::new()),
         Err(e) => Err(e),
     }
 }
@@ -288,7 +288,7 @@ fn submit(
     sb.push(script.to_string_lossy().into_owned());
     let job = slurm_cmd("sbatch", &sb)?.trim().split(';').next().unwrap_or("").to_string();
     if job.is_empty() || !job.chars().all(|c| c.is_ascii_digit()) {
-        return Err(Error::Usage(format!("sbatch --parsable printed `{job}`, not a job id")));
+        return Err(Error::Tool(format!("sbatch --parsable printed `{job}`, not a job id")));
     }
     let job_file = dir.join("job");
     std::fs::write(&job_file, format!("{job}\n")).map_err(|e| Error::io(&job_file, e))?;
@@ -409,7 +409,7 @@ fn follow(
             return Ok(ended.into_iter().map(|e| e.expect("every task ended")).collect());
         }
         if cancelled_at.is_some_and(|t| t.elapsed() > Duration::from_secs(120)) {
-            return Err(Error::Usage(format!(
+            return Err(Error::Tool(format!(
                 "job(s) {} still in the queue 120 s after scancel; see squeue",
                 ours.join(" ")
             )));

@@ -19,7 +19,7 @@ pub const EPISODES_FILE: &str = "episodes.parquet";
 pub const STEPS_DIR: &str = "steps";
 
 fn polars_err(path: &Path, e: PolarsError) -> Error {
-    Error::Model(format!("{}: {e}", path.display()))
+    Error::table(path, e)
 }
 
 /// Column buffers of the current episode's steps.

@@ -87,7 +87,7 @@ fn read_metrics(dir: &Path) -> Result<RunMetrics> {
     let p = dir.join(METRICS);
     let text = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
     serde_json::from_str(&text).map_err(|e| {
-        Error::scene(&p, format!("{e} (recompute it from the run's tables: brainsad report <spec> --recompute)"))
+        Error::data(&p, format!("{e} (recompute it from the run's tables: brainsad report <spec> --recompute)"))
     })
 }
 

@@ -493,7 +493,7 @@ pub fn write_figures(runs: &[PathBuf], out: &Path) -> Result<usize> {
         }
         let p = dir.join(CONFIG);
         let text = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
-        let run: RunSpec = serde_yaml::from_str(&text).map_err(|e| Error::scene(&p, e.to_string()))?;
+        let run: RunSpec = serde_yaml::from_str(&text).map_err(|e| Error::data(&p, e.to_string()))?;
         let v = if run.variant == DEFAULT_VARIANT { String::new() } else { format!(" ({})", run.variant) };
         let label = format!("{}{v}", run.method.label());
         scenes.entry(run.scene.label()).or_default().entry(label).or_default().push(read_round(dir, run.round)?);

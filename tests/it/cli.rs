@@ -36,14 +36,14 @@ fn doctor_names_sumo_and_the_caches() {
 #[test]
 fn an_unknown_scene_lists_the_valid_ones() {
     let (code, _, err) = run_cli(&["scene", "rollout", "Z"]);
-    assert_eq!(code, 1);
+    assert_eq!(code, 2, "a usage error");
     assert!(err.contains("unknown scene 'Z'") && err.contains("\"stress\""), "{err}");
 }
 
 #[test]
 fn a_bad_action_names_the_flag_and_the_form() {
     let (code, _, err) = run_cli(&["scene", "rollout", "A", "--policy", "constant", "--action", "2,0"]);
-    assert_eq!(code, 1);
+    assert_eq!(code, 2, "a usage error");
     assert!(err.contains("--action '2,0'") && err.contains("steer,accel"), "{err}");
 }
 

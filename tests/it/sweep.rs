@@ -156,7 +156,7 @@ fn a_killed_sweep_resumes_without_redoing_completed_runs_and_agrees_with_a_clean
     assert!(out.contains("4 of 4 runs done, 0 failed, 0 missing, 0 with older metrics"), "{out}");
     // A directory is not a spec.
     let (code, _, err) = run_in(&clean, &["report", "results"]);
-    assert_eq!(code, 1);
+    assert_eq!(code, 2, "a usage error");
     assert!(
         err.contains("results: a directory") && err.contains("brainsad report experiments/quickstart.yaml"),
         "{err}"

@@ -100,8 +100,8 @@ pub struct TraceWriter {
     pub live_time: std::time::Duration,
 }
 
-pub(crate) fn rr(e: impl std::fmt::Display) -> Error {
-    Error::Model(format!("rerun: {e}"))
+pub(crate) fn rr(e: impl std::error::Error + Send + Sync + 'static) -> Error {
+    Error::trace(None, e)
 }
 
 /// A recording stream named `name` on `sink`, with the static road, the series' names and
@@ -152,9 +152,7 @@ impl TraceWriter {
             .collect();
         let window = layout::focus_window(net);
         let file = match &targets.file {
-            Some(p) => Some(Arc::new(
-                rerun::sink::FileSink::new(p).map_err(|e| Error::Model(format!("{}: {e}", p.display())))?,
-            )),
+            Some(p) => Some(Arc::new(rerun::sink::FileSink::new(p).map_err(|e| Error::trace(Some(p), e))?)),
             None => None,
         };
         let live = match &targets.live {
@@ -361,11 +359,10 @@ pub(crate) fn strings(a: &dyn rerun::external::arrow::array::Array) -> Vec<Strin
 pub fn recordings(path: &Path) -> Result<Vec<RecordingSummary>> {
     use rerun::external::re_log_encoding::DecoderApp;
     let f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
-    let bad = |e: &dyn std::fmt::Display| Error::Model(format!("{}: {e}", path.display()));
     let mut order: Vec<String> = Vec::new();
     let mut out: std::collections::HashMap<String, RecordingSummary> = Default::default();
     for msg in DecoderApp::decode_lazy(std::io::BufReader::new(f)) {
-        let msg = msg.map_err(|e| bad(&e))?;
+        let msg = msg.map_err(|e| Error::trace(Some(path), e))?;
         let rerun::log::LogMsg::ArrowMsg(store, arrow) = msg else { continue };
         if !store.is_recording() {
             continue;
@@ -375,7 +372,7 @@ pub fn recordings(path: &Path) -> Result<Vec<RecordingSummary>> {
             order.push(key.clone());
         }
         let r = out.entry(key).or_default();
-        let chunk = rerun::log::Chunk::from_arrow_msg(&arrow).map_err(|e| bad(&e))?;
+        let chunk = rerun::log::Chunk::from_arrow_msg(&arrow).map_err(|e| Error::trace(Some(path), e))?;
         let entity = chunk.entity_path().to_string();
         if let Some(group) = entity.strip_prefix("/__properties") {
             for d in chunk.component_descriptors() {
@@ -409,11 +406,10 @@ pub fn blueprint_paths(path: &Path) -> Result<std::collections::BTreeSet<String>
     let f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
     let mut out = std::collections::BTreeSet::new();
     for msg in DecoderApp::decode_lazy(std::io::BufReader::new(f)) {
-        let msg = msg.map_err(|e| Error::Model(format!("{}: {e}", path.display())))?;
+        let msg = msg.map_err(|e| Error::trace(Some(path), e))?;
         if let rerun::log::LogMsg::ArrowMsg(store, arrow) = msg {
             if !store.is_recording() {
-                let chunk = rerun::log::Chunk::from_arrow_msg(&arrow)
-                    .map_err(|e| Error::Model(format!("{}: {e}", path.display())))?;
+                let chunk = rerun::log::Chunk::from_arrow_msg(&arrow).map_err(|e| Error::trace(Some(path), e))?;
                 out.insert(chunk.entity_path().to_string());
             }
         }
