@@ -7,6 +7,7 @@
 
 mod collect;
 pub mod curves;
+mod metric;
 mod paper;
 mod render;
 mod stats;
@@ -17,6 +18,7 @@ use clap::Args;
 
 use crate::error::{Error, Result};
 use crate::experiment::metrics::Metrics;
+pub use metric::Metric;
 
 pub use collect::{Cell, Round};
 pub use render::{render, Rendered};
@@ -52,59 +54,9 @@ pub struct ReportArgs {
     pub select: crate::experiment::sweep::Selection,
 }
 
-/// A metric as the report shows it.
-pub struct MetricDef {
-    pub key: &'static str,
-    /// Column header, with the unit.
-    pub header: &'static str,
-    pub decimals: usize,
-    pub get: fn(&Metrics) -> Option<f64>,
-}
-
-pub const METRIC_DEFS: &[MetricDef] = &[
-    MetricDef { key: "TCT", header: "TCT (s)", decimals: 2, get: |m| m.tct },
-    MetricDef { key: "RECT", header: "RECT (s)", decimals: 4, get: |m| m.rect },
-    MetricDef { key: "unrecovered", header: "unrecovered spells (%)", decimals: 1, get: |m| m.rect_unrecovered },
-    MetricDef { key: "crashed spells", header: "spells ending in a crash (%)", decimals: 1, get: |m| m.rect_crashed },
-    MetricDef { key: "SR", header: "SR (%)", decimals: 2, get: |m| Some(m.sr) },
-    MetricDef { key: "CR", header: "CR (%)", decimals: 2, get: |m| Some(m.collision_rate) },
-    MetricDef { key: "off-road", header: "off-road (%)", decimals: 2, get: |m| Some(m.off_road_rate) },
-    MetricDef { key: "timeout", header: "timeout (%)", decimals: 2, get: |m| Some(m.timeout_rate) },
-    MetricDef { key: "Reward", header: "Reward", decimals: 2, get: |m| Some(m.reward) },
-    MetricDef { key: "SLC", header: "SLC (%)", decimals: 2, get: |m| Some(m.slc) },
-    MetricDef { key: "Comfortable", header: "Comfortable (%)", decimals: 2, get: |m| m.comfortable },
-    MetricDef { key: "Median-TTC", header: "Median-TTC (s)", decimals: 4, get: |m| m.median_ttc },
-    MetricDef {
-        key: "no approach",
-        header: "no approaching neighbour (% of steps)",
-        decimals: 1,
-        get: |m| m.no_approach,
-    },
-    MetricDef { key: "short-term", header: "short-term share (% of steps)", decimals: 1, get: |m| m.short_share },
-    MetricDef {
-        key: "Median-TTC (conflicts)",
-        header: "median predicted TTC, conflict steps (s)",
-        decimals: 4,
-        get: |m| m.conflict_median_ttc,
-    },
-    MetricDef { key: "no conflict", header: "no predicted conflict (% of steps)", decimals: 1, get: |m| m.no_conflict },
-    MetricDef { key: "RECT (conflicts)", header: "RECT on predicted TTC (s)", decimals: 4, get: |m| m.conflict_rect },
-    MetricDef {
-        key: "unrecovered (conflicts)",
-        header: "its unrecovered spells (%)",
-        decimals: 1,
-        get: |m| m.conflict_rect_unrecovered,
-    },
-];
-
-pub fn metric_def(key: &str) -> &'static MetricDef {
-    METRIC_DEFS.iter().find(|d| d.key == key).unwrap_or_else(|| panic!("no metric {key}"))
-}
-
 /// A metric over a cell's rounds (training or evaluation).
-pub fn summarize(rounds: &[&Metrics], key: &str) -> Option<Summary> {
-    let get = metric_def(key).get;
-    Summary::of(&rounds.iter().filter_map(|m| get(m)).collect::<Vec<_>>())
+pub fn summarize(rounds: &[&Metrics], metric: Metric) -> Option<Summary> {
+    Summary::of(&rounds.iter().filter_map(|m| metric.of(m)).collect::<Vec<_>>())
 }
 
 pub fn report(args: &ReportArgs) -> Result<()> {

@@ -3,6 +3,8 @@
 
 use std::collections::BTreeMap;
 
+use super::Metric;
+
 const PAPER: &[(u32, &str)] = &[
     (1, include_str!("../../baselines/paper/table1.csv")),
     (2, include_str!("../../baselines/paper/table2.csv")),
@@ -52,8 +54,8 @@ impl Paper {
         v
     }
 
-    pub fn value(&self, table: u32, row: &str, metric: &str) -> Option<(f64, f64)> {
-        self.cells.get(&(table, row.to_string(), metric.to_string())).copied()
+    pub fn value(&self, table: u32, row: &str, metric: Metric) -> Option<(f64, f64)> {
+        self.cells.get(&(table, row.to_string(), metric.name().to_string())).copied()
     }
 }
 
@@ -63,23 +65,24 @@ pub struct TableDef {
     pub scene: &'static str,
     pub title: &'static str,
     /// The paper's metrics, in its order.
-    pub metrics: &'static [&'static str],
+    pub metrics: &'static [Metric],
 }
 
-const ALL: &[&str] = &["TCT", "RECT", "SR", "Reward", "SLC", "Comfortable", "Median-TTC"];
+const ALL: &[Metric] =
+    &[Metric::Tct, Metric::Rect, Metric::Sr, Metric::Reward, Metric::Slc, Metric::Comfortable, Metric::MedianTtc];
 
 pub const TABLES: &[TableDef] = &[
     TableDef {
         number: 1,
         scene: "A",
         title: "Table 1: ablations on scene A",
-        metrics: &["TCT", "SR", "Reward", "SLC", "Comfortable"],
+        metrics: &[Metric::Tct, Metric::Sr, Metric::Reward, Metric::Slc, Metric::Comfortable],
     },
     TableDef {
         number: 2,
         scene: "B",
         title: "Table 2: ablations on scene B",
-        metrics: &["TCT", "SR", "Reward", "SLC", "Comfortable"],
+        metrics: &[Metric::Tct, Metric::Sr, Metric::Reward, Metric::Slc, Metric::Comfortable],
     },
     TableDef { number: 3, scene: "B", title: "Table 3: comparison on scene B", metrics: ALL },
     TableDef { number: 4, scene: "C", title: "Table 4: comparison on scene C", metrics: ALL },
@@ -123,7 +126,7 @@ mod tests {
     #[test]
     fn the_paper_tables_parse_and_full_maps_to_the_papers_own_row() {
         let p = Paper::load();
-        assert_eq!(p.value(1, "1", "TCT"), Some((28.50, 0.10)));
+        assert_eq!(p.value(1, "1", Metric::Tct), Some((28.50, 0.10)));
         assert_eq!(p.rows_of(1).len(), 10);
         assert_eq!(p.rows.get(&(3, "15".to_string())).map(String::as_str), Some("Brain-SAD (Ours)"));
         assert_eq!(paper_row(3, FULL).as_deref(), Some("15"));

@@ -12,7 +12,7 @@ use serde_json::{json, Value};
 
 use super::collect::{cells, Cell};
 use super::paper::{holds, paper_row, Paper, TableDef, FULL, TABLES};
-use super::{metric_def, summarize, Summary};
+use super::{summarize, Metric, Summary};
 use crate::error::Result;
 use crate::experiment::metrics::{Metrics, METRICS_VERSION};
 use crate::experiment::provenance::{build_dirty, short, BUILD_COMMIT};
@@ -28,48 +28,26 @@ pub struct Rendered {
 }
 
 /// Our columns for a paper table: its metrics, each followed by what it hides.
-fn our_columns(paper_metrics: &[&'static str]) -> Vec<&'static str> {
-    let mut v = Vec::new();
-    for m in paper_metrics {
-        v.push(*m);
-        match *m {
-            "RECT" => v.push("unrecovered"),
-            "SR" => v.extend(["CR", "off-road", "timeout"]),
-            "Median-TTC" => v.push("no approach"),
-            _ => {}
-        }
-    }
-    v
+fn our_columns(paper_metrics: &[Metric]) -> Vec<Metric> {
+    paper_metrics.iter().flat_map(|m| std::iter::once(*m).chain(m.companions().iter().copied())).collect()
 }
 
-const OTHER_COLUMNS: &[&str] = &[
-    "TCT",
-    "RECT",
-    "unrecovered",
-    "SR",
-    "CR",
-    "off-road",
-    "timeout",
-    "Reward",
-    "SLC",
-    "Comfortable",
-    "Median-TTC",
-    "no approach",
+use Metric::*;
+const OTHER_COLUMNS: &[Metric] =
+    &[Tct, Rect, Unrecovered, Sr, Cr, OffRoad, Timeout, Reward, Slc, Comfortable, MedianTtc, NoApproach];
+const DIFF_COLUMNS: &[Metric] = &[Tct, Rect, Sr, Cr, OffRoad, Timeout, Reward, Slc, Comfortable, MedianTtc];
+const TTC_COLUMNS: &[Metric] = &[
+    MedianTtc,
+    NoApproach,
+    Rect,
+    Unrecovered,
+    CrashedSpells,
+    MedianTtcConflicts,
+    NoConflict,
+    RectConflicts,
+    UnrecoveredConflicts,
 ];
-const DIFF_COLUMNS: &[&str] =
-    &["TCT", "RECT", "SR", "CR", "off-road", "timeout", "Reward", "SLC", "Comfortable", "Median-TTC"];
-const TTC_COLUMNS: &[&str] = &[
-    "Median-TTC",
-    "no approach",
-    "RECT",
-    "unrecovered",
-    "crashed spells",
-    "Median-TTC (conflicts)",
-    "no conflict",
-    "RECT (conflicts)",
-    "unrecovered (conflicts)",
-];
-const OUTCOME_COLUMNS: &[&str] = &["SR", "CR", "off-road", "timeout", "short-term", "Reward", "TCT", "Median-TTC"];
+const OUTCOME_COLUMNS: &[Metric] = &[Sr, Cr, OffRoad, Timeout, ShortTerm, Reward, Tct, MedianTtc];
 
 fn train(c: &Cell) -> Vec<&Metrics> {
     c.rounds.iter().map(|r| &r.train).collect()
@@ -78,8 +56,8 @@ fn eval(c: &Cell) -> Vec<&Metrics> {
     c.rounds.iter().filter_map(|r| r.eval.as_ref()).collect()
 }
 
-fn show(s: Option<Summary>, key: &str, rounds: usize) -> String {
-    s.map(|s| s.show(metric_def(key).decimals, false, rounds)).unwrap_or_else(|| "–".into())
+fn show(s: Option<Summary>, metric: Metric, rounds: usize) -> String {
+    s.map(|s| s.show(metric.decimals(), false, rounds)).unwrap_or_else(|| "–".into())
 }
 
 fn header(md: &mut String, cols: &[String]) {
@@ -108,8 +86,8 @@ fn summary_json(s: &Option<Summary>) -> Value {
 
 fn metrics_json(rounds: &[&Metrics]) -> Value {
     let mut o = serde_json::Map::new();
-    for d in super::METRIC_DEFS {
-        o.insert(d.key.into(), summary_json(&summarize(rounds, d.key)));
+    for m in Metric::ALL {
+        o.insert(m.name().into(), summary_json(&summarize(rounds, m)));
     }
     Value::Object(o)
 }
@@ -118,7 +96,7 @@ fn metrics_json(rounds: &[&Metrics]) -> Value {
 fn paper_table(md: &mut String, csv: &mut String, t: &TableDef, cs: &[&Cell], paper: &Paper) -> Vec<Value> {
     let ours = our_columns(t.metrics);
     let mut cols: Vec<String> = vec!["method".into(), "runs".into()];
-    cols.extend(ours.iter().map(|k| metric_def(k).header.to_string()));
+    cols.extend(ours.iter().map(|k| k.header().to_string()));
     cols.push("‖ the paper's row".into());
     cols.extend(t.metrics.iter().map(|k| format!("paper {k}")));
     let _ = writeln!(md, "\n## {}\n", t.title);
@@ -129,8 +107,8 @@ fn paper_table(md: &mut String, csv: &mut String, t: &TableDef, cs: &[&Cell], pa
             .iter()
             .map(|k| {
                 row.as_ref()
-                    .and_then(|r| paper.value(t.number, r, k))
-                    .map(|(m, s)| format!("{m:.d$} ± {s:.d$}", d = metric_def(k).decimals))
+                    .and_then(|r| paper.value(t.number, r, *k))
+                    .map(|(m, s)| format!("{m:.d$} ± {s:.d$}", d = k.decimals()))
                     .unwrap_or_else(|| "–".into())
             })
             .collect()
@@ -143,7 +121,7 @@ fn paper_table(md: &mut String, csv: &mut String, t: &TableDef, cs: &[&Cell], pa
         }
         let rounds = train(c);
         let mut line = vec![c.label(), c.runs()];
-        line.extend(ours.iter().map(|k| show(summarize(&rounds, k), k, c.done)));
+        line.extend(ours.iter().map(|k| show(summarize(&rounds, *k), *k, c.done)));
         let name = row
             .as_ref()
             .and_then(|r| paper.rows.get(&(t.number, r.clone())))
@@ -153,7 +131,7 @@ fn paper_table(md: &mut String, csv: &mut String, t: &TableDef, cs: &[&Cell], pa
         line.extend(paper_cells(&row));
         let _ = writeln!(md, "| {} |", line.join(" | "));
         for k in &ours {
-            let p = row.as_ref().and_then(|r| paper.value(t.number, r, k));
+            let p = row.as_ref().and_then(|r| paper.value(t.number, r, *k));
             let (pm, ps) = p.map(|(m, s)| (m.to_string(), s.to_string())).unwrap_or_default();
             let _ = writeln!(
                 csv,
@@ -168,7 +146,7 @@ fn paper_table(md: &mut String, csv: &mut String, t: &TableDef, cs: &[&Cell], pa
                 c.missing,
                 c.outdated,
                 k,
-                csv_summary(&summarize(&rounds, k)),
+                csv_summary(&summarize(&rounds, *k)),
                 row.clone().unwrap_or_default(),
                 pm,
                 ps
@@ -183,7 +161,7 @@ fn paper_table(md: &mut String, csv: &mut String, t: &TableDef, cs: &[&Cell], pa
         line.extend(paper_cells(&Some(no.clone())));
         let _ = writeln!(md, "| {} |", line.join(" | "));
         for k in t.metrics {
-            if let Some((m, s)) = paper.value(t.number, &no, k) {
+            if let Some((m, s)) = paper.value(t.number, &no, *k) {
                 let _ = writeln!(csv, "{},{},,,0,0,0,0,0,{k},0,,,,,{no},{m},{s}", t.number, t.scene);
             }
         }
@@ -196,7 +174,7 @@ fn paper_table(md: &mut String, csv: &mut String, t: &TableDef, cs: &[&Cell], pa
                 .metrics
                 .iter()
                 .filter_map(|k| {
-                    paper.value(t.number, &no, k).map(|(m, s)| (k.to_string(), json!({"mean": m, "std": s})))
+                    paper.value(t.number, &no, *k).map(|(m, s)| (k.to_string(), json!({"mean": m, "std": s})))
                 })
                 .collect();
             json!({"row": no, "method": name, "values": vals})
@@ -236,21 +214,21 @@ fn differences(md: &mut String, csv: &mut String, all: &[Cell]) -> Vec<DiffJson>
         let v = if full.variant == DEFAULT_VARIANT { String::new() } else { format!(", variant {}", full.variant) };
         let _ = writeln!(md, "\n### Scene {}{v}\n", full.scene);
         let mut cols: Vec<String> = vec!["method − FULL".into(), "pairs".into()];
-        cols.extend(DIFF_COLUMNS.iter().map(|k| format!("Δ {}", metric_def(k).header)));
+        cols.extend(DIFF_COLUMNS.iter().map(|k| format!("Δ {}", k.header())));
         header(md, &cols);
         for c in others {
-            let seeds = |cell: &Cell, k: &str| -> Vec<(u64, Option<f64>)> {
-                cell.rounds.iter().map(|r| (r.seed, (metric_def(k).get)(&r.train))).collect()
+            let seeds = |cell: &Cell, k: Metric| -> Vec<(u64, Option<f64>)> {
+                cell.rounds.iter().map(|r| (r.seed, k.of(&r.train))).collect()
             };
             let pairs = c.rounds.iter().filter(|r| full.rounds.iter().any(|f| f.seed == r.seed)).count();
             let mut line = vec![c.method.clone(), pairs.to_string()];
             for k in DIFF_COLUMNS {
-                let d = super::paired(&seeds(c, k), &seeds(full, k));
+                let d = super::paired(&seeds(c, *k), &seeds(full, *k));
                 let s = Summary::of(&d);
                 line.push(match &s {
                     None => "–".into(),
-                    Some(s) if s.excludes_zero() => format!("**{}**", s.show(metric_def(k).decimals, true, pairs)),
-                    Some(s) => s.show(metric_def(k).decimals, true, pairs),
+                    Some(s) if s.excludes_zero() => format!("**{}**", s.show(k.decimals(), true, pairs)),
+                    Some(s) => s.show(k.decimals(), true, pairs),
                 });
                 if let Some(s) = s {
                     let (lo, hi) = s.ci().map(|(a, b)| (a.to_string(), b.to_string())).unwrap_or_default();
@@ -286,7 +264,7 @@ fn differences(md: &mut String, csv: &mut String, all: &[Cell]) -> Vec<DiffJson>
 fn plain_table(
     md: &mut String,
     cs: &[&Cell],
-    columns: &[&str],
+    columns: &[Metric],
     phase: fn(&Cell) -> Vec<&Metrics>,
     with_phase: Option<&str>,
 ) {
@@ -299,7 +277,7 @@ fn plain_table(
         if let Some(p) = with_phase {
             line.push(p.to_string());
         }
-        line.extend(columns.iter().map(|k| show(summarize(&rounds, k), k, rounds.len())));
+        line.extend(columns.iter().map(|k| show(summarize(&rounds, *k), *k, rounds.len())));
         let _ = writeln!(md, "| {} |", line.join(" | "));
     }
 }
@@ -336,7 +314,7 @@ pub fn render(spec_path: &Path, results: &Path, planned: &[PlannedRun]) -> Resul
     if !other.is_empty() {
         md.push_str("\n## Cells no paper table holds\n\n");
         let mut cols: Vec<String> = vec!["scene".into(), "method".into(), "runs".into()];
-        cols.extend(OTHER_COLUMNS.iter().map(|k| metric_def(k).header.to_string()));
+        cols.extend(OTHER_COLUMNS.iter().map(|k| k.header().to_string()));
         header(&mut md, &cols);
         plain_table(&mut md, &other, OTHER_COLUMNS, train, None);
     }
@@ -345,12 +323,12 @@ pub fn render(spec_path: &Path, results: &Path, planned: &[PlannedRun]) -> Resul
     let refs: Vec<&Cell> = all.iter().collect();
     md.push_str("\n## TTC: the two definitions side by side\n\nMedian-TTC and RECT (the tables') use the line-of-sight TTC of eq (12), dist / closing speed to the approaching sector neighbours, on the steps that have one; the predicted TTC (the environment's, the cost's) counts only vehicles whose boxes would touch the ego's within 8 s. Unrecovered: spells still open when the episode ended; crashed: those that ended in a collision. docs/metrics.md.\n\n");
     let mut cols: Vec<String> = vec!["scene".into(), "method".into(), "runs".into()];
-    cols.extend(TTC_COLUMNS.iter().map(|k| metric_def(k).header.to_string()));
+    cols.extend(TTC_COLUMNS.iter().map(|k| k.header().to_string()));
     header(&mut md, &cols);
     plain_table(&mut md, &refs, TTC_COLUMNS, train, None);
     md.push_str("\n## Training and evaluation\n\nTraining: all episodes of the round (the tables above). Evaluation: the frozen policy (mean action, no learning) on seeds disjoint from training, after the round. Rates in % of episodes.\n\n");
     let mut cols: Vec<String> = vec!["scene".into(), "method".into(), "runs".into(), "phase".into()];
-    cols.extend(OUTCOME_COLUMNS.iter().map(|k| metric_def(k).header.to_string()));
+    cols.extend(OUTCOME_COLUMNS.iter().map(|k| k.header().to_string()));
     header(&mut md, &cols);
     for c in &refs {
         plain_table(&mut md, &[c], OUTCOME_COLUMNS, train, Some("train"));
@@ -399,8 +377,8 @@ pub fn render(spec_path: &Path, results: &Path, planned: &[PlannedRun]) -> Resul
     let mut cells_json = Vec::new();
     for c in &all {
         for (phase, rounds) in [("train", train(c)), ("eval", eval(c))] {
-            for d in super::METRIC_DEFS {
-                let s = summarize(&rounds, d.key);
+            for m in Metric::ALL {
+                let s = summarize(&rounds, m);
                 let _ = writeln!(
                     csv_cells,
                     "{},{},{},{},{},{},{},{},{phase},{},{}",
@@ -412,7 +390,7 @@ pub fn render(spec_path: &Path, results: &Path, planned: &[PlannedRun]) -> Resul
                     c.failed,
                     c.missing,
                     c.outdated,
-                    d.key,
+                    m.name(),
                     csv_summary(&s)
                 );
             }
