@@ -22,43 +22,67 @@ fn polars_err(path: &Path, e: PolarsError) -> Error {
     Error::table(path, e)
 }
 
-/// Column buffers of the current episode's steps.
-#[derive(Default)]
-struct StepColumns {
-    episode: Vec<u32>,
-    step: Vec<u32>,
-    time: Vec<f64>,
-    x: Vec<f64>,
-    y: Vec<f64>,
-    heading: Vec<f64>,
-    speed: Vec<f64>,
-    speed_limit: Vec<f64>,
-    accel: Vec<f64>,
-    min_ttc: Vec<f64>,
-    /// Per sector (observation order): the neighbour's box gap and closing speed (the metrics'
-    /// line-of-sight TTC); an empty sector reads the sensing radius and 0.
-    sector_dist: [Vec<f64>; N_SECTORS],
-    sector_closing: [Vec<f64>; N_SECTORS],
-    collision: Vec<bool>,
-    reward: Vec<f64>,
-    cost: Vec<f64>,
-    steer: Vec<f64>,
-    accel_cmd: Vec<f64>,
-    fear: Vec<Option<f64>>,
-    ne: Vec<Option<f64>>,
-    serotonin: Vec<Option<f64>>,
-    gate: Vec<Option<f64>>,
-    long: Vec<Option<bool>>,
-    risk_steer: Vec<Option<f64>>,
-    risk_accel: Vec<Option<f64>>,
-    brake_bound: Vec<Option<f64>>,
-    lambda: Vec<Option<f64>>,
-    eta: Vec<Option<f64>>,
-    weight_entropy: Vec<Option<f64>>,
-    /// A policy's own named signals ([`Decision::signals`]), one column each, None on the
-    /// steps that did not report it.
-    signals: Vec<(&'static str, Vec<Option<f64>>)>,
+/// The steps table's fixed columns, written once: each column's name (the field), its type, and
+/// the value a step gives it (from the episode `ep`, the step index `n`, the policy's decision
+/// `d` and the transition `t`). The macro makes the column buffers, the push of one step and the
+/// Polars columns in this order; the sector columns and the policies' own signals follow them.
+macro_rules! step_columns {
+    (|$ep:ident, $n:ident, $d:ident, $t:ident| { $($name:ident: $ty:ty = $value:expr,)* }) => {
+        /// Column buffers of the current episode's steps.
+        #[derive(Default)]
+        struct StepColumns {
+            $($name: Vec<$ty>,)*
+            /// Per sector (observation order): the neighbour's box gap and closing speed (the
+            /// metrics' line-of-sight TTC); an empty sector reads the sensing radius and 0.
+            sector_dist: [Vec<f64>; N_SECTORS],
+            sector_closing: [Vec<f64>; N_SECTORS],
+            /// A policy's own named signals ([`Decision::signals`]), one column each, None on
+            /// the steps that did not report it.
+            signals: Vec<(&'static str, Vec<Option<f64>>)>,
+        }
+
+        impl StepColumns {
+            fn push_fixed(&mut self, $ep: u32, $n: u32, $d: &Decision, $t: &Transition) {
+                $(self.$name.push($value);)*
+            }
+            fn fixed_columns(&mut self) -> Vec<Column> {
+                vec![$(Column::new(stringify!($name).into(), std::mem::take(&mut self.$name)),)*]
+            }
+        }
+    };
 }
+
+step_columns!(|ep, n, d, t| {
+    episode: u32 = ep,
+    step: u32 = n,
+    time: f64 = t.info.time,
+    x: f64 = t.info.ego.x,
+    y: f64 = t.info.ego.y,
+    heading: f64 = t.info.ego.heading,
+    speed: f64 = t.info.ego.speed,
+    speed_limit: f64 = t.info.speed_limit,
+    accel: f64 = t.info.ego_accel,
+    min_ttc: f64 = t.info.min_ttc,
+    collision: bool = t.info.collision,
+    reward: f64 = t.reward,
+    cost: f64 = t.cost,
+    steer: f64 = d.action[0] as f64,
+    accel_cmd: f64 = d.action[1] as f64,
+    fear: Option<f64> = d.trace.as_ref().map(|x| x.fear),
+    ne: Option<f64> = d.trace.as_ref().map(|x| x.ne),
+    serotonin: Option<f64> = d.trace.as_ref().map(|x| x.serotonin),
+    gate: Option<f64> = d.trace.as_ref().map(|x| x.gate),
+    long: Option<bool> = d.trace.as_ref().map(|x| x.is_long()),
+    risk_steer: Option<f64> = d.trace.as_ref().and_then(|x| x.risk_action()).map(|a| a[0] as f64),
+    risk_accel: Option<f64> = d.trace.as_ref().and_then(|x| x.risk_action()).map(|a| a[1] as f64),
+    brake_bound: Option<f64> = d.trace.as_ref().and_then(|x| x.brake_bound()),
+    lambda: Option<f64> = d.trace.as_ref().map(|x| x.lambda),
+    eta: Option<f64> = d.trace.as_ref().map(|x| x.eta),
+    weight_entropy: Option<f64> = d.trace.as_ref().and_then(|x| match &x.policy {
+        PolicyStep::Long { weight_entropy, .. } => Some(*weight_entropy),
+        PolicyStep::Short { .. } => None,
+    }),
+});
 
 /// Records a run's steps and episodes into `dir`.
 pub struct TableWriter {
@@ -79,42 +103,12 @@ impl TableWriter {
     }
 
     pub fn step(&mut self, episode: u32, step: u32, d: &Decision, t: &Transition) {
-        let (action, trace) = (d.action, d.trace.as_ref());
         let c = &mut self.steps;
-        let i = &t.info;
-        c.episode.push(episode);
-        c.step.push(step);
-        c.time.push(i.time);
-        c.x.push(i.ego.x);
-        c.y.push(i.ego.y);
-        c.heading.push(i.ego.heading);
-        c.speed.push(i.ego.speed);
-        c.speed_limit.push(i.speed_limit);
-        c.accel.push(i.ego_accel);
-        c.min_ttc.push(i.min_ttc);
-        for (k, n) in i.neighbours.iter().enumerate() {
+        c.push_fixed(episode, step, d, t);
+        for (k, n) in t.info.neighbours.iter().enumerate() {
             c.sector_dist[k].push(n.dist);
             c.sector_closing[k].push(n.closing_speed);
         }
-        c.collision.push(i.collision);
-        c.reward.push(t.reward);
-        c.cost.push(t.cost);
-        c.steer.push(action[0] as f64);
-        c.accel_cmd.push(action[1] as f64);
-        c.fear.push(trace.map(|x| x.fear));
-        c.ne.push(trace.map(|x| x.ne));
-        c.serotonin.push(trace.map(|x| x.serotonin));
-        c.gate.push(trace.map(|x| x.gate));
-        c.long.push(trace.map(|x| x.is_long()));
-        c.risk_steer.push(trace.and_then(|x| x.risk_action()).map(|a| a[0] as f64));
-        c.risk_accel.push(trace.and_then(|x| x.risk_action()).map(|a| a[1] as f64));
-        c.brake_bound.push(trace.and_then(|x| x.brake_bound()));
-        c.lambda.push(trace.map(|x| x.lambda));
-        c.eta.push(trace.map(|x| x.eta));
-        c.weight_entropy.push(trace.and_then(|x| match &x.policy {
-            PolicyStep::Long { weight_entropy, .. } => Some(*weight_entropy),
-            PolicyStep::Short { .. } => None,
-        }));
         let rows = c.episode.len();
         for (name, v) in &d.signals {
             let i = match c.signals.iter().position(|(n, _)| n == name) {
@@ -133,36 +127,9 @@ impl TableWriter {
 
     /// Writes the finished episode's steps and the episodes table.
     pub fn end_episode(&mut self, stats: &EpisodeStats) -> Result<()> {
-        let c = std::mem::take(&mut self.steps);
+        let mut c = std::mem::take(&mut self.steps);
         let height = c.episode.len();
-        let mut columns = vec![
-            Column::new("episode".into(), c.episode),
-            Column::new("step".into(), c.step),
-            Column::new("time".into(), c.time),
-            Column::new("x".into(), c.x),
-            Column::new("y".into(), c.y),
-            Column::new("heading".into(), c.heading),
-            Column::new("speed".into(), c.speed),
-            Column::new("speed_limit".into(), c.speed_limit),
-            Column::new("accel".into(), c.accel),
-            Column::new("min_ttc".into(), c.min_ttc),
-            Column::new("collision".into(), c.collision),
-            Column::new("reward".into(), c.reward),
-            Column::new("cost".into(), c.cost),
-            Column::new("steer".into(), c.steer),
-            Column::new("accel_cmd".into(), c.accel_cmd),
-            Column::new("fear".into(), c.fear),
-            Column::new("ne".into(), c.ne),
-            Column::new("serotonin".into(), c.serotonin),
-            Column::new("gate".into(), c.gate),
-            Column::new("long".into(), c.long),
-            Column::new("risk_steer".into(), c.risk_steer),
-            Column::new("risk_accel".into(), c.risk_accel),
-            Column::new("brake_bound".into(), c.brake_bound),
-            Column::new("lambda".into(), c.lambda),
-            Column::new("eta".into(), c.eta),
-            Column::new("weight_entropy".into(), c.weight_entropy),
-        ];
+        let mut columns = c.fixed_columns();
         for (k, (d, v)) in c.sector_dist.into_iter().zip(c.sector_closing).enumerate() {
             columns.push(Column::new(format!("{}_dist", SECTORS[k]).into(), d));
             columns.push(Column::new(format!("{}_closing", SECTORS[k]).into(), v));
