@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 use crate::agent::config::AgentConfig;
 use crate::agent::nets::Normaliser;
 use crate::agent::Agent;
+use crate::env::observation::OBS_DIM;
 use crate::error::{Error, Result};
 use crate::rng::Rng;
 
@@ -65,6 +66,19 @@ impl Agent {
         let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
         let state: AgentState =
             serde_json::from_str(&text).map_err(|e| Error::checkpoint(&path, format!("not an agent state: {e}")))?;
+        // The state's size changed (27 -> 29 numbers, docs/environment.md): an older agent's
+        // networks cannot read today's observations, and candle would only say "shape mismatch".
+        let dim = state.normaliser.mean.len();
+        if dim != OBS_DIM {
+            return Err(Error::checkpoint(
+                &path,
+                format!(
+                    "written for a {dim}-number state; this brainsad's state has {OBS_DIM} numbers \
+                     (docs/environment.md): train a new agent, or load this one with the binary that wrote it \
+                     (the run's provenance.json names its commit)"
+                ),
+            ));
+        }
         let mut agent = Agent::new(state.config.clone(), 0)?;
         let weights = dir.join(WEIGHTS_FILE);
         let tensors = candle_core::safetensors::load(&weights, &candle_core::Device::Cpu)

@@ -618,6 +618,16 @@ fn a_checkpoint_restores_weights_and_state() {
     let (_, t1) = agent.act(&obs, 6.0).unwrap();
     let (_, t2) = loaded.act(&obs, 6.0).unwrap();
     assert_eq!((t1.fear, t1.gate, t1.is_long()), (t2.fear, t2.gate, t2.is_long()));
+    // A checkpoint of an older, smaller state is refused with the sizes and the fix.
+    let state_file = dir.join("agent_state.json");
+    let mut state: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&state_file).unwrap()).unwrap();
+    state["normaliser"] = serde_json::json!({"mean": vec![0.0; 27], "std": vec![1.0; 27]});
+    std::fs::write(&state_file, state.to_string()).unwrap();
+    let err = Agent::load(&dir).err().unwrap().to_string();
+    assert!(
+        err.contains("agent_state.json") && err.contains("27-number state") && err.contains("train a new agent"),
+        "{err}"
+    );
     // A damaged checkpoint names the file.
     std::fs::write(dir.join("agent_state.json"), "{}").unwrap();
     let err = Agent::load(&dir).err().unwrap().to_string();
