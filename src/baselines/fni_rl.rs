@@ -36,7 +36,7 @@ use serde::{Deserialize, Serialize};
 
 use super::config::{FniRlConfig, PenaltyHorizon};
 use super::losses::{beta_loss, ensemble_gaussian_nll, fni_actor_loss, fni_td_targets, rollout_fear, smbpo_penalty};
-use super::nets::{GaussianPolicy, Squash, WorldModel};
+use super::nets::{rows, GaussianPolicy, Squash, WorldModel};
 use super::replay::{Replay, StateRing, Step};
 use super::{adam, normals, store, value, values, Learner, Named};
 use crate::agent::losses::{bce_with_logits, ensemble_mse};
@@ -112,10 +112,6 @@ pub struct FniRlState {
     pub episode: u32,
     pub last_safe_steps: usize,
     pub rng: Rng,
-}
-
-fn rows(v: &[f32], cols: usize) -> CResult<Tensor> {
-    Tensor::from_slice(v, (v.len() / cols, cols), &Device::Cpu)
 }
 
 impl FniRl {

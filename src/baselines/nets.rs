@@ -43,6 +43,11 @@ pub fn critics(
     Ok(Critics { net: ensemble_mlp(p, name, n, &[s + a, hidden, hidden, 1], rng, dev)? })
 }
 
+/// Back-to-back rows of `cols` numbers as a [rows, cols] tensor on the CPU.
+pub fn rows(v: &[f32], cols: usize) -> Result<Tensor> {
+    Tensor::from_slice(v, (v.len() / cols, cols), &Device::Cpu)
+}
+
 /// softplus(x) = max(x, 0) + log(1 + exp(-|x|)), stable for large |x|.
 pub fn softplus(x: &Tensor) -> Result<Tensor> {
     x.relu()? + (x.abs()?.neg()?.exp()? + 1.0)?.log()?

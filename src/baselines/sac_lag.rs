@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 
 use super::config::SacLagConfig;
 use super::losses::{alpha_loss, discounted_budget, lambda_loss, sac_lag_actor_loss, soft_td_targets};
-use super::nets::{GaussianPolicy, Squash};
+use super::nets::{rows, GaussianPolicy, Squash};
 use super::replay::{Replay, Step};
 use super::{adam, normals, store, value, values, Learner, Named};
 use crate::agent::losses::{ensemble_mse, td_targets};
@@ -67,10 +67,6 @@ pub struct SacLagState {
     pub updates: usize,
     pub episode: u32,
     pub rng: Rng,
-}
-
-fn row_tensor(v: &[f32], cols: usize) -> CResult<Tensor> {
-    Tensor::from_slice(v, (v.len() / cols, cols), &Device::Cpu)
 }
 
 impl SacLag {
@@ -155,7 +151,7 @@ impl SacLag {
     pub fn update_once(&mut self) -> Result<Named> {
         let b = self.replay.sample(self.cfg.batch_size, &mut self.rng);
         let n = b.len;
-        let (s, a, s2) = (row_tensor(&b.s, OBS_DIM)?, row_tensor(&b.a, A)?, row_tensor(&b.s_next, OBS_DIM)?);
+        let (s, a, s2) = (rows(&b.s, OBS_DIM)?, rows(&b.a, A)?, rows(&b.s_next, OBS_DIM)?);
         let (alpha, lambda) = (self.alpha()?, self.lambda_value()?);
         // --- critics: soft target for the twin reward critics, plain TD for the cost critic ---
         let next = self.actor.rsample(&s2, &normals(&mut self.rng, &[n, A])?)?;
