@@ -19,7 +19,9 @@ pub struct Row {
     pub fear: f32,
     /// policy_flag: true = long-term.
     pub long: bool,
-    /// y: the episode ended in a collision (set on every row of the episode at its end).
+    /// y: eq (17)'s "the trajectory ended with a collision", set when the episode ends: on
+    /// the rows within `AgentConfig::gate_crash_horizon` steps before a crash (every row of a
+    /// crashed episode when that is 0).
     pub y: bool,
     /// eq (16)'s p_col target: a collision at this step or within the configured horizon
     /// after it (`AgentConfig::collision_horizon`).
@@ -124,15 +126,18 @@ impl ReplayBuffer {
         self.episode_starts.retain(|g| *g >= oldest);
     }
 
-    /// Ends the current episode. `collided` sets y on all of its rows, and the collision
-    /// label `col` on its last `horizon` rows (a collision within `horizon` steps).
-    pub fn end_episode(&mut self, collided: bool, horizon: usize) {
+    /// Ends the current episode. `collided` sets y on its last `y_horizon` rows (all of them
+    /// for 0), and the collision label `col` on its last `horizon` rows (a collision within
+    /// `horizon` steps).
+    pub fn end_episode(&mut self, collided: bool, horizon: usize, y_horizon: usize) {
         if let Some(start) = self.current_start.take() {
             if collided {
                 let first = start.max(self.oldest());
                 for g in first..self.written {
                     let i = (g % self.capacity as u64) as usize;
-                    self.rows[i].y = true;
+                    if y_horizon == 0 || g + y_horizon as u64 >= self.written {
+                        self.rows[i].y = true;
+                    }
                     if g + horizon as u64 >= self.written {
                         self.rows[i].col = true;
                     }
@@ -226,16 +231,31 @@ mod tests {
         for t in 0..3 {
             b.push(row(0, t, true));
         }
-        b.end_episode(false, 2);
+        b.end_episode(false, 2, 0);
         for t in 0..4 {
             b.push(row(1, t, false));
         }
-        b.end_episode(true, 2);
+        b.end_episode(true, 2, 0);
         assert!((0..3).all(|g| !b.row(g).y));
         assert!((3..7).all(|g| b.row(g).y));
         // The last two rows of the crashed episode carry the collision label.
         assert_eq!((0..7).map(|g| b.row(g).col).collect::<Vec<_>>(), [false, false, false, false, false, true, true]);
         assert_eq!(b.long_rows(), 3);
+    }
+
+    #[test]
+    fn a_crash_horizon_marks_only_the_rows_before_the_crash() {
+        // A crashed episode of 5 rows (global 0-4) with y_horizon 2 and p_col's horizon 3:
+        // y on rows 3, 4 (the last two), col on rows 2, 3, 4.
+        let mut b = ReplayBuffer::new(100);
+        for t in 0..5 {
+            b.push(row(0, t, true));
+        }
+        b.end_episode(true, 3, 2);
+        let y: Vec<bool> = (0..5).map(|g| b.row(g).y).collect();
+        let col: Vec<bool> = (0..5).map(|g| b.row(g).col).collect();
+        assert_eq!(y, [false, false, false, true, true]);
+        assert_eq!(col, [false, false, true, true, true]);
     }
 
     #[test]
@@ -248,7 +268,7 @@ mod tests {
         let mut rng = Rng::new(3);
         // The running episode is not drawn (its y is not known yet).
         assert!(b.episode_window(32, &mut rng).1.is_empty());
-        b.end_episode(false, 1);
+        b.end_episode(false, 1, 0);
         let starts: Vec<u32> = (0..200).map(|_| b.episode_window(32, &mut rng).1[0].step).collect();
         assert!(starts.iter().any(|s| *s > 150), "{:?}", starts.iter().max());
         assert!(starts.iter().any(|s| *s < 50));
@@ -261,7 +281,7 @@ mod tests {
             for t in 0..3 {
                 b.push(row(e, t, t % 2 == 0));
             }
-            b.end_episode(false, 1);
+            b.end_episode(false, 1, 0);
         }
         assert_eq!(b.len(), 5);
         // Rows 4..9 remain: episode 1 steps 1-2 and episode 2 steps 0-2; only episode 2's

@@ -161,6 +161,10 @@ pub struct AgentConfig {
     /// Default 30 (3 s, eq 12's TTC_r: a warning 1 s ahead comes too late for any braking to
     /// help, so Fear and the gate could only react once a crash is certain).
     pub collision_horizon: usize,
+    /// Eq (17)'s y_t ("whether the trajectory ended with a collision") is 1 on the rows within
+    /// this many steps before a crash; 0 puts it on every row of a crashed episode (the reading
+    /// guide's literal reading). Default 0.
+    pub gate_crash_horizon: usize,
     /// eq (16)'s lambda: weight of the collision BCE. Default 1.0.
     pub col_weight: f64,
     /// eq (17)'s lambda_safe, lambda_Reward, lambda_NE, lambda_5HT. Defaults 1.
@@ -231,6 +235,7 @@ impl Default for AgentConfig {
             w_long_critic: 1.0,
             w_short: 1.0,
             collision_horizon: 30,
+            gate_crash_horizon: 0,
             col_weight: 1.0,
             gate_w_safe: 1.0,
             gate_w_reward: 1.0,

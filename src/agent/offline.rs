@@ -119,7 +119,7 @@ impl Agent {
         if let Some(e) = t.ending {
             // Leaving the road is a crash for the labels too (y of eq 17, p_col of eq 16), as
             // it is for the reward.
-            self.buffer.end_episode(e.is_crash(), self.cfg.collision_horizon);
+            self.buffer.end_episode(e.is_crash(), self.cfg.collision_horizon, self.cfg.gate_crash_horizon);
             self.episode += 1;
         }
         self.profile.lap(crate::profile::Phase::Buffer, start);
