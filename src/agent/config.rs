@@ -122,6 +122,11 @@ pub struct AgentConfig {
     pub short_noise: f64,
     /// An offline update (eq 20) every this many environment steps. Default 5 (the paper).
     pub offline_every: usize,
+    /// Eq (18)'s rows: false (the paper) trains the long-term reward and cost critics on
+    /// long-term rows only; true on every row. Both are off-policy TD for the long-term policy
+    /// (the target action comes from its target actor), so the short-term policy's braking rows
+    /// can show the long-term critics what braking near a conflict is worth. Default false.
+    pub long_critics_on_all_rows: bool,
     /// Offline batch size. Default 64.
     pub batch_size: usize,
     /// Buffer states, drawn uniformly, that join the current state in the online E-step and
@@ -235,6 +240,7 @@ impl Default for AgentConfig {
             w_long_critic: 1.0,
             w_short: 1.0,
             collision_horizon: 30,
+            long_critics_on_all_rows: false,
             gate_crash_horizon: 0,
             col_weight: 1.0,
             gate_w_safe: 1.0,

@@ -142,6 +142,15 @@ impl Agent {
         self.update_on(&batches)
     }
 
+    /// The rows eq (18)'s long-term critics train on (`AgentConfig::long_critics_on_all_rows`).
+    fn long_critic_rows(&self) -> Rows {
+        if self.cfg.long_critics_on_all_rows {
+            Rows::All
+        } else {
+            Rows::Long
+        }
+    }
+
     /// The batches one offline update uses.
     pub fn sample_batches(&mut self) -> OfflineBatches {
         let n = self.cfg.batch_size;
@@ -150,7 +159,7 @@ impl Agent {
         OfflineBatches {
             segment_prefix,
             all: self.buffer.sample(n, Rows::All, &mut self.rng),
-            long: self.buffer.sample(n, Rows::Long, &mut self.rng),
+            long: self.buffer.sample(n, self.long_critic_rows(), &mut self.rng),
             short: self.buffer.sample(n, Rows::Short, &mut self.rng),
             segment,
         }
