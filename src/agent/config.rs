@@ -168,7 +168,9 @@ pub struct AgentConfig {
     pub collision_horizon: usize,
     /// Eq (17)'s y_t ("whether the trajectory ended with a collision") is 1 on the rows within
     /// this many steps before a crash; 0 puts it on every row of a crashed episode (the reading
-    /// guide's literal reading). Default 0.
+    /// guide's literal reading). Default 0. 30 (the crash's last 3 s, p_col's horizon) was
+    /// measured on scene A (FULL, 3 seeds, docs/learning.md): SR and the short-term share did
+    /// not move beyond the seeds' spread, so the literal reading stays.
     pub gate_crash_horizon: usize,
     /// eq (16)'s lambda: weight of the collision BCE. Default 1.0.
     pub col_weight: f64,
