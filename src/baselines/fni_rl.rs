@@ -1,5 +1,5 @@
 //! FNI-RL (He et al., "Fear-Neuro-Inspired Reinforcement Learning for Safe Autonomous
-//! Driving", IEEE TPAMI 46(1), 2024) on our 27-D observation and 2-D action, after the facts read
+//! Driving", IEEE TPAMI 46(1), 2024) on our observation (eq 1 plus the speed limit and the distance to the lane end, `OBS_DIM` = 29) and 2-D action, after the facts read
 //! from its public code (../shared/notes/fnirl-facts.md):
 //! - a K-member Gaussian world model over the normalised state with a violation head, fitted
 //!   at each episode's start after a warm-up ([`FniRl::fit_model`]);
@@ -377,6 +377,12 @@ impl Learner for FniRl {
     }
     fn signal_names(&self) -> &'static [&'static str] {
         SIGNALS
+    }
+    fn loss_names(&self) -> &'static [&'static str] {
+        &["model_nll", "model_violation_bce", "critic", "actor"]
+    }
+    fn loop_schedule(&self) -> crate::episode::UpdateSchedule {
+        crate::episode::UpdateSchedule { warmup_steps: 1, every: 1 }
     }
     fn start_episode(&mut self) {
         self.episode += 1;

@@ -1,7 +1,7 @@
 //! The paper's comparators, trained in the same harness as Brain-SAD: SAC-Lagrangian
 //! ([`sac_lag`], the standard safe-RL baseline of OmniSafe / Safety-Gymnasium) and FNI-RL
 //! ([`fni_rl`], He et al., TPAMI 2024, the predecessor whose ensemble world model Brain-SAD builds
-//! on). Each is a self-contained learner on our observation (eq 1, 27-D) and 2-D action, behind
+//! on). Each is a self-contained learner on our observation (`OBS_DIM` = 29 values: eq 1 plus the speed limit and the distance to the lane end) and 2-D action, behind
 //! the narrow [`Learner`] interface the episode loop drives:
 //!
 //! - [`Learner::start_episode`] at each reset;
@@ -13,6 +13,9 @@
 //!   with their named losses;
 //! - [`Learner::save`] / `load`: a checkpoint directory (safetensors + JSON, as `checkpoint`).
 //!
+//! [`policy::Baseline`] makes a learner a `crate::episode::Policy`, which is how a sweep's run
+//! (`method: sac-lag` / `fni-rl`, built in `crate::experiment::run`) drives it.
+//!
 //! Shared pieces: the [`Schedule`] (warm-up, update cadence), the replay ring ([`replay`]), the
 //! networks ([`nets`]), the pure losses with hand-worked tests ([`losses`]), the configs
 //! ([`config`]) and the checkpoint helpers ([`store`]).
@@ -21,6 +24,7 @@ pub mod config;
 pub mod fni_rl;
 pub mod losses;
 pub mod nets;
+pub mod policy;
 pub mod replay;
 pub mod sac_lag;
 pub mod store;
@@ -41,6 +45,14 @@ pub trait Learner {
     fn method(&self) -> &'static str;
     /// The names of the values [`Learner::act`] returns next to the action, in order.
     fn signal_names(&self) -> &'static [&'static str];
+    /// The names, among an update's values, of the losses (what a run's `LossTrace::total`
+    /// sums; the others are multipliers and diagnostics).
+    fn loss_names(&self) -> &'static [&'static str];
+    /// When the episode loop calls [`Learner::update`] (`crate::episode::UpdateSchedule`):
+    /// SAC-Lag's warm-up and cadence; every step for FNI-RL, whose model fit at an episode's
+    /// first step does not wait for the solver's warm-up (an update that runs nothing returns
+    /// None).
+    fn loop_schedule(&self) -> crate::episode::UpdateSchedule;
     /// A new episode begins.
     fn start_episode(&mut self);
     /// The action at `obs`: sampled when `explore` (training), the policy's mean otherwise

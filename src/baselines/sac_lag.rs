@@ -209,6 +209,13 @@ impl Learner for SacLag {
     fn signal_names(&self) -> &'static [&'static str] {
         SIGNALS
     }
+    fn loss_names(&self) -> &'static [&'static str] {
+        &["reward_critic", "cost_critic", "actor"]
+    }
+    fn loop_schedule(&self) -> crate::episode::UpdateSchedule {
+        let s = &self.cfg.schedule;
+        crate::episode::UpdateSchedule { warmup_steps: s.warmup_steps.max(1), every: s.update_every.max(1) }
+    }
     fn start_episode(&mut self) {
         self.episode += 1;
     }

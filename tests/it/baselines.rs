@@ -1,12 +1,17 @@
-//! The baselines (SAC-Lagrangian, FNI-RL): learning on the toy environment against the
-//! obstacle-blind policy, checkpoints, FNI-RL's adversary receiving a gradient (the released
-//! code's defect), and a short run against real SUMO.
+//! The baselines (SAC-Lagrangian, FNI-RL), each driven as a `Policy` through the one episode
+//! loop (`run_episodes`, as a sweep's run drives it): learning on the toy environment against
+//! the obstacle-blind policy, checkpoints, FNI-RL's adversary receiving a gradient (the
+//! released code's defect), and a short run against real SUMO.
 
 use brainsad::baselines::config::{FniRlConfig, SacLagConfig};
 use brainsad::baselines::fni_rl::FniRl;
 use brainsad::baselines::sac_lag::SacLag;
+use brainsad::agent::offline::LossTrace;
+use brainsad::baselines::policy::Baseline;
 use brainsad::baselines::{Learner, Schedule};
-use brainsad::env::{Ending, Environment};
+use brainsad::env::{Ending, Environment, Observation, Transition};
+use brainsad::episode::{run_episodes, Decision, EpisodeStats, Episodes, Mode, Observer, Policy};
+use brainsad::profile::Profile;
 
 use crate::toy::ToyEnv;
 
@@ -14,40 +19,50 @@ use crate::toy::ToyEnv;
 /// collision rate 0.4, still learning; by 150 the last 30 succeed on seeds 3 and 5).
 const TOY_EPISODES: u32 = 150;
 
-/// Per episode: (obstacle?, ending); and every update's and step's values were finite.
+/// Per episode: (obstacle?, ending); and the updates that ran something.
+#[derive(Default)]
 struct Log {
     episodes: Vec<(bool, Ending)>,
     updates: usize,
+    obstacle: bool,
 }
 
-/// The episode loop the baselines will share with Brain-SAD once the `Policy` trait lands:
-/// reset, then act / step / observe / update until the episode ends; episode e has seed
-/// `seed + e`. Checks every signal and loss on the way (NaN allowed only for signals not yet
-/// defined, e.g. FNI-RL's fear before its first model fit, SAC's log pi in warm-up).
-fn drive(learner: &mut dyn Learner, env: &mut dyn Environment, episodes: u32, seed: u64) -> Log {
-    let mut log = Log { episodes: Vec::new(), updates: 0 };
-    for e in 0..episodes {
-        let mut obs = env.reset(seed + e as u64).unwrap();
-        let obstacle = obs.neighbours[1].id.is_some();
-        learner.start_episode();
-        loop {
-            let (action, signals) = learner.act(&obs, true).unwrap();
-            assert_eq!(signals.iter().map(|s| s.0).collect::<Vec<_>>(), learner.signal_names());
-            assert!(signals.iter().all(|(_, v)| !v.is_infinite()), "{signals:?}");
-            let t = env.step(action).unwrap();
-            learner.observe(&obs, action, &t).unwrap();
-            if let Some(losses) = learner.update().unwrap() {
-                assert!(losses.iter().all(|(n, v)| v.is_finite() || *n == "actor_virtual"), "{losses:?}");
-                log.updates += 1;
-            }
-            if let Some(end) = t.ending {
-                log.episodes.push((obstacle, end));
-                break;
-            }
-            obs = t.obs;
+/// Checks every signal and loss on the way (NaN allowed only for signals not yet defined, e.g.
+/// FNI-RL's fear before its first model fit, SAC's log pi in warm-up, and for FNI-RL's virtual
+/// step before the virtual buffer fills).
+struct Checks {
+    log: Log,
+    names: &'static [&'static str],
+}
+
+impl Observer for Checks {
+    fn step(&mut self, _e: u32, step: u32, obs: &Observation, d: &Decision, _t: &Transition) -> brainsad::Result<()> {
+        if step == 1 {
+            self.log.obstacle = obs.neighbours[1].id.is_some();
         }
+        assert_eq!(d.signals.iter().map(|s| s.0).collect::<Vec<_>>(), self.names);
+        assert!(d.trace.is_none() && d.signals.iter().all(|(_, v)| !v.is_infinite()), "{:?}", d.signals);
+        Ok(())
     }
-    log
+    fn offline(&mut self, loss: &LossTrace) -> brainsad::Result<()> {
+        assert!(loss.total.is_finite());
+        assert!(loss.extra.iter().all(|(n, v)| v.is_finite() || *n == "actor_virtual"), "{loss:?}");
+        self.log.updates += !loss.extra.is_empty() as usize;
+        Ok(())
+    }
+    fn episode(&mut self, s: &EpisodeStats) -> brainsad::Result<()> {
+        self.log.episodes.push((self.log.obstacle, s.ending));
+        Ok(())
+    }
+}
+
+/// Trains `b` through the one episode loop (`run_episodes`, as a sweep's run does): `episodes`
+/// episodes, episode e with seed `seed + e`.
+fn drive<L: Learner>(b: &mut Baseline<L>, env: &mut dyn Environment, episodes: u32, seed: u64) -> Log {
+    let mut checks = Checks { log: Log::default(), names: b.learner.signal_names() };
+    let plan = Episodes { count: episodes, seed, mode: Mode::Learn };
+    run_episodes(b, env, plan, &mut checks, &mut Profile::new()).unwrap();
+    checks.log
 }
 
 /// The always-accelerate, wheel-straight policy on the same seeds: (SR, collision rate).
@@ -124,7 +139,7 @@ fn small_fni() -> FniRlConfig {
 #[test]
 fn sac_lag_learns_the_toy_task() {
     let seed = 3;
-    let mut learner = SacLag::new(small_sac(), seed).unwrap();
+    let mut learner = Baseline::new(SacLag::new(small_sac(), seed).unwrap());
     let log = drive(&mut learner, &mut ToyEnv::new(), TOY_EPISODES, 1000);
     assert!(log.updates > 1000);
     assert_learned("sac-lag", &log, seed);
@@ -141,9 +156,9 @@ fn sac_lag_learns_the_toy_task() {
 #[ignore]
 fn fni_rl_learns_the_toy_task() {
     let seed = 3;
-    let mut learner = FniRl::new(small_fni(), seed).unwrap();
+    let mut learner = Baseline::new(FniRl::new(small_fni(), seed).unwrap());
     let log = drive(&mut learner, &mut ToyEnv::new(), TOY_EPISODES, 1000);
-    assert!(learner.model_fits > 50 && learner.updates > 1000);
+    assert!(learner.learner.model_fits > 50 && learner.learner.updates > 1000);
     assert_learned("fni-rl", &log, seed);
 }
 
@@ -162,10 +177,10 @@ fn fni_rls_adversary_and_protagonist_receive_the_fears_gradient() {
         cfg.extra_virtual_states = 0;
         cfg.extra_real_states = 0;
         cfg.schedule.warmup_steps = usize::MAX; // only the model fits (from episode 3) while driving
-        let mut l = FniRl::new(cfg, 7).unwrap();
+        let mut l = Baseline::new(FniRl::new(cfg, 7).unwrap());
         drive(&mut l, &mut ToyEnv::new(), 3, 50);
-        assert!(l.model_fits > 0);
-        l
+        assert!(l.learner.model_fits > 0);
+        l.learner
     };
     let mut a = make(1.0);
     let before = weights(&a.adversary_params);
@@ -183,10 +198,13 @@ fn baseline_checkpoints_restore_weights_and_state() {
     let dir = crate::common::tempdir("baseline-checkpoints");
     let mut env = ToyEnv::new();
     let obs = env.reset(99).unwrap();
-    let mut sac =
+    let mut sac = Baseline::new(
         SacLag::new(SacLagConfig { schedule: Schedule { warmup_steps: 50, ..Schedule::default() }, ..small_sac() }, 11)
-            .unwrap();
+            .unwrap(),
+    );
     drive(&mut sac, &mut env, 2, 10);
+    // The policy's checkpoint is the learner's.
+    let mut sac = sac.learner;
     let sac_dir = dir.join("sac");
     sac.save(&sac_dir).unwrap();
     let mut back = SacLag::load(&sac_dir).unwrap();
@@ -201,8 +219,9 @@ fn baseline_checkpoints_restore_weights_and_state() {
     same(&mut sac, &mut back, false);
     same(&mut sac, &mut back, true);
 
-    let mut fni = FniRl::new(small_fni(), 12).unwrap();
+    let mut fni = Baseline::new(FniRl::new(small_fni(), 12).unwrap());
     drive(&mut fni, &mut env, 4, 20);
+    let mut fni = fni.learner;
     assert!(fni.model_fits > 0);
     let fni_dir = dir.join("fni");
     fni.save(&fni_dir).unwrap();
@@ -228,12 +247,13 @@ fn both_baselines_drive_real_sumo() {
     // Two short episodes of scene A each, updates running from step 64: every loss and signal
     // finite (drive checks), FNI-RL's fear defined once its model is fitted, SAC's lambda >= 0.
     let mut env = crate::common::env("A");
-    let mut sac =
+    let mut sac = Baseline::new(
         SacLag::new(SacLagConfig { schedule: Schedule { warmup_steps: 64, ..Schedule::default() }, ..small_sac() }, 1)
-            .unwrap();
+            .unwrap(),
+    );
     let log = drive(&mut sac, &mut env, 2, 1);
-    assert!(log.updates > 0 && sac.lambda_value().unwrap() >= 0.0);
-    let mut fni = FniRl::new(
+    assert!(log.updates > 0 && sac.learner.lambda_value().unwrap() >= 0.0);
+    let mut fni = Baseline::new(FniRl::new(
         FniRlConfig {
             model_warmup_episodes: 1,
             schedule: Schedule { warmup_steps: 64, ..small_fni().schedule },
@@ -241,10 +261,16 @@ fn both_baselines_drive_real_sumo() {
         },
         1,
     )
-    .unwrap();
+    .unwrap());
     drive(&mut fni, &mut env, 2, 1);
-    assert!(fni.model_fits == 1 && fni.updates > 0);
+    assert!(fni.learner.model_fits == 1 && fni.learner.updates > 0);
+    // Frozen: the mean action, no schedule, and every signal defined.
+    fni.freeze();
+    assert!(fni.schedule().is_none());
     let obs = env.reset(5).unwrap();
-    let (_, signals) = fni.act(&obs, false).unwrap();
+    let limits = brainsad::episode::EgoLimits::of(&env);
+    let d = fni.act(&obs, &limits).unwrap();
+    assert_eq!(d.action, fni.act(&obs, &limits).unwrap().action, "the frozen action is deterministic");
+    let signals = d.signals;
     assert!(signals.iter().all(|(_, v)| v.is_finite()) && (0.0..=1.0).contains(&signals[0].1), "{signals:?}");
 }
