@@ -1,9 +1,11 @@
-//! Experiments: a declarative spec ([`spec`], checked by [`spec_check`]) expands into a plan of
+//! Experiments: a declarative spec ([`spec`], checked by [`spec_check`], its baselines'
+//! config blocks read by [`baseline_spec`]) expands into a plan of
 //! runs ([`sweep`]), each run executed in its own directory ([`run`], one run by id or index in
 //! [`run_one`], claimed by one process at a time through [`claim`], on this machine or as a
 //! Slurm job array, [`slurm`]); a run records its tables ([`tables`]), its Rerun recording
 //! ([`trace`]) and its provenance ([`provenance`]), and ends with its metrics ([`metrics`]).
 
+pub mod baseline_spec;
 pub mod claim;
 pub mod metrics;
 pub mod provenance;

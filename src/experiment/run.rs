@@ -16,6 +16,7 @@ use serde::Serialize;
 
 use crate::agent::offline::LossTrace;
 use crate::agent::Agent;
+use crate::baselines::{fni_rl::FniRl, policy::Baseline, sac_lag::SacLag};
 use crate::env::scripted::Scripted;
 use crate::env::sumo::Sumo;
 use crate::env::sumo_env::{EnvOptions, SumoEnv};
@@ -390,6 +391,8 @@ fn build_policy(run: &RunSpec, env: &SumoEnv) -> Result<Box<dyn Policy>> {
     Ok(match &run.method {
         Method::BrainSad { .. } => Box::new(Agent::new(run.agent.clone(), run.seed)?),
         Method::Scripted { policy } => Box::new(Scripted::idm(env, policy == "cautious")),
+        Method::SacLag => Box::new(Baseline::new(SacLag::new(run.sac_lag.clone().unwrap_or_default(), run.seed)?)),
+        Method::FniRl => Box::new(Baseline::new(FniRl::new(run.fni_rl.clone().unwrap_or_default(), run.seed)?)),
     })
 }
 

@@ -32,7 +32,8 @@ pub struct Spec {
     #[serde(default)]
     pub scenes: Vec<SceneRef>,
     /// `combo-01-full` ... `combo-10-no-fear-boundary` (or `combo-NN`): Brain-SAD with that
-    /// ablation; `scripted-idm`, `scripted-cautious`: the scripted drivers (no training).
+    /// ablation; `scripted-idm`, `scripted-cautious`: the scripted drivers (no training);
+    /// `sac-lag`, `fni-rl`: the learning baselines (docs/baselines.md).
     #[serde(default)]
     pub methods: Vec<String>,
     /// Independent rounds (seeds). Default 1.
@@ -55,6 +56,12 @@ pub struct Spec {
     /// Overrides of any agent config field, applied after the method's ablation overlay.
     #[serde(default)]
     pub agent: serde_yaml::Mapping,
+    /// SAC-Lag's hyper-parameters for the `sac-lag` runs (`baseline_spec`; defaults for the rest).
+    #[serde(default, rename = "sac-lag", skip_serializing_if = "serde_yaml::Mapping::is_empty")]
+    pub sac_lag: serde_yaml::Mapping,
+    /// FNI-RL's hyper-parameters for the `fni-rl` runs.
+    #[serde(default, rename = "fni-rl", skip_serializing_if = "serde_yaml::Mapping::is_empty")]
+    pub fni_rl: serde_yaml::Mapping,
     #[serde(default)]
     pub matrix: Matrix,
     /// Output directory (relative to the current directory). Default results/<name>.
@@ -145,12 +152,16 @@ pub struct Variant {
     pub agent: serde_yaml::Mapping,
 }
 
-/// What drives a run.
+/// What drives a run: Brain-SAD with an ablation combo, a scripted driver, or a learning
+/// baseline (`crate::baselines`: SAC-Lagrangian, FNI-RL, each configured by the spec's
+/// `sac-lag` / `fni-rl` block).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(rename_all = "snake_case")]
 pub enum Method {
     BrainSad { combo: String },
     Scripted { policy: String },
+    SacLag,
+    FniRl,
 }
 
 impl Method {
@@ -158,8 +169,15 @@ impl Method {
         match self {
             Method::BrainSad { combo } => combo.clone(),
             Method::Scripted { policy } => format!("scripted-{policy}"),
+            Method::SacLag => crate::baselines::sac_lag::METHOD.into(),
+            Method::FniRl => crate::baselines::fni_rl::METHOD.into(),
         }
     }
+}
+
+/// Every method name a spec may list.
+fn method_names() -> Vec<&'static str> {
+    COMBOS.iter().map(|(n, _)| *n).chain(SCRIPTED.iter().copied()).chain(crate::baselines::method_names()).collect()
 }
 
 /// One fully resolved run.
@@ -178,6 +196,12 @@ pub struct RunSpec {
     pub max_steps: Option<u32>,
     pub agent: AgentConfig,
     pub trace: crate::experiment::trace::TraceConfig,
+    /// The baseline's config, on its own method's runs only (absent from other runs' config
+    /// and id).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sac_lag: Option<crate::baselines::config::SacLagConfig>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fni_rl: Option<crate::baselines::config::FniRlConfig>,
 }
 
 /// The ablation overlays of ablations/, embedded.
@@ -283,8 +307,13 @@ fn resolve_agent(
     Ok(config)
 }
 
-/// A method name to a method: `combo-08`, `combo-08-short-only`, `scripted-idm`.
+/// A method name to a method: `combo-08`, `combo-08-short-only`, `scripted-idm`, `sac-lag`.
 pub fn parse_method(name: &str) -> Option<Method> {
+    match name {
+        crate::baselines::sac_lag::METHOD => return Some(Method::SacLag),
+        crate::baselines::fni_rl::METHOD => return Some(Method::FniRl),
+        _ => {}
+    }
     if let Some(p) = name.strip_prefix("scripted-") {
         return matches!(p, "idm" | "cautious").then(|| Method::Scripted { policy: p.to_string() });
     }
@@ -370,7 +399,10 @@ fn check(spec: &Spec, text: &str, path: &Path) -> Result<()> {
             &[("agent", &spec.agent), (&format!("matrix.variants[{i}].agent"), &v.agent)],
         )?;
     }
-    let all_methods: Vec<&str> = COMBOS.iter().map(|(n, _)| *n).chain(SCRIPTED.iter().copied()).collect();
+    // The baselines' blocks, also checked when no method uses them.
+    crate::experiment::baseline_spec::sac_lag(path, text, &spec.sac_lag)?;
+    crate::experiment::baseline_spec::fni_rl(path, text, &spec.fni_rl)?;
+    let all_methods = method_names();
     let builtin: Vec<&str> = crate::scene::BUILTIN.iter().map(|(n, _)| *n).collect();
     let missing = |key: &str, expected: String| {
         let state = if text.lines().any(|l| l.starts_with(&format!("{key}:"))) { "is empty" } else { "is missing" };
@@ -457,7 +489,7 @@ fn expand(spec: &Spec, path: &Path, text: &str, chain: &mut Vec<PathBuf>) -> Res
         };
         scenes.push((s.clone(), arg));
     }
-    let all_methods: Vec<&str> = COMBOS.iter().map(|(n, _)| *n).chain(SCRIPTED.iter().copied()).collect();
+    let all_methods = method_names();
     let mut methods = Vec::new();
     for (i, m) in spec.methods.iter().enumerate() {
         match parse_method(m) {
@@ -514,10 +546,12 @@ fn expand(spec: &Spec, path: &Path, text: &str, chain: &mut Vec<PathBuf>) -> Res
         };
         cells.push((sc, method, v));
     }
+    let sac_lag = crate::experiment::baseline_spec::sac_lag(path, text, &spec.sac_lag)?;
+    let fni_rl = crate::experiment::baseline_spec::fni_rl(path, text, &spec.fni_rl)?;
     for ((scene, arg), method, variant) in cells {
         let combo = match &method {
             Method::BrainSad { combo } => combo.clone(),
-            Method::Scripted { .. } => "combo-01-full".into(),
+            Method::Scripted { .. } | Method::SacLag | Method::FniRl => "combo-01-full".into(),
         };
         let vi = spec.matrix.variants.iter().position(|v| v.name == variant.name).unwrap_or(0);
         let agent = resolve_agent(
@@ -540,6 +574,8 @@ fn expand(spec: &Spec, path: &Path, text: &str, chain: &mut Vec<PathBuf>) -> Res
                 max_steps: spec.max_steps,
                 agent: agent.clone(),
                 trace: spec.trace.clone(),
+                sac_lag: (method == Method::SacLag).then(|| sac_lag.clone()),
+                fni_rl: (method == Method::FniRl).then(|| fni_rl.clone()),
             });
         }
     }
@@ -599,5 +635,8 @@ mod tests {
         assert_eq!(parse_method("combo-08"), Some(Method::BrainSad { combo: "combo-08-short-only".into() }));
         assert_eq!(parse_method("scripted-idm"), Some(Method::Scripted { policy: "idm".into() }));
         assert_eq!(parse_method("combo-11"), None);
+        assert_eq!(parse_method("sac-lag"), Some(Method::SacLag));
+        assert_eq!(parse_method("fni-rl").map(|m| m.label()).as_deref(), Some("fni-rl"));
+        assert_eq!(parse_method("fni"), None);
     }
 }

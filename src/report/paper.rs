@@ -90,6 +90,8 @@ pub const TABLES: &[TableDef] = &[
 ];
 
 pub const FULL: &str = "combo-01-full";
+/// Our FNI-RL (`crate::baselines::fni_rl`), trained here: it sits on the paper's FNI-RL row.
+pub const FNI_RL: &str = crate::baselines::fni_rl::METHOD;
 
 /// Does a cell of ours (scene, method) belong in the table? Tables 1-2: the ablation combos;
 /// Tables 3-5: FULL and the comparators (the scripted drivers).
@@ -105,7 +107,9 @@ pub fn holds(t: &TableDef, scene: &str, method: &str) -> bool {
     }
 }
 
-/// The paper row our method corresponds to in a table.
+/// The paper row our method corresponds to in a table: the combos' own rows in Tables 1-2,
+/// FULL on "Brain-SAD (Ours)" and our FNI-RL on the paper's FNI-RL in Tables 3-5. Every other
+/// method (the scripted drivers, SAC-Lag) has no paper row.
 pub fn paper_row(table: u32, method: &str) -> Option<String> {
     match table {
         1 | 2 => method
@@ -115,6 +119,8 @@ pub fn paper_row(table: u32, method: &str) -> Option<String> {
             .map(|n| n.to_string()),
         3 | 4 if method == FULL => Some("15".into()),
         5 if method == FULL => Some("4".into()),
+        3 | 4 if method == FNI_RL => Some("11".into()),
+        5 if method == FNI_RL => Some("2".into()),
         _ => None,
     }
 }
@@ -131,6 +137,12 @@ mod tests {
         assert_eq!(p.rows.get(&(3, "15".to_string())).map(String::as_str), Some("Brain-SAD (Ours)"));
         assert_eq!(paper_row(3, FULL).as_deref(), Some("15"));
         assert_eq!(paper_row(1, "combo-08-short-only").as_deref(), Some("8"));
+        // Our FNI-RL sits on the paper's FNI-RL row of each comparison table; SAC-Lag on none.
+        for t in [3, 4, 5] {
+            let row = paper_row(t, FNI_RL).unwrap();
+            assert_eq!(p.rows.get(&(t, row)).map(String::as_str), Some("FNI-RL"), "table {t}");
+            assert_eq!(paper_row(t, "sac-lag"), None);
+        }
         assert!(
             holds(&TABLES[2], "B", "scripted-idm")
                 && !holds(&TABLES[0], "A", "scripted-idm")

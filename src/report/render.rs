@@ -1,7 +1,8 @@
 //! Lays the cells out: the paper's tables (ours with confidence intervals, then the paper's
-//! values as their own column group), the cells no paper table holds, the paired differences
-//! against FULL, the two TTC definitions side by side, training against evaluation, and where
-//! the runs came from; as Markdown, CSV (long form) and JSON.
+//! values as their own column group; our FNI-RL on the paper's FNI-RL row, methods the paper
+//! lacks, such as SAC-Lag, marked "not in the paper"), the cells no paper table holds, the
+//! paired differences against FULL, the two TTC definitions side by side, training against
+//! evaluation, and where the runs came from; as Markdown, CSV (long form) and JSON.
 
 use crate::experiment::spec::DEFAULT_VARIANT;
 use std::fmt::Write as _;
@@ -48,6 +49,10 @@ const TTC_COLUMNS: &[Metric] = &[
     UnrecoveredConflicts,
 ];
 const OUTCOME_COLUMNS: &[Metric] = &[Sr, Cr, OffRoad, Timeout, ShortTerm, Reward, Tct, MedianTtc];
+
+/// The paper column of a row of ours the paper has no row for, and the note under such a table.
+const NOT_IN_PAPER: &str = "– (not in the paper)";
+const NOT_IN_PAPER_NOTE: &str = "*not in the paper*: ours only, the paper publishes no such row: the scripted drivers, and `sac-lag`, SAC-Lagrangian trained in this harness (docs/baselines.md). Our `fni-rl`, trained here too, sits on the paper's *FNI-RL* row.";
 
 fn train(c: &Cell) -> Vec<&Metrics> {
     c.rounds.iter().map(|r| &r.train).collect()
@@ -126,7 +131,7 @@ fn paper_table(md: &mut String, csv: &mut String, t: &TableDef, cs: &[&Cell], pa
             .as_ref()
             .and_then(|r| paper.rows.get(&(t.number, r.clone())))
             .map(|n| format!("*{n}*"))
-            .unwrap_or_else(|| "–".into());
+            .unwrap_or_else(|| NOT_IN_PAPER.into());
         line.push(format!("‖ {name}"));
         line.extend(paper_cells(&row));
         let _ = writeln!(md, "| {} |", line.join(" | "));
@@ -165,6 +170,9 @@ fn paper_table(md: &mut String, csv: &mut String, t: &TableDef, cs: &[&Cell], pa
                 let _ = writeln!(csv, "{},{},,,0,0,0,0,0,{k},0,,,,,{no},{m},{s}", t.number, t.scene);
             }
         }
+    }
+    if cs.iter().any(|c| paper_row(t.number, &c.method).is_none()) {
+        let _ = writeln!(md, "\n{NOT_IN_PAPER_NOTE}");
     }
     let paper_json: Vec<Value> = paper
         .rows_of(t.number)

@@ -3,11 +3,11 @@
 //! the obstacle-blind policy, checkpoints, FNI-RL's adversary receiving a gradient (the
 //! released code's defect), and a short run against real SUMO.
 
+use brainsad::agent::offline::LossTrace;
 use brainsad::baselines::config::{FniRlConfig, SacLagConfig};
 use brainsad::baselines::fni_rl::FniRl;
-use brainsad::baselines::sac_lag::SacLag;
-use brainsad::agent::offline::LossTrace;
 use brainsad::baselines::policy::Baseline;
+use brainsad::baselines::sac_lag::SacLag;
 use brainsad::baselines::{Learner, Schedule};
 use brainsad::env::{Ending, Environment, Observation, Transition};
 use brainsad::episode::{run_episodes, Decision, EpisodeStats, Episodes, Mode, Observer, Policy};
@@ -253,15 +253,17 @@ fn both_baselines_drive_real_sumo() {
     );
     let log = drive(&mut sac, &mut env, 2, 1);
     assert!(log.updates > 0 && sac.learner.lambda_value().unwrap() >= 0.0);
-    let mut fni = Baseline::new(FniRl::new(
-        FniRlConfig {
-            model_warmup_episodes: 1,
-            schedule: Schedule { warmup_steps: 64, ..small_fni().schedule },
-            ..small_fni()
-        },
-        1,
-    )
-    .unwrap());
+    let mut fni = Baseline::new(
+        FniRl::new(
+            FniRlConfig {
+                model_warmup_episodes: 1,
+                schedule: Schedule { warmup_steps: 64, ..small_fni().schedule },
+                ..small_fni()
+            },
+            1,
+        )
+        .unwrap(),
+    );
     drive(&mut fni, &mut env, 2, 1);
     assert!(fni.learner.model_fits == 1 && fni.learner.updates > 0);
     // Frozen: the mean action, no schedule, and every signal defined.

@@ -2,6 +2,7 @@
 //! or installed by `brainsad::env::sumo::locate`) or the real `brainsad` binary.
 
 mod agent;
+mod baseline_runs;
 mod baselines;
 mod cli;
 mod common;

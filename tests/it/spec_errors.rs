@@ -41,6 +41,13 @@ fn cases() -> Vec<(&'static str, String)> {
         ("a value of the wrong type", format!("name: x\n{ok}episodes: ten\n")),
         ("a missing include", "name: x\ninclude: [nope.yaml]\n".into()),
         ("a typo in matrix.exclude", format!("name: x\n{ok}matrix: {{exclude: [{{scene: A, methd: combo-01}}]}}\n")),
+        ("an unknown fni-rl key", format!("name: x\n{ok}fni-rl:\n  horizn: 3\n")),
+        ("an unknown sac-lag schedule key", format!("name: x\n{ok}sac-lag:\n  schedule: {{warmup: 10}}\n")),
+        ("an fni-rl value out of range", "name: x\nscenes: [A]\nmethods: [fni-rl]\nfni-rl: {horizon: 0}\n".into()),
+        (
+            "a sac-lag value of the wrong type",
+            "name: x\nscenes: [A]\nmethods: [sac-lag]\nsac-lag: {gamma: high}\n".into(),
+        ),
         ("a spec over the size bound", format!("name: x\n{ok}{}", "# padding\n".repeat(110_000))),
     ]
 }

@@ -239,7 +239,7 @@ pub(crate) fn snapshot(name: &str, actual: &str) {
 }
 
 /// A finished run of the fixture: its tables (two episodes), metrics and provenance.
-fn fixture_run(d: &Path, r: &brainsad::experiment::spec::RunSpec, k: f64, commit: &str, version: u32) {
+pub(crate) fn fixture_run(d: &Path, r: &brainsad::experiment::spec::RunSpec, k: f64, commit: &str, version: u32) {
     use brainsad::experiment::metrics::Metrics;
     std::fs::create_dir_all(d).unwrap();
     std::fs::write(d.join("config.yaml"), serde_yaml::to_string(r).unwrap()).unwrap();
