@@ -1,6 +1,6 @@
 //! FNI-RL (He et al., "Fear-Neuro-Inspired Reinforcement Learning for Safe Autonomous
-//! Driving", IEEE TPAMI 46(1), 2024) on our observation (eq 1 plus the speed limit and the distance to the lane end, `OBS_DIM` = 29) and 2-D action, after the facts read
-//! from its public code (../shared/notes/fnirl-facts.md):
+//! Driving", IEEE TPAMI 46(1), 2024) on our observation (`OBS_DIM` = 29 values) and 2-D action,
+//! after the facts read from its public code (../shared/notes/fnirl-facts.md):
 //! - a K-member Gaussian world model over the normalised state with a violation head, fitted
 //!   at each episode's start after a warm-up ([`FniRl::fit_model`]);
 //! - state-level fear: H-step model rollouts from a state under the mixed action

@@ -1,8 +1,9 @@
 //! The paper's comparators, trained in the same harness as Brain-SAD: SAC-Lagrangian
 //! ([`sac_lag`], the standard safe-RL baseline of OmniSafe / Safety-Gymnasium) and FNI-RL
 //! ([`fni_rl`], He et al., TPAMI 2024, the predecessor whose ensemble world model Brain-SAD builds
-//! on). Each is a self-contained learner on our observation (`OBS_DIM` = 29 values: eq 1 plus the speed limit and the distance to the lane end) and 2-D action, behind
-//! the narrow [`Learner`] interface the episode loop drives:
+//! on). Each is a self-contained learner on our observation (`OBS_DIM` = 29 values: eq 1's 26,
+//! the lateral offset, the speed limit and the distance to the next junction or the route's end)
+//! and 2-D action, behind the narrow [`Learner`] interface the episode loop drives:
 //!
 //! - [`Learner::start_episode`] at each reset;
 //! - [`Learner::act`] every step: the action and the learner's own per-step trace signals
