@@ -1,6 +1,6 @@
 //! FNI-RL (He et al., "Fear-Neuro-Inspired Reinforcement Learning for Safe Autonomous
-//! Driving", IEEE TPAMI 46(1), 2024) on our 27-D observation and 2-D action, after the facts read
-//! from its public code (../shared/notes/fnirl-facts.md):
+//! Driving", IEEE TPAMI 46(1), 2024) on our observation (`OBS_DIM` = 29 values) and 2-D action,
+//! after the facts read from its public code (../shared/notes/fnirl-facts.md):
 //! - a K-member Gaussian world model over the normalised state with a violation head, fitted
 //!   at each episode's start after a warm-up ([`FniRl::fit_model`]);
 //! - state-level fear: H-step model rollouts from a state under the mixed action
@@ -377,6 +377,12 @@ impl Learner for FniRl {
     }
     fn signal_names(&self) -> &'static [&'static str] {
         SIGNALS
+    }
+    fn loss_names(&self) -> &'static [&'static str] {
+        &["model_nll", "model_violation_bce", "critic", "actor"]
+    }
+    fn loop_schedule(&self) -> crate::episode::UpdateSchedule {
+        crate::episode::UpdateSchedule { warmup_steps: 1, every: 1 }
     }
     fn start_episode(&mut self) {
         self.episode += 1;
