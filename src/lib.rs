@@ -14,7 +14,8 @@
 //!   metrics, Rerun recording and provenance.
 //! - [`report`]: the paper's Tables 1-5 and the training curves from a spec's finished runs.
 //! - [`bench`]: `brainsad bench env | agent | learning | train`.
-//! - [`cli`]: the command line (clap), the only place that sets process-wide state.
+//! - [`cli`]: the command line: clap's raw flags resolved into the library's option structs
+//!   (the only module that knows clap), and the only place that sets process-wide state.
 //! - [`profile`] (time per phase), [`rng`] (the seeded generator), [`error`].
 //!
 //! # Data flow

@@ -7,7 +7,6 @@
 use std::time::Instant;
 
 use candle_core::{Device, Tensor};
-use clap::Args;
 
 use crate::agent::buffer::{Row, NO_BOUND};
 use crate::agent::config::AgentConfig;
@@ -18,13 +17,11 @@ use crate::env::Observation;
 use crate::error::Result;
 use crate::rng::Rng;
 
-#[derive(Args, Debug)]
-pub struct BenchAgentArgs {
+#[derive(Debug, Clone)]
+pub struct BenchAgentOptions {
     /// Repetitions of each measured operation.
-    #[arg(long, default_value_t = 30)]
     pub reps: usize,
     /// Threads for candle's matmuls (the targets are for one).
-    #[arg(long, default_value_t = 1)]
     pub threads: usize,
 }
 
@@ -61,7 +58,7 @@ fn random_observation(rng: &mut Rng) -> Observation {
     }
 }
 
-pub fn run(args: &BenchAgentArgs) -> Result<()> {
+pub fn run(args: &BenchAgentOptions) -> Result<()> {
     let dev = Device::Cpu;
     let cfg = AgentConfig::default();
     let (k, n, l, h) = (cfg.ensemble_size, cfg.candidates, cfg.horizon, cfg.hidden);

@@ -9,8 +9,6 @@ use std::path::Path;
 use std::process::Command;
 use std::time::Instant;
 
-use clap::Args;
-
 use crate::env::scripted::Scripted;
 use crate::env::sumo::{self, Sumo};
 use crate::env::sumo_env::{EnvOptions, SumoEnv, DT};
@@ -19,21 +17,16 @@ use crate::error::{Error, Result};
 use crate::profile::{Phase, Profile};
 use crate::scene::prepare::{self, CustomEgo, EgoSource, PreparedScene};
 
-#[derive(Args, Debug)]
-pub struct BenchEnvArgs {
+#[derive(Debug, Clone)]
+pub struct BenchEnvOptions {
     /// Scene to measure on.
-    #[arg(long, default_value = "C")]
     pub scene: String,
     /// Episodes (one seed each) to time.
-    #[arg(long, default_value_t = 5)]
     pub episodes: u32,
-    #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Skip the Python client comparator.
-    #[arg(long)]
     pub no_python: bool,
     /// Observe only the sensing radius (no scene-wide poses) instead of full observations.
-    #[arg(long)]
     pub sensing_only: bool,
 }
 
@@ -116,7 +109,7 @@ fn python_comparator(sumo: &Sumo, scene: &PreparedScene, episodes: &[Episode], d
     Ok((steps, secs))
 }
 
-pub fn run(sumo_flag: Option<&Path>, args: &BenchEnvArgs) -> Result<()> {
+pub fn run(sumo_flag: Option<&Path>, args: &BenchEnvOptions) -> Result<()> {
     let sumo = sumo::locate(sumo_flag)?;
     let scene = prepare::prepare(&args.scene, &sumo, &CustomEgo::default())?;
     let depart = match &scene.ego {

@@ -9,26 +9,21 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use clap::Args;
 use polars::prelude::*;
 
 use crate::error::{Error, Result};
 use crate::experiment::run::{Status, EVAL_DIR};
-use crate::experiment::sweep::{plan_runs, PlannedRun, SweepArgs};
+use crate::experiment::sweep::{plan_runs, PlannedRun, SweepOptions};
 
-#[derive(Args, Debug)]
-pub struct BenchLearningArgs {
+#[derive(Debug, Clone)]
+pub struct BenchLearningOptions {
     /// The learning spec.
-    #[arg(long, default_value = "experiments/learning.yaml")]
     pub spec: PathBuf,
     /// Runs in parallel (default: the number of cores).
-    #[arg(short = 'j', long)]
     pub jobs: Option<usize>,
     /// Episodes per window of the tables.
-    #[arg(long, default_value_t = 25)]
     pub window: u32,
     /// Only tabulate the runs already finished; run nothing.
-    #[arg(long)]
     pub no_run: bool,
 }
 
@@ -206,9 +201,9 @@ pub fn tabulate(planned: &[PlannedRun], size: u32) -> Result<(String, String)> {
     Ok((md, csv))
 }
 
-pub fn run(args: &BenchLearningArgs, sumo_flag: Option<&Path>, stop: &crate::experiment::Stop) -> Result<()> {
+pub fn run(args: &BenchLearningOptions, sumo_flag: Option<&Path>, stop: &crate::experiment::Stop) -> Result<()> {
     if !args.no_run {
-        let sweep = SweepArgs {
+        let sweep = SweepOptions {
             spec: args.spec.clone(),
             jobs: args.jobs,
             rerun_failed: false,
@@ -232,7 +227,7 @@ pub fn run(args: &BenchLearningArgs, sumo_flag: Option<&Path>, stop: &crate::exp
         let p = out.join(name);
         std::fs::write(&p, text).map_err(|e| Error::io(&p, e))?;
     }
-    let report = crate::report::ReportArgs {
+    let report = crate::report::ReportOptions {
         spec: args.spec.clone(),
         format: vec![crate::report::Format::Md, crate::report::Format::Csv, crate::report::Format::Json],
         out: Some(out.join("report")),

@@ -9,39 +9,30 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
-use clap::Args;
-
 use crate::error::{Error, Result};
 use crate::experiment::run::PROFILE;
 use crate::profile::{Phase, RunProfile};
 
-#[derive(Args, Debug)]
-pub struct BenchTrainArgs {
+#[derive(Debug, Clone)]
+pub struct BenchTrainOptions {
     /// The scene to train on.
-    #[arg(long, default_value = "A")]
     pub scene: String,
     /// Training episodes (each up to 600 steps).
-    #[arg(long, default_value_t = 4)]
     pub episodes: u32,
     /// The learning benchmark's agent sizes (K 3, L 3, N_c 16, hidden 64) instead of the defaults.
-    #[arg(long)]
     pub small: bool,
     /// Also write the Rerun recording, as sweeps do by default.
-    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
     pub trace: bool,
     /// The seed of the run.
-    #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Where the run directory goes (default: a fresh temporary directory, removed after).
-    #[arg(long)]
     pub keep: Option<PathBuf>,
     /// The spec whose runs the projection counts.
-    #[arg(long, default_value = "experiments/ablations.yaml")]
     pub project: PathBuf,
 }
 
 /// The spec of the benchmark's one run.
-fn spec_text(args: &BenchTrainArgs, output: &Path) -> String {
+fn spec_text(args: &BenchTrainOptions, output: &Path) -> String {
     let agent = if args.small { "agent: {ensemble_size: 3, horizon: 3, candidates: 16, hidden: 64}\n" } else { "" };
     format!(
         "name: bench-train\nscenes: [{}]\nmethods: [combo-01-full]\nrounds: 1\nepisodes: {}\neval_episodes: 0\nseed: {}\noutput: {}\ntrace: {{enabled: {}}}\n{agent}",
@@ -122,7 +113,7 @@ pub fn projection(p: &RunProfile, steps_per_episode: f64, runs: usize, jobs: usi
     )
 }
 
-pub fn run(args: &BenchTrainArgs, sumo_flag: Option<&Path>) -> Result<()> {
+pub fn run(args: &BenchTrainOptions, sumo_flag: Option<&Path>) -> Result<()> {
     let process = Instant::now();
     let sumo = crate::env::sumo::locate(sumo_flag)?;
     let tmp;

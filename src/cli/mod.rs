@@ -1,6 +1,7 @@
 //! The command line: raw flags parsed by clap (stage one), then resolved into SUMO, scenes and
 //! policies (stage two), then the command runs. `main` only maps the result to an exit code.
 
+pub mod args;
 pub mod view;
 
 use std::path::PathBuf;
@@ -33,15 +34,15 @@ pub enum Command {
     #[command(subcommand)]
     Scene(SceneCommand),
     /// The runs an experiment spec expands into, with their status.
-    Plan(crate::experiment::sweep::PlanArgs),
+    Plan(args::PlanArgs),
     /// Run an experiment spec's runs (skipping completed ones), here or as a Slurm job array.
-    Sweep(crate::experiment::sweep::SweepArgs),
+    Sweep(args::SweepArgs),
     /// Make exactly one run of a spec (--id RUN-ID or --index N), with a sweep's claims and markers.
-    Run(crate::experiment::run_one::RunArgs),
+    Run(args::RunArgs),
     /// A spec's progress, read from its run directories (failures with their reasons).
-    Status(crate::experiment::run_one::StatusArgs),
+    Status(args::StatusArgs),
     /// Tables 1-5, differences against FULL and training curves for one spec's runs.
-    Report(crate::report::ReportArgs),
+    Report(args::ReportArgs),
     /// Open a run's Rerun recording in the viewer (or --print its contents).
     View(crate::cli::view::ViewArgs),
     /// Benchmarks, reported as ratios against comparators measured in the same run.
@@ -114,15 +115,15 @@ pub struct RolloutArgs {
 #[derive(Subcommand, Debug)]
 pub enum BenchCommand {
     /// Environment steps per second on scene C, against the Python TraCI client and SUMO alone.
-    Env(crate::bench::env::BenchEnvArgs),
+    Env(args::BenchEnvArgs),
     /// One online step and one offline update of the agent at default sizes on one thread.
-    Agent(crate::bench::agent::BenchAgentArgs),
+    Agent(args::BenchAgentArgs),
     /// Does Brain-SAD learn? Trains the learning spec (FULL, long-only, short-only and the
     /// scripted drivers on scenes A and B, 3 seeds) and tabulates every run per window.
-    Learning(crate::bench::learning::BenchLearningArgs),
+    Learning(args::BenchLearningArgs),
     /// One real training run with the time of each phase per step (agent parts, SUMO, each
     /// writer) and the projected wall time of 150-episode runs and of ablations.yaml.
-    Train(crate::bench::train::BenchTrainArgs),
+    Train(args::BenchTrainArgs),
 }
 
 /// Parses `--action "s,a"`.
@@ -194,15 +195,16 @@ pub fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Scene(SceneCommand::Rollout(args)) => rollout(sumo_flag, args),
-        Command::Plan(args) => crate::experiment::sweep::plan(&args),
+        Command::Plan(args) => crate::experiment::sweep::plan(&args.resolve()),
         Command::Sweep(args) => {
-            let stop = if args.backend == crate::experiment::sweep::Backend::Slurm {
+            let options = args.resolve();
+            let stop = if options.backend == crate::experiment::sweep::Backend::Slurm {
                 install_stop(None)
             } else {
-                set_matmul_threads(crate::experiment::sweep::matmul_threads(args.jobs));
+                set_matmul_threads(crate::experiment::sweep::matmul_threads(options.jobs));
                 install_stop(Some("\nbrainsad: stopping after the running episodes (completed runs are kept)"))
             };
-            let s = crate::experiment::sweep::sweep(&args, sumo_flag, &stop)?;
+            let s = crate::experiment::sweep::sweep(&options, sumo_flag, &stop)?;
             if s.interrupted {
                 return Err(Error::Interrupted);
             }
@@ -213,22 +215,22 @@ pub fn run(cli: Cli) -> Result<()> {
         }
         Command::Run(args) => {
             let stop = install_stop(Some("brainsad: stopping after the running episode (the run is left to redo)"));
-            crate::experiment::run_one::run(&args, sumo_flag, &stop)
+            crate::experiment::run_one::run(&args.resolve(), sumo_flag, &stop)
         }
-        Command::Status(args) => crate::experiment::run_one::status(&args),
-        Command::Report(args) => crate::report::report(&args),
+        Command::Status(args) => crate::experiment::run_one::status(&args.resolve()),
+        Command::Report(args) => crate::report::report(&args.resolve()),
         Command::View(args) => crate::cli::view::view(&args),
-        Command::Bench(BenchCommand::Env(args)) => crate::bench::env::run(sumo_flag, &args),
+        Command::Bench(BenchCommand::Env(args)) => crate::bench::env::run(sumo_flag, &args.resolve()),
         Command::Bench(BenchCommand::Agent(args)) => {
             set_matmul_threads(args.threads);
-            crate::bench::agent::run(&args)
+            crate::bench::agent::run(&args.resolve())
         }
         Command::Bench(BenchCommand::Learning(args)) => {
             set_matmul_threads(crate::experiment::sweep::matmul_threads(args.jobs));
             let stop = install_stop(Some("\nbrainsad: stopping after the running episodes (completed runs are kept)"));
-            crate::bench::learning::run(&args, sumo_flag, &stop)
+            crate::bench::learning::run(&args.resolve(), sumo_flag, &stop)
         }
-        Command::Bench(BenchCommand::Train(args)) => crate::bench::train::run(&args, sumo_flag),
+        Command::Bench(BenchCommand::Train(args)) => crate::bench::train::run(&args.resolve(), sumo_flag),
     }
 }
 

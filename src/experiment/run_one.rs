@@ -9,34 +9,26 @@ use std::path::PathBuf;
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 
-use clap::Args;
-
 use crate::error::{Error, Result};
 use crate::experiment::run::{self, Status};
 use crate::experiment::sweep::{self, Outcome, PlannedRun, RunPolicy, Selection};
 
-#[derive(Args, Debug)]
-pub struct RunArgs {
+#[derive(Debug, Clone)]
+pub struct RunOptions {
     /// The experiment spec (YAML).
     pub spec: PathBuf,
     /// The run: its id (first column of `brainsad plan`), its slug or its directory name.
-    #[arg(long, value_name = "RUN-ID", required_unless_present = "index", conflicts_with = "index")]
     pub id: Option<String>,
     /// The run at position N (0 is the first) of the plan's order, or of --manifest's lines.
-    #[arg(long, value_name = "N")]
     pub index: Option<usize>,
     /// A manifest written by a backend (one run id per line, `#` comments): --index N picks
     /// its N-th id. While another live process holds that run, waits for it (a requeued task
     /// waits for its previous attempt's claim to die), then goes on.
-    #[arg(long, value_name = "FILE", requires = "index")]
     pub manifest: Option<PathBuf>,
     /// Retries of a transient failure (as `sweep --retries`).
-    #[arg(long, default_value_t = 1)]
     pub retries: u32,
     /// Redo the run when it is recorded as failed.
-    #[arg(long)]
     pub rerun_failed: bool,
-    #[command(flatten)]
     pub select: Selection,
 }
 
@@ -46,7 +38,7 @@ pub fn manifest_ids(text: &str) -> Vec<&str> {
 }
 
 /// Which planned run `args` names.
-fn pick(args: &RunArgs, planned: Vec<PlannedRun>) -> Result<PlannedRun> {
+fn pick(args: &RunOptions, planned: Vec<PlannedRun>) -> Result<PlannedRun> {
     let spec = args.spec.display();
     let id = match (&args.id, args.index, &args.manifest) {
         (Some(id), _, _) => id.clone(),
@@ -79,7 +71,11 @@ fn pick(args: &RunArgs, planned: Vec<PlannedRun>) -> Result<PlannedRun> {
         .ok_or_else(|| Error::Flag(format!("--id {id}: none of the {n} runs of {spec} (with these --only/--output) has that id; `brainsad plan {spec}` lists them")))
 }
 
-pub fn run(args: &RunArgs, sumo_flag: Option<&std::path::Path>, stop_signal: &crate::experiment::Stop) -> Result<()> {
+pub fn run(
+    args: &RunOptions,
+    sumo_flag: Option<&std::path::Path>,
+    stop_signal: &crate::experiment::Stop,
+) -> Result<()> {
     let (_, planned) = sweep::plan_runs(&args.spec, &args.select)?;
     let mut r = pick(args, planned)?;
     let sumo = crate::env::sumo::locate(sumo_flag)?;
@@ -120,11 +116,10 @@ pub fn run(args: &RunArgs, sumo_flag: Option<&std::path::Path>, stop_signal: &cr
     Ok(())
 }
 
-#[derive(Args, Debug)]
-pub struct StatusArgs {
+#[derive(Debug, Clone)]
+pub struct StatusOptions {
     /// The experiment spec (YAML).
     pub spec: PathBuf,
-    #[command(flatten)]
     pub select: Selection,
 }
 
@@ -139,7 +134,7 @@ pub fn failed_reason(text: &str) -> String {
     }
 }
 
-pub fn status(args: &StatusArgs) -> Result<()> {
+pub fn status(args: &StatusOptions) -> Result<()> {
     let (out, planned) = sweep::plan_runs(&args.spec, &args.select)?;
     let count = |s: Status| planned.iter().filter(|r| r.status == s).count();
     let mut text = format!(

@@ -14,47 +14,37 @@ use std::process::Command;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::error::{Error, Result};
 use crate::experiment::run::{self, FailureClass, Status};
-use crate::experiment::sweep::{PlannedRun, SweepArgs, SweepSummary};
+use crate::experiment::sweep::{PlannedRun, SweepOptions, SweepSummary};
 
 /// Flags of the Slurm backend (`sweep --backend slurm`).
-#[derive(Args, Debug, Default, Clone)]
-#[command(next_help_heading = "Slurm backend (--backend slurm)")]
-pub struct SlurmArgs {
+#[derive(Debug, Default, Clone)]
+pub struct SlurmOptions {
     /// The partition (sbatch --partition).
-    #[arg(long, value_name = "P")]
     pub partition: Option<String>,
     /// Each task's time limit (sbatch --time: minutes, or [D-]HH:MM:SS).
-    #[arg(long, value_name = "T")]
     pub time: Option<String>,
     /// Memory per CPU (sbatch --mem-per-cpu, e.g. 2G).
-    #[arg(long, value_name = "M")]
     pub mem_per_cpu: Option<String>,
     /// At most N tasks of the array at once (the array's %N).
-    #[arg(long, value_name = "N")]
     pub array_parallelism: Option<usize>,
     /// One more argument for sbatch, as is (repeat it: --sbatch-arg=--account=lab --sbatch-arg=--qos=low).
-    #[arg(long = "sbatch-arg", value_name = "ARG", allow_hyphen_values = true)]
     pub sbatch_args: Vec<String>,
     /// Submit and return; `brainsad status SPEC` shows the progress later.
-    #[arg(long)]
     pub no_wait: bool,
     /// The node-local directory each task builds its scene cache (and, without SUMO on the node,
     /// its SUMO install) in; default `${TMPDIR:-/tmp}/brainsad-$USER` on the node.
-    #[arg(long, value_name = "DIR")]
     pub scratch: Option<PathBuf>,
     /// Seconds between two squeue polls (well under Slurm's MinJobAge, 300 s by default, after
     /// which finished tasks vanish from squeue).
-    #[arg(long, value_name = "SECONDS")]
     pub poll: Option<u64>,
 }
 
 /// With the local backend, a Slurm flag is a mistake worth saying.
-pub fn reject_slurm_flags(a: &SlurmArgs) -> Result<()> {
+pub fn reject_slurm_flags(a: &SlurmOptions) -> Result<()> {
     let given = [
         ("--partition", a.partition.is_some()),
         ("--time", a.time.is_some()),
@@ -236,7 +226,7 @@ pub fn last_submission(out: &Path) -> Option<String> {
 
 /// Submits one array for `runs`; returns the job id and the submission directory.
 fn submit(
-    args: &SweepArgs,
+    args: &SweepOptions,
     sumo_flag: Option<&Path>,
     out: &Path,
     runs: &[&PlannedRun],
@@ -423,7 +413,7 @@ fn follow(
 
 /// `brainsad sweep --backend slurm`.
 pub fn sweep(
-    args: &SweepArgs,
+    args: &SweepOptions,
     sumo_flag: Option<&Path>,
     stop_signal: &crate::experiment::Stop,
 ) -> Result<SweepSummary> {

@@ -7,7 +7,6 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Mutex;
 use std::time::Duration;
 
-use clap::Args;
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use serde::Serialize;
 
@@ -15,54 +14,43 @@ use crate::error::{Error, Result};
 use crate::experiment::run::{self, Status};
 use crate::experiment::spec::{self, RunSpec};
 
-#[derive(Args, Debug)]
-pub struct PlanArgs {
+#[derive(Debug, Clone)]
+pub struct PlanOptions {
     /// The experiment spec (YAML).
     pub spec: PathBuf,
     /// Print the plan as JSON.
-    #[arg(long)]
     pub json: bool,
-    #[command(flatten)]
     pub select: Selection,
 }
 
-#[derive(Args, Debug)]
-pub struct SweepArgs {
+#[derive(Debug, Clone)]
+pub struct SweepOptions {
     /// The experiment spec (YAML).
     pub spec: PathBuf,
     /// Runs in parallel (default: the number of cores).
-    #[arg(short = 'j', long)]
     pub jobs: Option<usize>,
     /// Also redo runs recorded as failed.
-    #[arg(long)]
     pub rerun_failed: bool,
     /// Stop the sweep at the first run that fails for good (exit code 1).
-    #[arg(long)]
     pub fail_fast: bool,
     /// Retries of a run failing for a transient reason (SUMO crashed, lost the connection or
     /// did not start; a file system error) before it is recorded as failed. Deterministic
     /// failures (a bad scene, a non-finite loss) are never retried.
-    #[arg(long, default_value_t = 1)]
     pub retries: u32,
     /// Only the i-th of n disjoint slices of the plan (0 <= i < n): the runs at plan positions
     /// i, i + n, i + 2n, ... For any scheduler: a cron job, a Kubernetes indexed Job, GNU parallel.
-    #[arg(long, value_name = "i/n", value_parser = parse_shard)]
     pub shard: Option<Shard>,
     /// Where the runs run: `local` (this machine, -j at once) or `slurm` (one job array).
-    #[arg(long, value_enum, default_value_t = Backend::Local)]
     pub backend: Backend,
-    #[command(flatten)]
-    pub slurm: crate::experiment::slurm::SlurmArgs,
+    pub slurm: crate::experiment::slurm::SlurmOptions,
     /// Also stream every running run to a Rerun viewer as it trains, one recording per run
     /// (start the viewer first: `brainsad view --live`; default address: the viewer's own).
-    #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = crate::experiment::trace::DEFAULT_LIVE_URL)]
     pub live: Option<String>,
-    #[command(flatten)]
     pub select: Selection,
 }
 
 /// Where a sweep's runs run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Backend {
     Local,
     Slurm,
@@ -95,14 +83,12 @@ pub fn parse_shard(s: &str) -> std::result::Result<Shard, String> {
 }
 
 /// Where a spec's runs go and which of them a command handles.
-#[derive(Args, Debug, Default, Clone)]
+#[derive(Debug, Default, Clone)]
 pub struct Selection {
     /// The results directory (default: the spec's `output`, else results/<name>).
-    #[arg(long, value_name = "DIR")]
     pub output: Option<PathBuf>,
     /// Only the runs matching every given key: --only scene=A,method=combo-01,variant=wide,round=0
     /// (a key given twice matches either value: --only scene=A,scene=B).
-    #[arg(long, value_name = "KEY=VALUE,...", value_delimiter = ',')]
     pub only: Vec<String>,
 }
 
@@ -234,7 +220,7 @@ pub(crate) fn print_quietly(text: &str) -> Result<()> {
     }
 }
 
-pub fn plan(args: &PlanArgs) -> Result<()> {
+pub fn plan(args: &PlanOptions) -> Result<()> {
     let (out, runs) = plan_runs(&args.spec, &args.select)?;
     if args.json {
         return print_quietly(&format!("{}\n", serde_json::to_string_pretty(&runs).expect("plan serialises")));
@@ -316,7 +302,7 @@ pub fn matmul_threads(jobs: Option<usize>) -> usize {
 }
 
 pub fn sweep(
-    args: &SweepArgs,
+    args: &SweepOptions,
     sumo_flag: Option<&Path>,
     stop_signal: &crate::experiment::Stop,
 ) -> Result<SweepSummary> {
@@ -440,7 +426,7 @@ pub fn sweep(
 /// One run of the sweep with its progress bar.
 fn one_run(
     r: &PlannedRun,
-    args: &SweepArgs,
+    args: &SweepOptions,
     sumo: &crate::env::sumo::Sumo,
     bars: &MultiProgress,
     stop: &AtomicBool,

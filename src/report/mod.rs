@@ -14,8 +14,6 @@ mod stats;
 
 use std::path::PathBuf;
 
-use clap::Args;
-
 use crate::error::{Error, Result};
 use crate::experiment::metrics::Metrics;
 pub use metric::Metric;
@@ -25,7 +23,7 @@ pub use render::{render, Rendered};
 pub use stats::{paired, t975, Summary};
 
 /// A report's output format (`--format`).
-#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Format {
     /// report.md: the tables and the figures' links.
     Md,
@@ -35,22 +33,18 @@ pub enum Format {
     Json,
 }
 
-#[derive(Args, Debug)]
-pub struct ReportArgs {
+#[derive(Debug, Clone)]
+pub struct ReportOptions {
     /// The experiment spec whose runs are reported (its plan, read from its output directory).
     pub spec: PathBuf,
     /// Output formats, comma-separated: md, csv, json.
-    #[arg(long, value_enum, default_value = "md,csv,json", value_delimiter = ',')]
     pub format: Vec<Format>,
     /// Where to write the report (default: <the spec's output>/report).
-    #[arg(long)]
     pub out: Option<PathBuf>,
     /// First recompute every done run's metrics.json from its step and episode tables (with
     /// this binary's metrics definition).
-    #[arg(long)]
     pub recompute: bool,
     /// The runs' directory and a subset of them, as for `sweep` (--output DIR, --only ...).
-    #[command(flatten)]
     pub select: crate::experiment::sweep::Selection,
 }
 
@@ -59,7 +53,7 @@ pub fn summarize(rounds: &[&Metrics], metric: Metric) -> Option<Summary> {
     Summary::of(&rounds.iter().filter_map(|m| metric.of(m)).collect::<Vec<_>>())
 }
 
-pub fn report(args: &ReportArgs) -> Result<()> {
+pub fn report(args: &ReportOptions) -> Result<()> {
     if args.spec.is_dir() {
         return Err(Error::Usage(format!(
             "{}: a directory; `brainsad report` takes the experiment spec whose runs it reports, e.g. `brainsad report experiments/quickstart.yaml` (it reads them from the spec's output directory)",
