@@ -12,7 +12,8 @@ use std::path::{Path, PathBuf};
 use polars::prelude::*;
 
 use crate::error::{Error, Result};
-use crate::experiment::run::{Status, EVAL_DIR};
+use crate::experiment::finished::FinishedRun;
+use crate::experiment::run::Status;
 use crate::experiment::sweep::{plan_runs, PlannedRun, SweepOptions};
 
 #[derive(Debug, Clone)]
@@ -52,8 +53,9 @@ fn get(df: &DataFrame, name: &str, i: usize) -> Option<f64> {
 }
 
 /// The run's episodes grouped into windows of `size` episodes.
-pub fn windows(dir: &Path, size: u32) -> Result<Vec<Window>> {
-    let (steps, episodes) = crate::experiment::tables::read_run(dir)?;
+pub fn windows(run: &FinishedRun, size: u32) -> Result<Vec<Window>> {
+    let dir = &run.dir;
+    let (steps, episodes) = (run.steps()?, run.episodes.clone());
     let w = lit(size.max(1));
     let e = episodes
         .lazy()
@@ -112,7 +114,7 @@ fn opt(v: Option<f64>, d: usize) -> String {
 }
 
 /// SR (%) of a run's last `n` training episodes, and of its evaluation episodes.
-fn late_and_eval_sr(dir: &Path, n: u32) -> Result<(f64, Option<f64>)> {
+fn late_and_eval_sr(run: &FinishedRun, n: u32) -> Result<(f64, Option<f64>)> {
     let sr = |eps: &DataFrame| -> f64 {
         let c = eps.column("ending").ok().and_then(|c| {
             c.str().ok().map(|s| s.iter().map(|x| (x == Some("success")) as u32 as f64).collect::<Vec<_>>())
@@ -124,14 +126,8 @@ fn late_and_eval_sr(dir: &Path, n: u32) -> Result<(f64, Option<f64>)> {
             100.0 * v.iter().sum::<f64>() / v.len() as f64
         }
     };
-    let (_, eps) = crate::experiment::tables::read_run(dir)?;
-    let late = eps.tail(Some(n as usize));
-    let eval_dir = dir.join(EVAL_DIR);
-    let eval = if eval_dir.join(crate::experiment::tables::EPISODES_FILE).is_file() {
-        Some(sr(&crate::experiment::tables::read_run(&eval_dir)?.1))
-    } else {
-        None
-    };
+    let late = run.episodes.tail(Some(n as usize));
+    let eval = run.eval_episodes()?.map(|eps| sr(&eps));
     Ok((sr(&late), eval))
 }
 
@@ -143,7 +139,8 @@ pub fn tabulate(planned: &[PlannedRun], size: u32) -> Result<(String, String)> {
     let done: Vec<&PlannedRun> = planned.iter().filter(|r| r.status == Status::Done).collect();
     let _ = writeln!(md, "{} of {} runs finished. Windows of {size} training episodes; rates in % of episodes, short-term share in % of steps (mean over episodes), |steer| over all steps, lambda / eta / weight entropy over the long-term steps.", done.len(), planned.len());
     for r in &done {
-        let ws = windows(&r.dir, size)?;
+        let run = FinishedRun::load(&r.dir)?;
+        let ws = windows(&run, size)?;
         let _ = write!(
             md,
             "\n### {} {} round {} (seed {})\n\n| episodes | SR | collision | off-road | timeout | short-term | mean abs steer | lambda | eta | weight entropy |\n|---|---|---|---|---|---|---|---|---|---|\n",
@@ -184,7 +181,7 @@ pub fn tabulate(planned: &[PlannedRun], size: u32) -> Result<(String, String)> {
             let _ = writeln!(md, "| {} |", shown.join(" | "));
             let _ = writeln!(csv, "{}", raw.join(","));
         }
-        let (late, eval) = late_and_eval_sr(&r.dir, 50)?;
+        let (late, eval) = late_and_eval_sr(&run, 50)?;
         let min_after = ws.iter().filter(|w| w.first >= 50).map(|w| w.sr).fold(f64::INFINITY, f64::min);
         let _ = writeln!(
             targets,

@@ -2,9 +2,11 @@
 //! runs ([`sweep`]), each run executed in its own directory ([`run`], one run by id or index in
 //! [`run_one`], claimed by one process at a time through [`claim`], on this machine or as a
 //! Slurm job array, [`slurm`]); a run records its tables ([`tables`]), its Rerun recording
-//! ([`trace`]) and its provenance ([`provenance`]), and ends with its metrics ([`metrics`]).
+//! ([`trace`]) and its provenance ([`provenance`]), and ends with its metrics ([`metrics`]). A finished run's directory is read back through one
+//! loader, [`finished::FinishedRun`].
 
 pub mod claim;
+pub mod finished;
 pub mod metrics;
 pub mod provenance;
 pub mod run;

@@ -115,15 +115,18 @@ pub struct Origin {
 
 impl Origin {
     pub fn of(dir: &Path) -> Origin {
-        let prov = Provenance::read(dir).ok();
-        let metrics_version = std::fs::read_to_string(dir.join(crate::experiment::run::METRICS))
+        let metrics = std::fs::read_to_string(dir.join(crate::experiment::run::METRICS))
             .ok()
-            .and_then(|t| serde_json::from_str::<RunMetrics>(&t).ok())
-            .map(|m| m.version);
+            .and_then(|t| serde_json::from_str::<RunMetrics>(&t).ok());
+        Origin::from_files(Provenance::read(dir).ok().as_ref(), metrics.as_ref())
+    }
+
+    /// From a run's provenance.json and metrics.json, each when readable.
+    pub fn from_files(prov: Option<&Provenance>, metrics: Option<&RunMetrics>) -> Origin {
         Origin {
-            commit: prov.as_ref().map(|p| p.git_commit.clone()),
+            commit: prov.map(|p| p.git_commit.clone()),
             dirty: prov.is_some_and(|p| p.git_dirty),
-            metrics_version,
+            metrics_version: metrics.map(|m| m.version),
         }
     }
 

@@ -6,12 +6,13 @@
 
 use crate::experiment::spec::DEFAULT_VARIANT;
 use std::collections::{BTreeMap, BTreeSet};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use serde::Serialize;
 
 use crate::error::{Error, Result};
-use crate::experiment::metrics::{Metrics, RunMetrics};
+use crate::experiment::finished::FinishedRun;
+use crate::experiment::metrics::Metrics;
 use crate::experiment::provenance::Origin;
 use crate::experiment::run::{Status, FAILED, METRICS};
 use crate::experiment::sweep::PlannedRun;
@@ -24,6 +25,9 @@ pub struct Round {
     pub dir: PathBuf,
     pub train: Metrics,
     pub eval: Option<Metrics>,
+    /// The code that made it.
+    #[serde(skip)]
+    pub origin: Origin,
 }
 
 /// A run of the plan that is not a round of its cell, and why.
@@ -83,14 +87,6 @@ impl Cell {
     }
 }
 
-fn read_metrics(dir: &Path) -> Result<RunMetrics> {
-    let p = dir.join(METRICS);
-    let text = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
-    serde_json::from_str(&text).map_err(|e| {
-        Error::data(&p, format!("{e} (recompute it from the run's tables: brainsad report <spec> --recompute)"))
-    })
-}
-
 /// Rewrites every done run's metrics.json from its tables (atomically); returns the runs that
 /// could not be recomputed and why (their metrics.json is left as it was).
 pub fn recompute(planned: &[PlannedRun]) -> Vec<(String, String)> {
@@ -110,11 +106,16 @@ pub fn recompute(planned: &[PlannedRun]) -> Vec<(String, String)> {
     failures
 }
 
-/// The plan's cells in the plan's order.
-pub fn cells(planned: &[PlannedRun]) -> Result<Vec<Cell>> {
+/// The done runs of the plan, loaded once (element i is planned run i's; `None`: not done).
+pub fn load_done(planned: &[PlannedRun]) -> Result<Vec<Option<FinishedRun>>> {
+    planned.iter().map(|r| (r.status == Status::Done).then(|| FinishedRun::load(&r.dir)).transpose()).collect()
+}
+
+/// The plan's cells in the plan's order, from its done runs (`load_done`).
+pub fn cells(planned: &[PlannedRun], finished: &[Option<FinishedRun>]) -> Result<Vec<Cell>> {
     let mut order: Vec<(String, String, String)> = Vec::new();
     let mut by_key: BTreeMap<(String, String, String), Cell> = BTreeMap::new();
-    for r in planned {
+    for (r, loaded) in planned.iter().zip(finished) {
         let key = (r.scene.clone(), r.method.clone(), r.variant.clone());
         let cell = by_key.entry(key.clone()).or_insert_with(|| {
             order.push(key.clone());
@@ -136,7 +137,8 @@ pub fn cells(planned: &[PlannedRun]) -> Result<Vec<Cell>> {
         let slug = r.run.slug();
         match r.status {
             Status::Done => {
-                let origin = Origin::of(&r.dir);
+                let Some(loaded) = loaded else { unreachable!("load_done loads every done run") };
+                let origin = &loaded.origin;
                 if !origin.metrics_current() {
                     cell.outdated += 1;
                     let v = origin.metrics_version.map(|v| format!("v{v}")).unwrap_or_else(|| "unreadable".into());
@@ -147,7 +149,7 @@ pub fn cells(planned: &[PlannedRun]) -> Result<Vec<Cell>> {
                     });
                     continue;
                 }
-                let m = read_metrics(&r.dir)?;
+                let m = loaded.current_metrics()?.clone();
                 let commit =
                     origin.commit.as_deref().map(crate::experiment::provenance::short).unwrap_or("unknown").to_string();
                 cell.commits.insert(if origin.dirty { format!("{commit}+dirty") } else { commit });
@@ -158,6 +160,7 @@ pub fn cells(planned: &[PlannedRun]) -> Result<Vec<Cell>> {
                     dir: r.dir.clone(),
                     train: m.train,
                     eval: m.eval,
+                    origin: origin.clone(),
                 });
             }
             Status::Failed => {

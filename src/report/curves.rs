@@ -20,11 +20,10 @@ use std::path::{Path, PathBuf};
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use polars::prelude::*;
 
 use crate::error::{Error, Result};
-use crate::experiment::run::{find_runs, status, Status, CONFIG};
-use crate::experiment::spec::RunSpec;
+use crate::experiment::finished::{column, FinishedRun};
+use crate::experiment::run::{status, Status};
 
 /// Episodes in the trailing window of the SR and collision-rate curves.
 pub const WINDOW: usize = 10;
@@ -33,55 +32,34 @@ const SIZE_CURVES: (u32, u32) = (1200, 860);
 const SIZE_EPISODE: (u32, u32) = (1200, 900);
 
 /// Per-episode series of one run (one round).
-struct Round {
+struct Round<'a> {
     round: u32,
     duration: Vec<f64>,
     success: Vec<f64>,
     collision: Vec<f64>,
     reward: Vec<f64>,
-    dir: PathBuf,
+    source: &'a FinishedRun,
 }
 
 /// One method of one scene: its label and its rounds.
-struct MethodRuns {
+struct MethodRuns<'a> {
     label: String,
-    rounds: Vec<Round>,
-}
-
-fn data_err(p: &Path, e: impl std::fmt::Display) -> Error {
-    Error::io(p, std::io::Error::other(format!("reading the table: {e}")))
+    rounds: Vec<Round<'a>>,
 }
 
 fn draw_err(p: &Path, e: impl std::fmt::Display) -> Error {
     Error::io(p, std::io::Error::other(format!("drawing the figure: {e}")))
 }
 
-fn read_parquet(p: &Path) -> Result<DataFrame> {
-    let f = std::fs::File::open(p).map_err(|e| Error::io(p, e))?;
-    ParquetReader::new(f).finish().map_err(|e| data_err(p, e))
-}
-
-/// A numeric column as f64 (booleans as 0/1, nulls as NaN).
-fn column(df: &DataFrame, p: &Path, name: &str) -> Result<Vec<f64>> {
-    let c = df.column(name).and_then(|c| c.cast(&DataType::Float64)).map_err(|e| data_err(p, e))?;
-    let ca = c.f64().map_err(|e| data_err(p, e))?;
-    Ok((0..ca.len()).map(|i| ca.get(i).unwrap_or(f64::NAN)).collect())
-}
-
-fn read_round(dir: &Path, round: u32) -> Result<Round> {
-    let p = dir.join(crate::experiment::tables::EPISODES_FILE);
-    let df = read_parquet(&p)?;
-    let ending: Vec<String> = df
-        .column("ending")
-        .and_then(|c| c.str().map(|s| (0..s.len()).map(|i| s.get(i).unwrap_or("").to_string()).collect()))
-        .map_err(|e| data_err(&p, e))?;
+fn read_round(run: &FinishedRun) -> Result<Round<'_>> {
+    let ending = run.endings()?;
     Ok(Round {
-        round,
-        duration: column(&df, &p, "duration")?,
+        round: run.run.round,
+        duration: run.episode_column("duration")?,
         success: ending.iter().map(|e| (e == "success") as u8 as f64).collect(),
         collision: ending.iter().map(|e| (e == "collision") as u8 as f64).collect(),
-        reward: column(&df, &p, "total_reward")?,
-        dir: dir.to_path_buf(),
+        reward: run.episode_column("total_reward")?,
+        source: run,
     })
 }
 
@@ -262,12 +240,8 @@ struct Steps {
 }
 
 /// The step table of one episode, `None` if the run kept none for it.
-fn read_steps(dir: &Path, episode: usize) -> Result<Option<Steps>> {
-    let p = dir.join("steps").join(format!("ep-{episode:04}.parquet"));
-    if !p.is_file() {
-        return Ok(None);
-    }
-    let df = read_parquet(&p)?;
+fn read_steps(run: &FinishedRun, episode: usize) -> Result<Option<Steps>> {
+    let Some((p, df)) = run.episode_steps(episode)? else { return Ok(None) };
     let c = |n: &str| column(&df, &p, n);
     Ok(Some(Steps {
         time: c("time")?,
@@ -458,7 +432,7 @@ fn draw_episode<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, scene: &str, b
 
 /// One figure, drawn on any backend.
 enum Figure<'a> {
-    Curves { scene: &'a str, methods: &'a [MethodRuns] },
+    Curves { scene: &'a str, methods: &'a [MethodRuns<'a>] },
     Actions { scene: &'a str, bests: &'a [Best] },
     Episode { scene: &'a str, best: &'a Best },
 }
@@ -482,21 +456,23 @@ impl Figure<'_> {
     }
 }
 
-/// Draws every figure of the finished runs among `runs` into `out`; returns how many figures
-/// (each as SVG and PNG).
+/// Draws every figure of the finished runs among the run directories `runs` into `out`;
+/// returns how many figures (each as SVG and PNG).
 pub fn write_figures(runs: &[PathBuf], out: &Path) -> Result<usize> {
+    let finished: Vec<FinishedRun> =
+        runs.iter().filter(|d| status(d) == Status::Done).map(|d| FinishedRun::load(d)).collect::<Result<_>>()?;
+    draw_figures(&finished.iter().collect::<Vec<_>>(), out)
+}
+
+/// Draws every figure of the (loaded) finished runs `runs` into `out`; returns how many.
+pub fn draw_figures(runs: &[&FinishedRun], out: &Path) -> Result<usize> {
     // scene -> method label -> rounds
     let mut scenes: BTreeMap<String, BTreeMap<String, Vec<Round>>> = BTreeMap::new();
-    for dir in runs {
-        if status(dir) != Status::Done {
-            continue;
-        }
-        let p = dir.join(CONFIG);
-        let text = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
-        let run: RunSpec = serde_yaml::from_str(&text).map_err(|e| Error::data(&p, e.to_string()))?;
+    for finished in runs {
+        let run = &finished.run;
         let v = if run.variant == DEFAULT_VARIANT { String::new() } else { format!(" ({})", run.variant) };
         let label = format!("{}{v}", run.method.label());
-        scenes.entry(run.scene.label()).or_default().entry(label).or_default().push(read_round(dir, run.round)?);
+        scenes.entry(run.scene.label()).or_default().entry(label).or_default().push(read_round(finished)?);
     }
     let mut figures = 0;
     for (scene, methods) in scenes {
@@ -513,7 +489,7 @@ pub fn write_figures(runs: &[PathBuf], out: &Path) -> Result<usize> {
         for m in &methods {
             let Some((ri, ep)) = best_episode(&m.rounds) else { continue };
             let r = &m.rounds[ri];
-            let Some(steps) = read_steps(&r.dir, ep)? else { continue };
+            let Some(steps) = read_steps(r.source, ep)? else { continue };
             let caption =
                 format!("round {}, episode {ep}, reward {:.1}, {:.1} s", r.round, r.reward[ep], r.duration[ep]);
             bests.push(Best { label: m.label.clone(), caption, steps });
@@ -529,11 +505,6 @@ pub fn write_figures(runs: &[PathBuf], out: &Path) -> Result<usize> {
         }
     }
     Ok(figures)
-}
-
-/// Writes the figures of every finished run under `results` into `out`; returns how many.
-pub fn write_all(results: &Path, out: &Path) -> Result<usize> {
-    write_figures(&find_runs(results), out)
 }
 
 #[cfg(test)]

@@ -72,7 +72,9 @@ pub fn report(args: &ReportOptions) -> Result<()> {
     }
     let out = args.out.clone().unwrap_or_else(|| results.join("report"));
     std::fs::create_dir_all(&out).map_err(|e| Error::io(&out, e))?;
-    let r = render(&args.spec, &results, &planned)?;
+    // Every done run's directory read once, for the tables and the figures.
+    let finished = collect::load_done(&planned)?;
+    let r = render::render_loaded(&args.spec, &results, &planned, &finished)?;
     let mut written = Vec::new();
     if args.format.contains(&Format::Md) {
         written.push(("report.md".to_string(), r.markdown.clone()));
@@ -88,8 +90,7 @@ pub fn report(args: &ReportOptions) -> Result<()> {
         std::fs::write(&p, text).map_err(|e| Error::io(&p, e))?;
     }
     // The figures of exactly these runs.
-    let figures =
-        crate::report::curves::write_figures(&planned.iter().map(|r| r.dir.clone()).collect::<Vec<_>>(), &out)?;
+    let figures = curves::draw_figures(&finished.iter().flatten().collect::<Vec<_>>(), &out)?;
     println!("{}", r.summary);
     println!("report written to {} ({} files, {} figures, each as SVG and PNG)", out.display(), written.len(), figures);
     Ok(())

@@ -10,10 +10,11 @@ use std::path::Path;
 use serde::Serialize;
 use serde_json::{json, Value};
 
-use super::collect::{cells, Cell};
+use super::collect::{cells, load_done, Cell};
 use super::paper::{holds, paper_row, Paper, TableDef, FULL, TABLES};
 use super::{summarize, Metric, Summary};
 use crate::error::Result;
+use crate::experiment::finished::FinishedRun;
 use crate::experiment::metrics::{Metrics, METRICS_VERSION};
 use crate::experiment::provenance::{build_dirty, short, BUILD_COMMIT};
 use crate::experiment::sweep::PlannedRun;
@@ -282,8 +283,20 @@ fn plain_table(
     }
 }
 
+/// The report of a plan's runs (reads its done runs; `report` reads them once for this and the
+/// figures, with [`render_loaded`]).
 pub fn render(spec_path: &Path, results: &Path, planned: &[PlannedRun]) -> Result<Rendered> {
-    let all = cells(planned)?;
+    render_loaded(spec_path, results, planned, &load_done(planned)?)
+}
+
+/// The report of a plan's runs, its done runs loaded (`collect::load_done`).
+pub fn render_loaded(
+    spec_path: &Path,
+    results: &Path,
+    planned: &[PlannedRun],
+    finished: &[Option<FinishedRun>],
+) -> Result<Rendered> {
+    let all = cells(planned, finished)?;
     let paper = Paper::load();
     let spec_name = planned.first().map(|r| r.run.spec.clone()).unwrap_or_default();
     let count = |f: fn(&Cell) -> usize| all.iter().map(f).sum::<usize>();
@@ -339,7 +352,7 @@ pub fn render(spec_path: &Path, results: &Path, planned: &[PlannedRun]) -> Resul
     let mut commits: std::collections::BTreeMap<String, usize> = Default::default();
     for c in &all {
         for r in &c.rounds {
-            let o = crate::experiment::provenance::Origin::of(&r.dir);
+            let o = &r.origin;
             let k = format!(
                 "{}{}",
                 o.commit.as_deref().map(short).unwrap_or("unknown"),
