@@ -26,6 +26,8 @@ fn polars_err(path: &Path, e: PolarsError) -> Error {
 /// the value a step gives it (from the episode `ep`, the step index `n`, the policy's decision
 /// `d` and the transition `t`). The macro makes the column buffers, the push of one step and the
 /// Polars columns in this order; the sector columns and the policies' own signals follow them.
+/// It also makes [`StepColumn`], the same columns as values (name, value of a step), from which
+/// the rollout CSV (`episode::csv`) takes the columns it shares with the table.
 macro_rules! step_columns {
     (|$ep:ident, $n:ident, $d:ident, $t:ident| { $($name:ident: $ty:ty = $value:expr,)* }) => {
         /// Column buffers of the current episode's steps.
@@ -49,7 +51,62 @@ macro_rules! step_columns {
                 vec![$(Column::new(stringify!($name).into(), std::mem::take(&mut self.$name)),)*]
             }
         }
+
+        /// A fixed column of the steps table (variants named as the columns).
+        #[allow(non_camel_case_types)]
+        #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+        pub enum StepColumn {
+            $($name,)*
+        }
+
+        impl StepColumn {
+            /// The column's name in the table (and in the rollout CSV).
+            pub fn name(self) -> &'static str {
+                match self {
+                    $(StepColumn::$name => stringify!($name),)*
+                }
+            }
+
+            /// The value a step gives the column (the table's push, as a [`StepValue`]).
+            pub fn value(self, $ep: u32, $n: u32, $d: &Decision, $t: &Transition) -> StepValue {
+                let _ = ($ep, $n, $d, $t);
+                match self {
+                    $(StepColumn::$name => StepValue::from($value),)*
+                }
+            }
+        }
     };
+}
+
+/// One step's value of a column, whatever the column's type.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StepValue {
+    Count(u32),
+    Real(f64),
+    Flag(bool),
+    /// An optional column (a policy signal) on a step without it.
+    Missing,
+}
+
+impl From<u32> for StepValue {
+    fn from(v: u32) -> Self {
+        StepValue::Count(v)
+    }
+}
+impl From<f64> for StepValue {
+    fn from(v: f64) -> Self {
+        StepValue::Real(v)
+    }
+}
+impl From<bool> for StepValue {
+    fn from(v: bool) -> Self {
+        StepValue::Flag(v)
+    }
+}
+impl<T: Into<StepValue>> From<Option<T>> for StepValue {
+    fn from(v: Option<T>) -> Self {
+        v.map(Into::into).unwrap_or(StepValue::Missing)
+    }
 }
 
 step_columns!(|ep, n, d, t| {
