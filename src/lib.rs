@@ -7,16 +7,22 @@
 //!   observation of eq (1), reward and cost, the road network and geometry, finding or installing
 //!   SUMO ([`env::sumo`]), and the scripted drivers ([`env::scripted`]).
 //! - [`agent`]: Brain-SAD as four parts (world model, long-term policy, short-term policy, gate),
-//!   its online step, offline update (eq 16-20), checkpoints and training rounds.
+//!   each built from its config section (`agent::config::{WorldModelConfig, ..}`), its online
+//!   step, offline update (eq 16-20), checkpoints and training rounds.
 //! - [`episode`]: the [`episode::Policy`] trait every driver implements and the one episode loop
 //!   ([`episode::run_episodes`]) with its [`episode::Observer`] seam.
 //! - [`experiment`]: specs, plans and sweeps (local or Slurm), one run's directory, its tables,
-//!   metrics, Rerun recording and provenance.
+//!   metrics, Rerun recording and provenance; a finished run read back once
+//!   (`experiment::finished::FinishedRun`) for the report and `bench learning`.
 //! - [`report`]: the paper's Tables 1-5 and the training curves from a spec's finished runs.
-//! - [`bench`]: `brainsad bench env | agent | learning | train`.
+//! - `bench`: `brainsad bench env | agent | learning | train`.
 //! - [`cli`]: the command line: clap's raw flags resolved into the library's option structs
 //!   (the only module that knows clap), and the only place that sets process-wide state.
-//! - [`profile`] (time per phase), [`rng`] (the seeded generator), [`error`].
+//! - `profile` (time per phase), [`rng`] (the seeded generator), [`error`].
+//!
+//! The public surface is what `main.rs` and the integration tests use; the modules only the
+//! crate uses (`bench`, `profile`, the agent's parts, ...) are `pub(crate)`
+//! (docs/architecture.md, "The library's public surface").
 //!
 //! # Data flow
 //! ```text
@@ -31,13 +37,13 @@
 
 pub mod agent;
 pub mod baselines;
-pub mod bench;
+pub(crate) mod bench;
 pub mod cli;
 pub mod env;
 pub mod episode;
 pub mod error;
 pub mod experiment;
-pub mod profile;
+pub(crate) mod profile;
 pub mod report;
 pub mod rng;
 pub mod scene;

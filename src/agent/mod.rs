@@ -18,21 +18,21 @@
 //!
 //! Storing the transition and the offline update (eq 16-20) are in [`offline`].
 
-pub mod buffer;
-pub mod checkpoint;
+pub(crate) mod buffer;
+pub(crate) mod checkpoint;
 pub mod config;
-pub mod fear;
-pub mod gate;
-pub mod long_term;
-pub mod losses;
+pub(crate) mod fear;
+pub(crate) mod gate;
+pub(crate) mod long_term;
+pub(crate) mod losses;
 pub mod nets;
 pub mod offline;
-pub mod params;
-pub mod posterior;
-pub mod projection;
-pub mod short_term;
+pub(crate) mod params;
+pub(crate) mod posterior;
+pub(crate) mod projection;
+pub(crate) mod short_term;
 pub mod train;
-pub mod world_model;
+pub(crate) mod world_model;
 
 use std::time::Instant;
 

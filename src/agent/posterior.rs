@@ -29,7 +29,9 @@ pub fn posterior_weights(adv: &[f64], eta: f64) -> Vec<f64> {
     e.into_iter().map(|x| x / z).collect()
 }
 
-/// The MPO dual g(eta) = eta * eps_KL + eta * log mean_i exp(A_i / eta).
+/// The MPO dual g(eta) = eta * eps_KL + eta * log mean_i exp(A_i / eta). The agent minimises it
+/// through its derivatives ([`fit_eta`]); only the tests evaluate it, to check that minimum.
+#[cfg(test)]
 pub fn eta_dual(adv: &[f64], eta: f64, eps_kl: f64) -> f64 {
     let m = adv.iter().cloned().fold(f64::MIN, f64::max);
     let mean: f64 = adv.iter().map(|a| ((a - m) / eta).exp()).sum::<f64>() / adv.len() as f64;
@@ -43,7 +45,8 @@ pub fn fit_eta(adv: &[f64], eta0: f64, eps_kl: f64, steps: usize) -> f64 {
 }
 
 /// The dual over a batch of states sharing one temperature (MPO's E-step over a batch):
-/// g(eta) = eta * eps_KL + mean_s eta * log mean_i exp(A_si / eta).
+/// g(eta) = eta * eps_KL + mean_s eta * log mean_i exp(A_si / eta). Tests only, as [`eta_dual`].
+#[cfg(test)]
 pub fn eta_dual_batch(adv: &[&[f64]], eta: f64, eps_kl: f64) -> f64 {
     eps_kl * eta + adv.iter().map(|a| eta_dual(a, eta, 0.0)).sum::<f64>() / adv.len() as f64
 }

@@ -19,11 +19,11 @@
 
 pub mod config;
 pub mod fni_rl;
-pub mod losses;
-pub mod nets;
-pub mod replay;
+pub(crate) mod losses;
+pub(crate) mod nets;
+pub(crate) mod replay;
 pub mod sac_lag;
-pub mod store;
+pub(crate) mod store;
 
 use std::path::Path;
 

@@ -1,7 +1,7 @@
 //! The command line: raw flags parsed by clap (stage one), then resolved into SUMO, scenes and
 //! policies (stage two), then the command runs. `main` only maps the result to an exit code.
 
-pub mod args;
+pub(crate) mod args;
 pub mod view;
 
 use std::path::PathBuf;

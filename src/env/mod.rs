@@ -6,7 +6,7 @@
 //! scripted drivers.
 
 pub mod geometry;
-pub mod network;
+pub(crate) mod network;
 pub mod observation;
 pub mod reward;
 pub mod scripted;

@@ -6,7 +6,7 @@
 //! `scene rollout` and `bench env` all run through [`run_episodes`].
 
 pub mod csv;
-pub mod policy;
+pub(crate) mod policy;
 
 use std::time::Instant;
 

@@ -6,14 +6,14 @@
 //! loader, [`finished::FinishedRun`].
 
 pub mod claim;
-pub mod finished;
+pub(crate) mod finished;
 pub mod metrics;
 pub mod provenance;
 pub mod run;
-pub mod run_one;
-pub mod slurm;
+pub(crate) mod run_one;
+pub(crate) mod slurm;
 pub mod spec;
-pub mod spec_check;
+pub(crate) mod spec_check;
 pub mod sweep;
 pub mod tables;
 pub mod trace;

@@ -11,7 +11,7 @@
 //! collision. That bounds a recording's size (docs/traces.md).
 
 mod episode;
-pub mod layout;
+pub(crate) mod layout;
 
 use std::path::Path;
 use std::sync::Arc;
