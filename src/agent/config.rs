@@ -300,6 +300,92 @@ impl AgentConfig {
     }
 }
 
+/// A section of the config: the fields one part of the agent reads, copied out of the flat
+/// [`AgentConfig`] (the spec YAML, run ids and snapshots keep the flat keys; each field here
+/// keeps its key's name, so a key greps to every use). Built by `AgentConfig::world_model`,
+/// `long_term`, `short_term` and `gate`.
+macro_rules! config_section {
+    ($(#[$doc:meta])* $section:ident, $method:ident { $($field:ident: $ty:ty,)* }) => {
+        $(#[$doc])*
+        #[derive(Debug, Clone, Copy, PartialEq)]
+        pub struct $section {
+            $(pub $field: $ty,)*
+        }
+
+        impl AgentConfig {
+            $(#[$doc])*
+            pub fn $method(&self) -> $section {
+                $section { $($field: self.$field,)* }
+            }
+        }
+    };
+}
+
+config_section!(
+    /// The world model's section: the ensemble's size, width and learning rate.
+    WorldModelConfig, world_model {
+        ensemble_size: usize,
+        hidden: usize,
+        lr_model: f64,
+    }
+);
+
+config_section!(
+    /// The long-term policy's section: its networks, the E-step (eq 5-10) and M-step (eq 11),
+    /// the duals lambda and eta, the critics' targets.
+    LongTermConfig, long_term {
+        hidden: usize,
+        critics: usize,
+        candidates: usize,
+        lr_actor: f64,
+        lr_critic: f64,
+        actor_log_std_min: f64,
+        actor_mean_penalty: f64,
+        eta_init: f64,
+        lambda_init: f64,
+        lambda_lr: f64,
+        phi: f64,
+        gamma: f64,
+        tau: f64,
+        eps_fear: f64,
+        eps_kl: f64,
+        eta_steps: usize,
+        online_batch: usize,
+    }
+);
+
+config_section!(
+    /// The short-term policy's section: its networks, exploration, the risk set and braking
+    /// bound of eq (12-15), eq (19)'s weights.
+    ShortTermConfig, short_term {
+        hidden: usize,
+        critics: usize,
+        lr_short_actor: f64,
+        lr_critic: f64,
+        short_noise: f64,
+        dist_risk: f64,
+        ttc_risk: f64,
+        dist_min: f64,
+        imitation_weight: f64,
+        gamma: f64,
+    }
+);
+
+config_section!(
+    /// The gate's section: eq (4)'s starting parameters, its learning rate and eq (17)'s weights.
+    GateConfig, gate {
+        gate_eta_init: f64,
+        gate_gamma_init: f64,
+        gate_w_init: f64,
+        gate_bias_init: f64,
+        lr_gate: f64,
+        gate_w_safe: f64,
+        gate_w_reward: f64,
+        gate_w_ne: f64,
+        gate_w_5ht: f64,
+    }
+);
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -312,6 +398,16 @@ mod tests {
         assert!(AgentConfig::preset("combo-11").is_none());
         assert_eq!(AgentConfig::combo(1).unwrap(), AgentConfig::default());
         assert!(!AgentConfig::combo(4).unwrap().needs_imagination());
+    }
+
+    #[test]
+    fn sections_copy_their_fields_from_the_flat_config() {
+        let c: AgentConfig = serde_yaml::from_str("hidden: 48\nlr_gate: 0.5\ndist_min: 3.0\n").unwrap();
+        assert_eq!(c.world_model().hidden, 48);
+        assert_eq!(c.long_term().hidden, 48);
+        assert_eq!(c.short_term().dist_min, 3.0);
+        assert_eq!(c.gate().lr_gate, 0.5);
+        assert_eq!(c.gate().gate_bias_init, -4.0 / 3.0);
     }
 
     #[test]

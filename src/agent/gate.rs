@@ -7,7 +7,7 @@ use candle_core::{Result, Tensor, Var};
 use candle_nn::{AdamW, Optimizer};
 
 use super::adamw;
-use super::config::{AgentConfig, GateMode};
+use super::config::{GateConfig, GateMode};
 use super::params::{Params, Vb};
 use crate::agent::buffer::Row;
 use crate::agent::fear::{gate_step, sigmoid, signals_after, GateParams, Signals};
@@ -30,7 +30,7 @@ fn logit(p: f64) -> f32 {
 
 impl Gate {
     /// From `vb` = `gate` (parameters `gate.eta_ne`, ...), started at the config's values.
-    pub fn new(cfg: &AgentConfig, vb: Vb) -> Result<Self> {
+    pub fn new(cfg: &GateConfig, vb: Vb) -> Result<Self> {
         let (e0, g0) = (logit(cfg.gate_eta_init), logit(cfg.gate_gamma_init));
         let (w0, b0) = (cfg.gate_w_init as f32, cfg.gate_bias_init as f32);
         let mut params = Params::default();
@@ -106,7 +106,7 @@ impl Gate {
 
     /// Eq (17) along `segment`, a window of a stored episode, its signals replayed from 0.5
     /// over `prefix`, the Fear of that episode's rows before the window. None for no window.
-    pub fn loss(&self, segment: &[Row], prefix: &[f32], cfg: &AgentConfig) -> Result<Option<Tensor>> {
+    pub fn loss(&self, segment: &[Row], prefix: &[f32], cfg: &GateConfig) -> Result<Option<Tensor>> {
         let seg: Vec<&Row> = segment.iter().collect();
         if seg.is_empty() {
             return Ok(None);

@@ -8,7 +8,7 @@ use std::time::Instant;
 use candle_core::{Result, Tensor};
 use candle_nn::{AdamW, Optimizer};
 
-use super::config::AgentConfig;
+use super::config::LongTermConfig;
 use super::nets::{
     gaussian_kl, mean_penalty, repeat_rows, sample_tanh_gaussian, tanh_gaussian_log_prob, vec_of, Actor, Critics,
 };
@@ -55,7 +55,7 @@ fn state_rows(s: &[f32]) -> Result<Tensor> {
 
 impl LongTermPolicy {
     /// The networks this part draws.
-    pub fn nets(cfg: &AgentConfig) -> Vec<NetSpec> {
+    pub fn nets(cfg: &LongTermConfig) -> Vec<NetSpec> {
         let (s, a, h, n) = (OBS_DIM, ACTION_DIM, cfg.hidden, cfg.critics);
         vec![
             Actor::spec("actor", s, a, h),
@@ -69,7 +69,7 @@ impl LongTermPolicy {
 
     /// From `vb` = the root (parameters `actor.*`, `actor_target.*`, `reward_critics.*`, ...);
     /// the targets start as copies of their sources.
-    pub fn new(cfg: &AgentConfig, vb: Vb) -> Result<Self> {
+    pub fn new(cfg: &LongTermConfig, vb: Vb) -> Result<Self> {
         let (mut actor_params, mut actor_target_params) = (Params::default(), Params::default());
         let actor = Actor::new(&vb.pp("actor"), &mut actor_params, cfg.actor_log_std_min)?;
         let actor_target = Actor::new(&vb.pp("actor_target"), &mut actor_target_params, cfg.actor_log_std_min)?;
@@ -119,7 +119,7 @@ impl LongTermPolicy {
         states: &[f32],
         candidates: &Tensor,
         fears: &[f64],
-        cfg: &AgentConfig,
+        cfg: &LongTermConfig,
         sw: &Switches,
     ) -> Result<(Vec<f64>, Vec<f64>)> {
         let n = candidates.dim(0)?;
@@ -148,7 +148,7 @@ impl LongTermPolicy {
         s: &[f32],
         candidates: &Tensor,
         fears: &[f64],
-        cfg: &AgentConfig,
+        cfg: &LongTermConfig,
         buffer: &ReplayBuffer,
         rng: &mut Rng,
     ) -> Result<(Vec<f32>, Tensor, Vec<f64>)> {
@@ -175,7 +175,7 @@ impl LongTermPolicy {
         fears: &[f64],
         on: &mut Online,
     ) -> Result<(Action, PolicyStep)> {
-        let (cfg, sw) = (on.cfg, on.switches);
+        let (cfg, sw) = (&on.long, on.switches);
         let nc = candidates.dim(0)?;
         let t = Instant::now();
         // The duals (eta, lambda) move with the M-step: not before the critics they read have
@@ -220,7 +220,7 @@ impl LongTermPolicy {
         candidates: &Tensor,
         w: &[f64],
         kl_weight: f64,
-        cfg: &AgentConfig,
+        cfg: &LongTermConfig,
     ) -> Result<f64> {
         let n = candidates.dim(0)?;
         let m = s.len() / OBS_DIM;

@@ -43,7 +43,7 @@ use crate::env::{Action, Observation};
 use crate::profile::{Phase, Profile};
 use crate::rng::Rng;
 use buffer::ReplayBuffer;
-use config::{AgentConfig, GateMode, ProjectionMode};
+use config::{AgentConfig, GateMode, LongTermConfig, ProjectionMode, ShortTermConfig};
 use gate::Gate;
 use long_term::LongTermPolicy;
 use params::{InitialWeights, Params};
@@ -164,7 +164,9 @@ pub struct TrainingStage {
 
 /// What a part's online step reads from the agent besides its own networks.
 pub struct Online<'a> {
-    pub cfg: &'a AgentConfig,
+    /// The long- and short-term policies' config sections.
+    pub long: LongTermConfig,
+    pub short: ShortTermConfig,
     pub switches: &'a Switches,
     pub stage: TrainingStage,
     /// Learning (training) or frozen (evaluation).
@@ -205,14 +207,19 @@ impl Agent {
     pub fn new(cfg: AgentConfig, seed: u64) -> Result<Self> {
         let dev = Device::Cpu;
         let mut rng = Rng::new(seed);
-        let nets = [WorldModel::nets(&cfg), LongTermPolicy::nets(&cfg), ShortTermPolicy::nets(&cfg)].concat();
+        let nets = [
+            WorldModel::nets(&cfg.world_model()),
+            LongTermPolicy::nets(&cfg.long_term()),
+            ShortTermPolicy::nets(&cfg.short_term()),
+        ]
+        .concat();
         let init = InitialWeights::draw(&nets, &mut rng, &dev)?;
         let vb = init.vb();
         Ok(Agent {
-            world: WorldModel::new(&cfg, vb.clone())?,
-            long: LongTermPolicy::new(&cfg, vb.clone())?,
-            short: ShortTermPolicy::new(&cfg, vb.clone())?,
-            gate: Gate::new(&cfg, vb.pp("gate"))?,
+            world: WorldModel::new(&cfg.world_model(), vb.clone())?,
+            long: LongTermPolicy::new(&cfg.long_term(), vb.clone())?,
+            short: ShortTermPolicy::new(&cfg.short_term(), vb.clone())?,
+            gate: Gate::new(&cfg.gate(), vb.pp("gate"))?,
             buffer: ReplayBuffer::new(cfg.buffer_capacity),
             cfg,
             rng,
@@ -278,12 +285,12 @@ impl Agent {
         candidates: &Tensor,
         fears: &[f64],
     ) -> Result<(Vec<f64>, Vec<f64>)> {
-        self.long.advantages_of(states, candidates, fears, &self.cfg, &Switches::of(&self.cfg))
+        self.long.advantages_of(states, candidates, fears, &self.cfg.long_term(), &Switches::of(&self.cfg))
     }
 
     /// Eq (11), one gradient step of the long-term actor (see [`LongTermPolicy::m_step`]).
     pub fn m_step(&mut self, s: &[f32], candidates: &Tensor, w: &[f64], kl_weight: f64) -> Result<f64> {
-        self.long.m_step(s, candidates, w, kl_weight, &self.cfg)
+        self.long.m_step(s, candidates, w, kl_weight, &self.cfg.long_term())
     }
 
     /// The online step: the action to execute in `obs`, and what was computed on the way.
@@ -309,7 +316,8 @@ impl Agent {
         // 4. The selected policy acts.
         let stage = self.training_stage();
         let mut on = Online {
-            cfg: &self.cfg,
+            long: self.cfg.long_term(),
+            short: self.cfg.short_term(),
             switches: &sw,
             stage,
             learning: self.learning,

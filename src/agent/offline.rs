@@ -98,7 +98,7 @@ impl Agent {
     pub fn remember(&mut self, prev: &Observation, trace: &StepTrace, t: &Transition, max_brake: f64) -> Result<usize> {
         let start = std::time::Instant::now();
         let bound_next =
-            super::short_term::bound_of(&t.obs, max_brake, &self.cfg).map(|b| b as f32).unwrap_or(NO_BOUND);
+            super::short_term::bound_of(&t.obs, max_brake, &self.cfg.short_term()).map(|b| b as f32).unwrap_or(NO_BOUND);
         self.buffer.push(Row {
             s: prev.state,
             a: trace.action,
@@ -172,7 +172,7 @@ impl Agent {
         let model = (m.nll + (m.bce * cfg.col_weight)?)?;
         // Eq (17): the gate along a window of a stored episode (only when the gate is learned).
         let gate = if stage.gate && sw.learned_gate {
-            self.gate.loss(&batches.segment, &batches.segment_prefix, &cfg)?
+            self.gate.loss(&batches.segment, &batches.segment_prefix, &cfg.gate())?
         } else {
             None
         };
@@ -187,7 +187,7 @@ impl Agent {
         };
         // Eq (19): the short-term critic and actor on short-term rows.
         let short = if stage.critics && batches.short.len > 0 {
-            let l = self.short.loss(&batches.short, &cfg, sw.projection)?;
+            let l = self.short.loss(&batches.short, &cfg.short_term(), sw.projection)?;
             (trace.short_critic, trace.short_actor) = (value(&l.critic)?, value(&l.actor)?);
             Some(l)
         } else {

@@ -5,7 +5,7 @@
 use candle_core::{Result, Tensor};
 use candle_nn::{AdamW, Optimizer};
 
-use super::config::{AgentConfig, ProjectionMode};
+use super::config::{ProjectionMode, ShortTermConfig};
 use super::nets::{vec_of, Critics, ShortActor};
 use super::params::{NetSpec, Params, Vb};
 use super::{adamw, Online, PolicyStep, ACTION_DIM};
@@ -34,7 +34,7 @@ pub struct ShortLoss {
 }
 
 /// Eq (12)-(15)'s normalised braking bound for an observation.
-pub fn bound_of(obs: &Observation, max_brake: f64, cfg: &AgentConfig) -> Option<f64> {
+pub fn bound_of(obs: &Observation, max_brake: f64, cfg: &ShortTermConfig) -> Option<f64> {
     let n: Vec<RiskInput> = obs
         .neighbours
         .iter()
@@ -52,7 +52,7 @@ pub fn safe_action(risk: Action, bound: Option<f64>, lateral: f64, mode: Project
 
 impl ShortTermPolicy {
     /// The networks this part draws.
-    pub fn nets(cfg: &AgentConfig) -> Vec<NetSpec> {
+    pub fn nets(cfg: &ShortTermConfig) -> Vec<NetSpec> {
         let (s, a, h, n) = (OBS_DIM, ACTION_DIM, cfg.hidden, cfg.critics);
         vec![
             Critics::spec("short_critics", n, s, a, h),
@@ -62,7 +62,7 @@ impl ShortTermPolicy {
     }
 
     /// From `vb` = the root (parameters `short_actor.*`, `short_critics.*`, `short_target.*`).
-    pub fn new(cfg: &AgentConfig, vb: Vb) -> Result<Self> {
+    pub fn new(cfg: &ShortTermConfig, vb: Vb) -> Result<Self> {
         let (mut actor_params, mut critic_params, mut target_params) =
             (Params::default(), Params::default(), Params::default());
         let critic = Critics::new(&vb.pp("short_critics"), &mut critic_params)?;
@@ -78,16 +78,16 @@ impl ShortTermPolicy {
     pub fn step(&self, obs: &Observation, max_brake: f64, on: &mut Online) -> Result<(Action, PolicyStep)> {
         let s = Tensor::from_slice(&obs.state, (1, OBS_DIM), &candle_core::Device::Cpu)?;
         let a = vec_of(&self.actor.forward(&s)?)?;
-        let noise = if on.learning { on.cfg.short_noise as f32 } else { 0.0 };
+        let noise = if on.learning { on.short.short_noise as f32 } else { 0.0 };
         let risk = [a[0] + noise * on.rng.normal(), a[1] + noise * on.rng.normal()];
-        let bound = bound_of(obs, max_brake, on.cfg);
+        let bound = bound_of(obs, max_brake, &on.short);
         let safe = safe_action(risk, bound, obs.state[LATERAL] as f64, on.switches.projection);
         Ok((safe, PolicyStep::Short { risk_action: risk, safe_action: safe, brake_bound: bound }))
     }
 
     /// Eq (19) on short-term rows `sb`: the critic's TD error, the next safe action being the
     /// actor's, projected with s' 's stored bound; and the actor's loss.
-    pub fn loss(&self, sb: &Batch, cfg: &AgentConfig, projection: ProjectionMode) -> Result<ShortLoss> {
+    pub fn loss(&self, sb: &Batch, cfg: &ShortTermConfig, projection: ProjectionMode) -> Result<ShortLoss> {
         let dev = &candle_core::Device::Cpu;
         let rows = |v: &[f32], cols: usize| Tensor::from_slice(v, (v.len() / cols, cols), dev);
         let (s, a, s2) = (rows(&sb.s, OBS_DIM)?, rows(&sb.a, ACTION_DIM)?, rows(&sb.s_next, OBS_DIM)?);

@@ -5,7 +5,7 @@
 use candle_core::{DType, Result, Tensor, D};
 use candle_nn::AdamW;
 
-use super::config::AgentConfig;
+use super::config::WorldModelConfig;
 use super::nets::{normal_tensor, sample_tanh_gaussian, vec_of, Actor, EnvModel, Normaliser};
 use super::params::{NetSpec, Params, Vb};
 use super::{adamw, Imagined, ACTION_DIM};
@@ -32,12 +32,12 @@ pub struct ModelLoss {
 
 impl WorldModel {
     /// The networks this part draws.
-    pub fn nets(cfg: &AgentConfig) -> Vec<NetSpec> {
+    pub fn nets(cfg: &WorldModelConfig) -> Vec<NetSpec> {
         vec![EnvModel::spec(cfg.ensemble_size, OBS_DIM, ACTION_DIM, cfg.hidden)]
     }
 
     /// From `vb` = the root (the model's parameters are `model.*`).
-    pub fn new(cfg: &AgentConfig, vb: Vb) -> Result<Self> {
+    pub fn new(cfg: &WorldModelConfig, vb: Vb) -> Result<Self> {
         let mut params = Params::default();
         let model = EnvModel::new(&vb.pp("model"), &mut params)?;
         let opt = adamw(params.vars(), cfg.lr_model)?;
