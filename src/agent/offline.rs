@@ -97,8 +97,9 @@ impl Agent {
     /// Stores the transition made by `act`; returns the transitions stored in the agent's life.
     pub fn remember(&mut self, prev: &Observation, trace: &StepTrace, t: &Transition, max_brake: f64) -> Result<usize> {
         let start = std::time::Instant::now();
-        let bound_next =
-            super::short_term::bound_of(&t.obs, max_brake, &self.cfg.short_term()).map(|b| b as f32).unwrap_or(NO_BOUND);
+        let bound_next = super::short_term::bound_of(&t.obs, max_brake, &self.cfg.short_term())
+            .map(|b| b as f32)
+            .unwrap_or(NO_BOUND);
         self.buffer.push(Row {
             s: prev.state,
             a: trace.action,
