@@ -42,10 +42,12 @@ pub struct Connection {
 }
 
 impl Connection {
-    pub fn from_lane_id(&self) -> String {
+    /// The lane the connection leaves (`<edge>_<index>`).
+    pub fn source_lane_id(&self) -> String {
         format!("{}_{}", self.from, self.from_lane)
     }
-    pub fn to_lane_id(&self) -> String {
+    /// The lane it enters.
+    pub fn target_lane_id(&self) -> String {
         format!("{}_{}", self.to, self.to_lane)
     }
 }
@@ -149,7 +151,7 @@ impl Network {
                             to_lane: lane("toLane"),
                             via: node.attribute("via").map(str::to_string),
                         };
-                        net.leaving.entry(c.from_lane_id()).or_default().push(net.connections.len());
+                        net.leaving.entry(c.source_lane_id()).or_default().push(net.connections.len());
                         net.connections.push(c);
                     }
                 }
@@ -272,7 +274,7 @@ impl Network {
         if let Some(v) = &conn.via {
             return self.lane(v);
         }
-        let to = self.lane(&conn.to_lane_id())?;
+        let to = self.lane(&conn.target_lane_id())?;
         if let Some(r) = route {
             if r.first() == Some(&conn.to) {
                 *r = &r[1..];
