@@ -23,12 +23,12 @@
 
 pub mod config;
 pub mod fni_rl;
-pub mod losses;
-pub mod nets;
+pub(crate) mod losses;
+pub(crate) mod nets;
 pub mod policy;
-pub mod replay;
+pub(crate) mod replay;
 pub mod sac_lag;
-pub mod store;
+pub(crate) mod store;
 
 use std::path::Path;
 

@@ -3,17 +3,19 @@
 //! runs ([`sweep`]), each run executed in its own directory ([`run`], one run by id or index in
 //! [`run_one`], claimed by one process at a time through [`claim`], on this machine or as a
 //! Slurm job array, [`slurm`]); a run records its tables ([`tables`]), its Rerun recording
-//! ([`trace`]) and its provenance ([`provenance`]), and ends with its metrics ([`metrics`]).
+//! ([`trace`]) and its provenance ([`provenance`]), and ends with its metrics ([`metrics`]). A finished run's directory is read back through one
+//! loader, [`finished::FinishedRun`].
 
 pub mod baseline_spec;
 pub mod claim;
+pub(crate) mod finished;
 pub mod metrics;
 pub mod provenance;
 pub mod run;
-pub mod run_one;
-pub mod slurm;
+pub(crate) mod run_one;
+pub(crate) mod slurm;
 pub mod spec;
-pub mod spec_check;
+pub(crate) mod spec_check;
 pub mod sweep;
 pub mod tables;
 pub mod trace;
