@@ -6,10 +6,11 @@
 # The agent is the quickstart's size (K 3, L 3, N_c 16, hidden 64): at the default sizes one
 # 150-episode FULL run took 18.5 min on this 2-core machine (issue 11), 18 learner runs about
 # 3 h at -j 2; at these sizes a run takes 3-9 min. Delete the `agent` line to measure the
-# defaults.
+# defaults. scripted-full-throttle (steer 0, accelerate 1, blind to the traffic) is the trivial
+# reference: it reaches the goal in 67 of 100 episodes on A and in every one on B.
 name: learning
 scenes: [A, B]
-methods: [combo-01-full, combo-05-long-only, combo-08-short-only, scripted-idm, scripted-cautious]
+methods: [combo-01-full, combo-05-long-only, combo-08-short-only, scripted-idm, scripted-cautious, scripted-full-throttle]
 rounds: 3
 episodes: 150
 eval_episodes: 20

@@ -32,7 +32,8 @@ pub struct Spec {
     #[serde(default)]
     pub scenes: Vec<SceneRef>,
     /// `combo-01-full` ... `combo-10-no-fear-boundary` (or `combo-NN`): Brain-SAD with that
-    /// ablation; `scripted-idm`, `scripted-cautious`: the scripted drivers (no training);
+    /// ablation; `scripted-idm`, `scripted-cautious`, `scripted-full-throttle`: the scripted
+    /// drivers (no training);
     /// `sac-lag`, `fni-rl`: the learning baselines (docs/baselines.md).
     #[serde(default)]
     pub methods: Vec<String>,
@@ -205,7 +206,7 @@ pub struct RunSpec {
 }
 
 /// The ablation overlays of ablations/, embedded.
-pub const SCRIPTED: &[&str] = &["scripted-idm", "scripted-cautious"];
+pub const SCRIPTED: &[&str] = &["scripted-idm", "scripted-cautious", "scripted-full-throttle"];
 
 /// Levenshtein distance, for "did you mean".
 fn distance(a: &str, b: &str) -> usize {
@@ -315,7 +316,7 @@ pub fn parse_method(name: &str) -> Option<Method> {
         _ => {}
     }
     if let Some(p) = name.strip_prefix("scripted-") {
-        return matches!(p, "idm" | "cautious").then(|| Method::Scripted { policy: p.to_string() });
+        return matches!(p, "idm" | "cautious" | "full-throttle").then(|| Method::Scripted { policy: p.to_string() });
     }
     COMBOS
         .iter()
@@ -634,6 +635,7 @@ mod tests {
         assert_eq!(nearest("zzzzzzzz", ["name", "scenes"]), None);
         assert_eq!(parse_method("combo-08"), Some(Method::BrainSad { combo: "combo-08-short-only".into() }));
         assert_eq!(parse_method("scripted-idm"), Some(Method::Scripted { policy: "idm".into() }));
+        assert_eq!(parse_method("scripted-full-throttle"), Some(Method::Scripted { policy: "full-throttle".into() }));
         assert_eq!(parse_method("combo-11"), None);
         assert_eq!(parse_method("sac-lag"), Some(Method::SacLag));
         assert_eq!(parse_method("fni-rl").map(|m| m.label()).as_deref(), Some("fni-rl"));
