@@ -7,7 +7,7 @@ rounds: 3
 episodes: 150
 eval_episodes: 20
 seed: 1
-output: results/reproduction/baselines-small  (the measured runs were written to a scratch folder)
+output: runs  # beside this file (git-ignored); the measured runs were written to a scratch folder
 sac-lag: {hidden: 64, batch_size: 64}
 fni-rl: {hidden: 64, model_hidden: 64, model_fit_steps: 200, schedule: {updates_per_step: 2}}
 matrix:

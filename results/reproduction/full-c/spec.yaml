@@ -7,5 +7,5 @@ rounds: 3
 episodes: 150
 eval_episodes: 20
 seed: 1
-output: results/reproduction/full-c  (the measured runs were written to a scratch folder)
+output: runs  # beside this file (git-ignored); the measured runs were written to a scratch folder
 agent: {ensemble_size: 3, horizon: 3, candidates: 16, hidden: 64}

@@ -6,4 +6,4 @@ rounds: 3
 episodes: 150
 eval_episodes: 20
 seed: 1
-output: results/reproduction/full-throttle  (the measured runs were written to a scratch folder)
+output: runs  # beside this file (git-ignored); the measured runs were written to a scratch folder
