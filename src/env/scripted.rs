@@ -98,6 +98,20 @@ pub enum Scripted {
 }
 
 impl Scripted {
+    /// The scripted drivers' method names in a spec (`scripted-<name>`).
+    pub const METHODS: [&'static str; 3] = ["scripted-idm", "scripted-cautious", "scripted-full-throttle"];
+
+    /// The driver a spec's `scripted-<name>` method names (see [`Scripted::METHODS`]):
+    /// `full-throttle` is the trivial reference (steer 0, accelerate 1, blind to the traffic).
+    pub fn named(name: &str, env: &dyn crate::env::Environment) -> Option<Self> {
+        match name {
+            "idm" => Some(Scripted::idm(env, false)),
+            "cautious" => Some(Scripted::idm(env, true)),
+            "full-throttle" => Some(Scripted::Constant([0.0, 1.0])),
+            _ => None,
+        }
+    }
+
     /// The IDM driver for `env`'s ego: `cautious` also waits for oncoming traffic near a
     /// junction (`scripted-cautious`); otherwise it follows and yields (`scripted-idm`).
     pub fn idm(env: &dyn crate::env::Environment, cautious: bool) -> Self {

@@ -390,9 +390,10 @@ pub fn execute(
 fn build_policy(run: &RunSpec, env: &SumoEnv) -> Result<Box<dyn Policy>> {
     Ok(match &run.method {
         Method::BrainSad { .. } => Box::new(Agent::new(run.agent.clone(), run.seed)?),
-        // The trivial reference: steer 0, accelerate 1, blind to the traffic.
-        Method::Scripted { policy } if policy == "full-throttle" => Box::new(Scripted::Constant([0.0, 1.0])),
-        Method::Scripted { policy } => Box::new(Scripted::idm(env, policy == "cautious")),
+        Method::Scripted { policy } => Box::new(
+            Scripted::named(policy, env)
+                .ok_or_else(|| crate::error::Error::Usage(format!("no scripted driver `{policy}`")))?,
+        ),
         Method::SacLag => Box::new(Baseline::new(SacLag::new(run.sac_lag.clone().unwrap_or_default(), run.seed)?)),
         Method::FniRl => Box::new(Baseline::new(FniRl::new(run.fni_rl.clone().unwrap_or_default(), run.seed)?)),
     })

@@ -16,6 +16,7 @@ use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
 use crate::agent::config::{merge_yaml, AgentConfig, COMBOS};
+use crate::env::scripted::Scripted;
 use crate::error::{Error, Result};
 use crate::experiment::spec_check;
 
@@ -178,7 +179,7 @@ impl Method {
 
 /// Every method name a spec may list.
 fn method_names() -> Vec<&'static str> {
-    COMBOS.iter().map(|(n, _)| *n).chain(SCRIPTED.iter().copied()).chain(crate::baselines::method_names()).collect()
+    COMBOS.iter().map(|(n, _)| *n).chain(Scripted::METHODS).chain(crate::baselines::method_names()).collect()
 }
 
 /// One fully resolved run.
@@ -204,9 +205,6 @@ pub struct RunSpec {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fni_rl: Option<crate::baselines::config::FniRlConfig>,
 }
-
-/// The ablation overlays of ablations/, embedded.
-pub const SCRIPTED: &[&str] = &["scripted-idm", "scripted-cautious", "scripted-full-throttle"];
 
 /// Levenshtein distance, for "did you mean".
 fn distance(a: &str, b: &str) -> usize {
@@ -315,8 +313,8 @@ pub fn parse_method(name: &str) -> Option<Method> {
         crate::baselines::fni_rl::METHOD => return Some(Method::FniRl),
         _ => {}
     }
-    if let Some(p) = name.strip_prefix("scripted-") {
-        return matches!(p, "idm" | "cautious" | "full-throttle").then(|| Method::Scripted { policy: p.to_string() });
+    if Scripted::METHODS.contains(&name) {
+        return name.strip_prefix("scripted-").map(|p| Method::Scripted { policy: p.to_string() });
     }
     COMBOS
         .iter()
