@@ -1,8 +1,10 @@
 # Scene B (paper Fig. 5b): the ego goes straight; three flows from ahead (two straight, one
-# turning left) at 0.8/s; one sudden vehicle from the west side appears at 39 s at 9 m/s and
-# turns left across the ego's path, timed to meet an ego that holds about 10 m/s.
+# turning left) at 0.8/s; one sudden vehicle from the west side appears at 9 m/s and turns left
+# across the ego's path. The paper has it appear at 39 s; here the ego's approach releases it
+# (50 m from the junction), placed to meet an ego that keeps its speed, so that it tests every
+# ego, not only one holding the 10 m/s the 39 s were timed for (docs/environment.md).
 name: B
-description: ego straight; 3 flows from ahead at 0.8/s; sudden aside left-turner at 39 s, 9 m/s
+description: ego straight; 3 flows from ahead at 0.8/s; sudden aside left-turner at 9 m/s, released 50 m before the junction
 nodes:
   - {id: C, x: 0, y: 0, type: priority}
   - {id: N, x: 0, y: 150, type: dead_end}
@@ -27,7 +29,7 @@ flows:
   - {id: ahead_straight_2, route: [N2C, C2S], vtype: car, probability: 0.8, depart_lane: "1"}
   - {id: ahead_left, route: [N2C, C2E], vtype: car, probability: 0.8, depart_lane: "2"}
 sudden:
-  - {id: sudden_left, route: [W2C, C2N], vtype: sudden, depart: 39, speed: 9, depart_pos: 93}
+  - {id: sudden_left, route: [W2C, C2N], vtype: sudden, speed: 9, release_distance: 50}
 ego: {route: [S2C, C2N], vtype: ego, depart: 30, depart_speed: 10, depart_pos: 0}
 max_steps: 600
 sensing_radius: 50

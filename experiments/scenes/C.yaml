@@ -1,8 +1,11 @@
 # Scene C (paper Fig. 5c): the ego goes straight; five flows from ahead (three straight at
-# 0.5/s, one left at 0.7/s, one right at 0.3/s) and two sudden vehicles from the sides: at 43 s
-# at 10 m/s turning right into the ego's exit, at 45 s at 8 m/s turning left across its path.
+# 0.5/s, one left at 0.7/s, one right at 0.3/s) and two sudden vehicles from the sides: one at
+# 10 m/s turning right into the ego's exit, one at 8 m/s turning left across its path. The paper
+# has them appear at 43 s and 45 s; here the ego's approach releases them (60 m and 45 m from
+# the junction), the first placed to meet an ego that keeps its speed, the second 1 s after it
+# (the paper's 2 s apart, without the two meeting each other; docs/environment.md).
 name: C
-description: ego straight; 5 flows from ahead; sudden aside right-turner (43 s) and left-turner (45 s)
+description: ego straight; 5 flows from ahead; sudden aside right-turner and left-turner released by the ego's approach
 nodes:
   - {id: C, x: 0, y: 0, type: priority}
   - {id: N, x: 0, y: 150, type: dead_end}
@@ -29,8 +32,8 @@ flows:
   - {id: ahead_left, route: [N2C, C2E], vtype: car, probability: 0.7, depart_lane: "2"}
   - {id: ahead_right, route: [N2C, C2W], vtype: car, probability: 0.3, depart_lane: "0"}
 sudden:
-  - {id: sudden_right, route: [E2C, C2N], vtype: sudden, depart: 43, speed: 10, depart_pos: 95}
-  - {id: sudden_left, route: [W2C, C2N], vtype: sudden, depart: 45, speed: 8, depart_pos: 115}
+  - {id: sudden_right, route: [E2C, C2N], vtype: sudden, speed: 10, release_distance: 60}
+  - {id: sudden_left, route: [W2C, C2N], vtype: sudden, speed: 8, release_distance: 45, meet_delay: 1}
 ego: {route: [S2C, C2N], vtype: ego, depart: 33, depart_speed: 10, depart_pos: 0}
 max_steps: 600
 sensing_radius: 50

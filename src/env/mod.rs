@@ -8,6 +8,7 @@
 pub mod geometry;
 pub(crate) mod network;
 pub mod observation;
+pub mod release;
 pub mod reward;
 pub mod scripted;
 pub mod sumo;

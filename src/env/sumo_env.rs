@@ -22,6 +22,7 @@ const VEHICLE_CONTEXT: u8 = response_of(subscribe_context_cmd(DOM_VEHICLE));
 
 use crate::env::geometry::{boxes_overlap, Pose};
 use crate::env::network::Network;
+use crate::env::release::Releases;
 use crate::env::observation::{sectors, state_vector, within_radius, RoadPosition, Track, TtcPredictor, TTC_HORIZON};
 use crate::env::reward;
 use crate::env::sumo::Sumo;
@@ -41,6 +42,9 @@ pub const OFF_ROAD_PUSH_STEPS: u32 = 10;
 /// Speed mode of the ego: every SUMO check off (bit 5 only), so the agent, not SUMO, must avoid
 /// collisions; the action's own scaling keeps the physical limits.
 pub const EGO_SPEED_MODE: i32 = 32;
+/// Speed mode of a released sudden vehicle (`env::release`): bit 0 only, the safe speed
+/// towards leaders, so it holds its set speed through the junction.
+pub const RELEASED_SPEED_MODE: i32 = 0;
 /// The ego's lateral limits in SUMO (maxSpeedLat, lcMaxSpeedLatStanding) are set to this
 /// multiple of the action's lateral speed, and its lateral acceleration (lcAccelLat) so that
 /// the lateral speed can reverse within one step: SUMO then realises each step's sideways
@@ -139,6 +143,8 @@ pub struct SumoEnv {
     routes: HashMap<String, Vec<String>>,
     /// Predicted TTC of every vehicle within the sensing radius at the last step or reset.
     ttcs: Vec<(String, f64)>,
+    /// The scene's sudden vehicles released by the ego's approach.
+    releases: Releases,
     done: bool,
     /// Consecutive steps the steer has pushed past the road's edge.
     edge_push: u32,
@@ -173,7 +179,29 @@ impl SumoEnv {
             ttcs: Vec::new(),
             done: true,
             edge_push: 0,
+            releases: Releases::default(),
         })
+    }
+
+    /// Plans the scene's released sudden vehicles against the ego's route (from where it
+    /// departed), for the episode that starts.
+    fn plan_releases(&mut self) -> Result<()> {
+        if self.scene.releases.is_empty() {
+            return Ok(());
+        }
+        let net = &self.net;
+        let ahead = net.route_ahead(&self.ego.lane, &self.ego_route);
+        let ego_path = net.path_ahead(&self.ego.lane, self.ego.lane_pos, ahead, self.route_length + 10.0);
+        self.releases = Releases::plan(
+            &self.scene.releases,
+            |r| {
+                let lane = net.lane(&r.lane)?;
+                Some((lane.length, net.path_ahead(&r.lane, 0.0, Some(&r.edges[1..]), lane.length + 100.0)))
+            },
+            &ego_path,
+        )
+        .map_err(|m| Error::scene(&self.scene.net_file, m))?;
+        Ok(())
     }
 
     pub fn scene(&self) -> &PreparedScene {
@@ -440,6 +468,7 @@ impl Environment for SumoEnv {
         self.route_length = (self.route_length - self.ego.lane_pos).max(1.0);
         self.steps = 0;
         self.edge_push = 0;
+        self.plan_releases()?;
         self.done = false;
         let obs = self.observe();
         self.last_obs = Some(obs.clone());
@@ -465,6 +494,17 @@ impl Environment for SumoEnv {
         self.batch.clear();
         let ego = self.ego_id.clone();
         self.batch.vehicle_set_speed(&ego, speed);
+        // Sudden vehicles the ego's approach releases, on the road after this step (their
+        // position from the ego's state before it).
+        for due in self.releases.due(self.ego.state.x, self.ego.state.y, self.ego.state.speed) {
+            let r = due.release;
+            self.batch
+                .vehicle_add_at(&r.id, &r.route, &r.vtype, "now", &format!("{:.2}", due.depart_pos), &r.speed.to_string())
+                .vehicle_set_speed(&r.id, r.speed)
+                // Safe speed only (leaders): it holds its speed through the turn instead of
+                // slowing to the internal lane's limit (9 m/s fell to 6.3 at scene B's left turn).
+                .vehicle_set_speed_mode(&r.id, RELEASED_SPEED_MODE);
+        }
         if lat_dist.abs() > 1e-4 && !past_edge {
             self.batch.vehicle_change_sublane(&ego, lat_dist);
         }

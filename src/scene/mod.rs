@@ -157,13 +157,28 @@ pub struct SuddenDef {
     pub id: String,
     pub route: Vec<String>,
     pub vtype: String,
-    /// Depart time, s.
-    pub depart: f64,
-    /// Depart speed, m/s.
+    /// Depart time, s (a vehicle of the route file). Exactly one of `depart` and
+    /// `release_distance`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depart: Option<f64>,
+    /// Released by the ego's approach instead (`env::release`): inserted when the ego's front
+    /// comes within this straight-line distance (m) of the junction the vehicle's first edge
+    /// ends at, on that edge where, holding `speed`, it reaches the junction `meet_delay` s after
+    /// an ego keeping its own speed would.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub release_distance: Option<f64>,
+    /// Seconds after the ego that a released vehicle reaches the junction (default 0).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub meet_delay: f64,
+    /// Depart speed, m/s (a released vehicle holds it).
     pub speed: f64,
-    /// Position along the first edge, m.
-    #[serde(default)]
-    pub depart_pos: f64,
+    /// Position along the first edge, m (with `depart` only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depart_pos: Option<f64>,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -291,6 +306,23 @@ impl SceneDef {
         for (i, s) in self.sudden.iter().enumerate() {
             check_route(format!("sudden[{i}].route"), &s.route)?;
             check_type(format!("sudden[{i}].vtype"), &s.vtype)?;
+            match (s.depart, s.release_distance) {
+                (Some(_), None) if s.meet_delay != 0.0 => {
+                    return err(format!("sudden[{i}].meet_delay"), "only a vehicle with release_distance meets the ego: remove it or replace depart with release_distance".into())
+                }
+                (Some(_), None) => {}
+                (None, Some(d)) if d > 0.0 && s.depart_pos.is_none() => {}
+                (None, Some(_)) if s.depart_pos.is_some() => {
+                    return err(format!("sudden[{i}].depart_pos"), "a released vehicle's position is computed from the ego's approach: remove depart_pos".into())
+                }
+                (None, Some(d)) => return err(format!("sudden[{i}].release_distance"), format!("{d} is not a positive distance in metres")),
+                _ => {
+                    return err(format!("sudden[{i}]"), format!("sudden vehicle '{}' needs exactly one of depart (s) and release_distance (m)", s.id))
+                }
+            }
+            if s.speed <= 0.0 {
+                return err(format!("sudden[{i}].speed"), format!("{} is not a positive speed in m/s", s.speed));
+            }
         }
         check_route("ego.route".into(), &self.ego.route)?;
         check_type("ego.vtype".into(), &self.ego.vtype)?;
@@ -360,6 +392,7 @@ impl SceneDef {
         for f in &self.flows {
             route(&mut s, &f.id, &f.route);
         }
+        // Every sudden vehicle's route; a released one is inserted through TraCI on it.
         for v in &self.sudden {
             route(&mut s, &v.id, &v.route);
         }
@@ -374,14 +407,20 @@ impl SceneDef {
         let mut vehicles: Vec<(f64, String)> = self
             .sudden
             .iter()
-            .map(|v| {
-                (
-                    v.depart,
+            .filter_map(|v| {
+                let depart = v.depart?;
+                Some((
+                    depart,
                     format!(
                         r#"  <vehicle id="{}" type="{}" route="r_{}" depart="{}" departSpeed="{}" departPos="{}" insertionChecks="none"/>"#,
-                        v.id, v.vtype, v.id, v.depart, v.speed, v.depart_pos
+                        v.id,
+                        v.vtype,
+                        v.id,
+                        depart,
+                        v.speed,
+                        v.depart_pos.unwrap_or(0.0)
                     ),
-                )
+                ))
             })
             .collect();
         vehicles.push((
@@ -450,10 +489,47 @@ mod tests {
 
     #[test]
     fn routes_are_sorted_by_departure() {
-        let s = builtin("C").unwrap();
+        let s = builtin("stress").unwrap();
         let xml = s.routes_xml();
         let pos = |id: &str| xml.find(&format!(r#"<vehicle id="{id}""#)).unwrap();
-        assert!(pos("sudden_right") < pos("sudden_left"));
+        assert!(pos("ego") < pos("sudden_j3") && pos("sudden_j3") < pos("sudden_j4"));
         assert!(xml.contains(r#"insertionChecks="none""#));
+    }
+
+    #[test]
+    fn released_sudden_vehicles_have_a_route_but_no_vehicle_in_the_route_file() {
+        let s = builtin("C").unwrap();
+        let xml = s.routes_xml();
+        for id in ["sudden_right", "sudden_left"] {
+            assert!(xml.contains(&format!(r#"<route id="r_{id}""#)), "{xml}");
+            assert!(!xml.contains(&format!(r#"<vehicle id="{id}""#)), "{xml}");
+        }
+        assert_eq!(s.sudden[1].release_distance, Some(45.0));
+        assert_eq!(s.sudden[1].meet_delay, 1.0);
+    }
+
+    #[test]
+    fn a_sudden_vehicle_needs_exactly_one_of_depart_and_release_distance() {
+        let check = |edit: &dyn Fn(&mut SuddenDef)| {
+            let mut s = builtin("B").unwrap();
+            edit(&mut s.sudden[0]);
+            s.validate(Path::new("b.yaml")).unwrap_err().to_string()
+        };
+        let e = check(&|v| v.depart = Some(39.0));
+        assert!(e.contains("b.yaml") && e.contains("sudden[0]") && e.contains("exactly one of depart"), "{e}");
+        let e = check(&|v| v.release_distance = None);
+        assert!(e.contains("exactly one of depart"), "{e}");
+        let e = check(&|v| v.depart_pos = Some(10.0));
+        assert!(e.contains("sudden[0].depart_pos") && e.contains("remove depart_pos"), "{e}");
+        let e = check(&|v| v.release_distance = Some(-5.0));
+        assert!(e.contains("sudden[0].release_distance") && e.contains("-5"), "{e}");
+        let e = check(&|v| {
+            v.release_distance = None;
+            v.depart = Some(39.0);
+            v.meet_delay = 1.0;
+        });
+        assert!(e.contains("sudden[0].meet_delay"), "{e}");
+        let e = check(&|v| v.speed = 0.0);
+        assert!(e.contains("sudden[0].speed"), "{e}");
     }
 }

@@ -15,6 +15,7 @@ use std::path::{Path, PathBuf};
 
 use sha2::{Digest, Sha256};
 
+use crate::env::release::Release;
 use crate::env::sumo::{cache_dir, Sumo};
 use crate::error::{Error, Result};
 use crate::scene::{self, SceneDef};
@@ -60,6 +61,9 @@ pub struct PreparedScene {
     pub ego_max_speed: f64,
     /// One-line notices about how the scenario was prepared (printed when prepared).
     pub notices: Vec<String>,
+    /// Sudden vehicles released by the ego's approach (`env::release`); none in a custom
+    /// scenario.
+    pub releases: Vec<Release>,
 }
 
 /// How a user names a custom scenario's ego.
@@ -151,6 +155,23 @@ pub fn build(def: &SceneDef, sumo: &Sumo) -> Result<PreparedScene> {
         }
     }
     let ego = def.ego_vtype();
+    let releases = def
+        .sudden
+        .iter()
+        .filter_map(|v| {
+            let distance = v.release_distance?;
+            Some(Release {
+                id: v.id.clone(),
+                route: format!("r_{}", v.id),
+                edges: v.route.clone(),
+                vtype: v.vtype.clone(),
+                lane: format!("{}_0", v.route[0]),
+                speed: v.speed,
+                distance,
+                meet_delay: v.meet_delay,
+            })
+        })
+        .collect();
     Ok(PreparedScene {
         name: def.name.clone(),
         net_file: dir.join("scene.net.xml"),
@@ -169,6 +190,7 @@ pub fn build(def: &SceneDef, sumo: &Sumo) -> Result<PreparedScene> {
         ego_lat_speed: ego.max_speed_lat,
         ego_max_speed: ego.max_speed,
         notices: Vec::new(),
+        releases,
     })
 }
 
@@ -461,6 +483,7 @@ pub fn prepare_custom(path: &Path, custom: &CustomEgo) -> Result<PreparedScene> 
         ego_lat_speed: limits.max_speed_lat,
         ego_max_speed: limits.max_speed,
         notices,
+        releases: Vec::new(),
     })
 }
 

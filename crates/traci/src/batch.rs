@@ -215,13 +215,29 @@ impl Batch {
     }
     /// Insert a vehicle on an existing route (`depart` "now" or seconds, speeds as SUMO strings).
     pub fn vehicle_add(&mut self, veh: &str, route: &str, vtype: &str, depart: &str, depart_speed: &str) -> &mut Self {
+        self.vehicle_add_at(veh, route, vtype, depart, "base", depart_speed)
+    }
+    /// [`Batch::vehicle_add`] at a depart position on the route's first edge (`depart_pos`
+    /// metres as a string, or one of SUMO's words such as "base"). Inserted with depart "now",
+    /// the vehicle is on the road after the next simulation step; a `setSpeed` queued after the
+    /// add in the same message is accepted (SUMO 1.28: the vehicle is known once added) and
+    /// holds from its first step.
+    pub fn vehicle_add_at(
+        &mut self,
+        veh: &str,
+        route: &str,
+        vtype: &str,
+        depart: &str,
+        depart_pos: &str,
+        depart_speed: &str,
+    ) -> &mut Self {
         let s = |x: &str| Value::String(x.to_string());
         let v = Value::Compound(vec![
             s(route),
             s(vtype),
             s(depart),
             s("best"),
-            s("base"),
+            s(depart_pos),
             s(depart_speed),
             s("current"),
             s("max"),
