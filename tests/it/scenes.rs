@@ -219,3 +219,45 @@ fn scene_a_route_length_counts_both_internal_lanes_of_the_left_turn() {
     eprintln!("scene A: route {full:.2} m, {:.2} m to drive from the ego's departure", t.info.route_length);
     assert!((t.info.route_length - 279.25).abs() < 1e-6, "{}", t.info.route_length);
 }
+
+#[test]
+fn released_sudden_vehicles_meet_a_full_throttle_ego_and_let_a_yielding_one_pass() {
+    // Before the release (the sudden vehicles departing on the clock), a full-throttle ego was
+    // through B's and C's junction before they came: 20 of 20 successes on B, 19 of 20 on C.
+    for (name, first) in [("B", "sudden_left"), ("C", "sudden_right")] {
+        let mut env = env(name);
+        let mut obs = env.reset(1).unwrap();
+        let mut policy = Scripted::Constant([0.0, 1.0]);
+        let (mut released_at, mut ending, mut near_at_end) = (None, None, f64::INFINITY);
+        for _ in 0..600 {
+            let t = env.step(policy.act(&obs)).unwrap();
+            let ego = t.info.ego;
+            if released_at.is_none() && t.info.poses.iter().any(|(id, _)| id == first) {
+                // Released within its distance (50 m on B, 60 m on C) of the meeting point just
+                // before the junction (the node at (0, 0)): the ego is 40-75 m from the node.
+                released_at = Some(ego.x.hypot(ego.y));
+            }
+            if t.ending.is_some() {
+                ending = t.ending;
+                near_at_end = t
+                    .info
+                    .poses
+                    .iter()
+                    .filter(|(id, _)| id.starts_with("sudden"))
+                    .map(|(_, p)| (p.x - ego.x).hypot(p.y - ego.y))
+                    .fold(f64::INFINITY, f64::min);
+                break;
+            }
+            obs = t.obs;
+        }
+        let d = released_at.unwrap_or_else(|| panic!("{name}: '{first}' never appeared"));
+        assert!((35.0..80.0).contains(&d), "{name}: released with the ego {d:.1} m from the junction");
+        assert_eq!(ending, Some(Ending::Collision), "{name}");
+        assert!(near_at_end < 8.0, "{name}: the collision is with a sudden vehicle ({near_at_end:.1} m away)");
+    }
+    // The IDM driver yields to a short predicted TTC: it lets B's vehicle pass.
+    let mut env = env("B");
+    let mut p = idm(&env, false);
+    let (s, _) = run(&mut env, &mut p, 1, 3);
+    assert!(count(&s, Ending::Success) >= 2, "{s:?}");
+}
