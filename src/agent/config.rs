@@ -133,6 +133,19 @@ pub struct AgentConfig {
     /// M-step (eq 11's s_t ~ Buff): each gets N_c fresh candidates from the old policy, their
     /// Fear stored with its row, weights by the shared eta. 0: the current state alone. Default 16.
     pub online_batch: usize,
+    /// Of each state's N_c candidates in the E-step (the current state's and each buffer
+    /// state's), this many are drawn uniformly from [-1, 1]^2 instead of from the old policy
+    /// (the last ones; candidate 0 stays the prior's). Eq (5) draws them all from
+    /// pi_{theta_{t-1}}: a policy whose acceleration mean sits at tanh 0.85 proposes a braking
+    /// candidate in about one E-step in ten, so the weights cannot find a slow-down
+    /// (docs/learning.md, review 9's F1). Weighted like the others (no density-ratio
+    /// correction). Read in `LongTermPolicy::sample_candidates`. Default 0 (the paper).
+    pub explore_candidates: usize,
+    /// The first this many environment steps of a run act uniformly at random in [-1, 1]^2
+    /// whichever policy the gate selects (the paper is silent on the warm-up's actions; SAC's
+    /// 1000 random steps are the common choice), so the buffer holds slow approaches and
+    /// braking. Read in `Agent::act`. Default 0 (the policies act from the first step).
+    pub uniform_warmup_steps: usize,
     /// Episode segment length for the gate's eq (17). Default 32.
     pub gate_segment: usize,
     /// Environment steps before offline updates start. Default 256.
@@ -231,6 +244,8 @@ impl Default for AgentConfig {
             batch_size: 64,
             online_batch: 16,
             gate_segment: 32,
+            explore_candidates: 0,
+            uniform_warmup_steps: 0,
             warmup_steps: 256,
             gate_from_update: 50,
             critics_from_update: 100,
@@ -364,6 +379,7 @@ config_section!(
         eps_kl: f64,
         eta_steps: usize,
         online_batch: usize,
+        explore_candidates: usize,
     }
 );
 

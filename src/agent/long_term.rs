@@ -103,13 +103,16 @@ impl LongTermPolicy {
 
     /// Step 1 of the online step: `nc` candidates from the old long-term policy at `s`
     /// (candidate 0 is the prior action), [N_c, A], detached.
-    pub fn sample_candidates(&self, s: &[f32], nc: usize, rng: &mut Rng) -> Result<Tensor> {
+    /// The last `explore` of them are uniform in [-1, 1]^2 instead
+    /// (`AgentConfig::explore_candidates`).
+    pub fn sample_candidates(&self, s: &[f32], nc: usize, explore: usize, rng: &mut Rng) -> Result<Tensor> {
         let (mu, ls) = self.actor.dist(&state_rows(s)?)?;
-        sample_tanh_gaussian(
+        let drawn = sample_tanh_gaussian(
             &mu.broadcast_as((nc, ACTION_DIM))?.contiguous()?,
             &ls.broadcast_as((nc, ACTION_DIM))?.contiguous()?,
             rng,
-        )
+        )?;
+        with_uniform_tail(drawn, nc, explore, rng)
     }
 
     /// Eq (5)-(6) and the advantages of eq (9) for M states' candidates (M x N_c rows,
@@ -158,7 +161,12 @@ impl LongTermPolicy {
         }
         let nc = cfg.candidates;
         let (mu, ls) = self.actor.dist(&state_rows(&batch.s)?)?;
-        let drawn_cands = sample_tanh_gaussian(&repeat_rows(&mu, nc)?, &repeat_rows(&ls, nc)?, rng)?;
+        let drawn_cands = with_uniform_tail(
+            sample_tanh_gaussian(&repeat_rows(&mu, nc)?, &repeat_rows(&ls, nc)?, rng)?,
+            nc,
+            cfg.explore_candidates,
+            rng,
+        )?;
         let mut states = s.to_vec();
         states.extend(batch.s);
         let mut all_fears = fears.to_vec();
@@ -267,5 +275,51 @@ impl LongTermPolicy {
     pub fn polyak_targets(&self, tau: f64) -> Result<()> {
         self.reward_target.net.polyak(&self.reward_critics.net, tau)?;
         self.cost_target.net.polyak(&self.cost_critics.net, tau)
+    }
+}
+
+/// `candidates` (M states' blocks of `nc` rows, state-major) with the last `explore` rows of
+/// every block replaced by actions uniform in [-1, 1]^2 (`AgentConfig::explore_candidates`);
+/// unchanged when `explore` is 0. At most `nc - 1`: candidate 0 stays the policy's.
+fn with_uniform_tail(candidates: Tensor, nc: usize, explore: usize, rng: &mut Rng) -> Result<Tensor> {
+    let explore = explore.min(nc.saturating_sub(1));
+    if explore == 0 {
+        return Ok(candidates);
+    }
+    let mut rows = vec_of(&candidates.flatten_all()?)?;
+    for block in rows.chunks_mut(nc * ACTION_DIM) {
+        for v in &mut block[(nc - explore) * ACTION_DIM..] {
+            *v = rng.symmetric();
+        }
+    }
+    Ok(Tensor::from_vec(rows, candidates.shape(), candidates.device())?)
+}
+
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn exploring_candidates_replace_each_blocks_tail_with_uniform_actions() {
+        // Two states' blocks of 4 candidates, all at 0.5: with 2 exploring, rows 2-3 and 6-7 are
+        // redrawn in [-1, 1], rows 0-1 and 4-5 stay the policy's.
+        let dev = candle_core::Device::Cpu;
+        let c = Tensor::from_vec(vec![0.5f32; 8 * ACTION_DIM], (8, ACTION_DIM), &dev).unwrap();
+        let mut rng = Rng::new(7);
+        let out = vec_of(&with_uniform_tail(c.clone(), 4, 2, &mut rng).unwrap().flatten_all().unwrap()).unwrap();
+        let row = |i: usize| &out[i * ACTION_DIM..(i + 1) * ACTION_DIM];
+        for i in [0, 1, 4, 5] {
+            assert_eq!(row(i), [0.5, 0.5], "row {i}");
+        }
+        for i in [2, 3, 6, 7] {
+            assert!(row(i).iter().all(|v| (-1.0..=1.0).contains(v) && *v != 0.5), "row {i}: {:?}", row(i));
+        }
+        // 0 leaves them alone; more than N_c - 1 keeps candidate 0 (the prior's).
+        let same = with_uniform_tail(c.clone(), 4, 0, &mut rng).unwrap();
+        assert_eq!(vec_of(&same.flatten_all().unwrap()).unwrap(), vec![0.5f32; 16]);
+        let all = vec_of(&with_uniform_tail(c, 4, 9, &mut rng).unwrap().flatten_all().unwrap()).unwrap();
+        assert_eq!(&all[..2], [0.5, 0.5]);
+        assert!(all[2..8].iter().all(|v| *v != 0.5));
     }
 }

@@ -270,7 +270,7 @@ impl Agent {
 
     /// Step 1 of the online step: N_c candidates from the old long-term policy at `s`.
     pub fn sample_candidates(&mut self, s: &[f32]) -> Result<Tensor> {
-        self.long.sample_candidates(s, self.cfg.candidates, &mut self.rng)
+        self.long.sample_candidates(s, self.cfg.candidates, self.cfg.explore_candidates, &mut self.rng)
     }
 
     /// Eq (2)-(3) for every candidate at `s`.
@@ -325,13 +325,18 @@ impl Agent {
             rng: &mut self.rng,
             profile: &mut self.profile,
         };
-        let (action, policy) = if long {
+        let (mut action, policy) = if long {
             self.long.step(&s, &candidates, &fears, &mut on)?
         } else {
             let step = self.short.step(obs, max_brake, &mut on)?;
             on.profile.lap(Phase::ShortTerm, t);
             step
         };
+        // A uniform warm-up (`AgentConfig::uniform_warmup_steps`): the selected policy stepped,
+        // but a random action acts and is stored.
+        if self.learning && self.steps < self.cfg.uniform_warmup_steps {
+            action = [self.rng.symmetric(), self.rng.symmetric()];
+        }
         let first = imagined[0];
         let trace = StepTrace {
             fear: first.fear,
