@@ -126,6 +126,10 @@ step_columns!(|ep, n, d, t| {
     steer: f64 = d.action[0] as f64,
     accel_cmd: f64 = d.action[1] as f64,
     fear: Option<f64> = d.trace.as_ref().map(|x| x.fear),
+    // Eq (3)'s two parts for the prior action: the mean collision probability and the mean
+    // state deviation (before the squash), over the K members and L steps.
+    p_col: Option<f64> = d.trace.as_ref().map(|x| x.p_col),
+    fear_deviation: Option<f64> = d.trace.as_ref().map(|x| x.deviation),
     ne: Option<f64> = d.trace.as_ref().map(|x| x.ne),
     serotonin: Option<f64> = d.trace.as_ref().map(|x| x.serotonin),
     gate: Option<f64> = d.trace.as_ref().map(|x| x.gate),
