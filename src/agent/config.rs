@@ -88,6 +88,13 @@ pub struct AgentConfig {
     /// beta (eq 3): weight of collision risk against state deviation in Fear. Default 0.5.
     /// Combo 2 sets 0, combo 3 sets 1. Read in `fear::fear_signal`'s caller `WorldModel::imagine`.
     pub beta: f64,
+    /// Eq (2)'s imagined states: true samples s_hat ~ N(mu, sigma^2) at every imagined step
+    /// (the reading guide); false follows the members' mean (s + delta) and keeps sigma for
+    /// Fear's deviation term only. On scene B (FULL, seed 1) the predicted sigma averaged 1.3 in
+    /// the model's normalised units, so a sampled step leaves the states the model was trained
+    /// on and the later steps' p_col falls back to the base rate (docs/learning.md). Read in
+    /// `WorldModel::imagine`. Default true.
+    pub imagination_noise: bool,
     /// phi (eq 6): weight of Q_cost against Fear in Psi. Default 0.5.
     pub phi: f64,
     /// eps_F (eq 7): bound on E_q[Psi]. Default 0.2.
@@ -226,6 +233,7 @@ impl Default for AgentConfig {
             gamma: 0.99,
             tau: 0.005,
             beta: 0.5,
+            imagination_noise: true,
             phi: 0.5,
             eps_fear: 0.2,
             eps_kl: 0.1,

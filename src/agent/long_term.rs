@@ -295,7 +295,6 @@ fn with_uniform_tail(candidates: Tensor, nc: usize, explore: usize, rng: &mut Rn
     Ok(Tensor::from_vec(rows, candidates.shape(), candidates.device())?)
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -275,7 +275,15 @@ impl Agent {
 
     /// Eq (2)-(3) for every candidate at `s`.
     pub fn imagine(&mut self, s: &[f32], candidates: &Tensor) -> Result<Vec<Imagined>> {
-        self.world.imagine(s, candidates, &self.long.actor, self.cfg.horizon, self.cfg.beta, &mut self.rng)
+        self.world.imagine(
+            s,
+            candidates,
+            &self.long.actor,
+            self.cfg.horizon,
+            self.cfg.beta,
+            self.cfg.imagination_noise,
+            &mut self.rng,
+        )
     }
 
     /// Eq (5)-(6) and eq (9)'s advantages for M states' candidates: (Psi, advantage).

@@ -67,6 +67,7 @@ impl WorldModel {
         actor: &Actor,
         horizon: usize,
         beta: f64,
+        noise: bool,
         rng: &mut Rng,
     ) -> Result<Vec<Imagined>> {
         let dev = candidates.device();
@@ -84,8 +85,12 @@ impl WorldModel {
             // The state deviation in state units (sigma_z times the normaliser's std), so a
             // dimension the warm-up saw nearly constant does not dominate Fear.
             sigma_sum = (sigma_sum + sigma.mean(D::Minus1)?)?;
-            let eps = normal_tensor(&[k, n, OBS_DIM], rng, dev)?;
-            z = ((z + out.delta)? + (sigma * eps)?)?;
+            z = if noise {
+                let eps = normal_tensor(&[k, n, OBS_DIM], rng, dev)?;
+                ((z + out.delta)? + (sigma * eps)?)?
+            } else {
+                (z + out.delta)?
+            };
             if step + 1 < l {
                 // The old policy acts at the imagined state (back in state units).
                 let s_hat = z.broadcast_mul(&std)?.broadcast_add(&mean)?.reshape((k * n, OBS_DIM))?;

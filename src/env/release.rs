@@ -257,8 +257,7 @@ mod tests {
         // A lane the network lacks, or a route that never meets the ego's, is named.
         let e = Releases::plan(&[r("x", 1.0)], |_| None, &ego).unwrap_err();
         assert!(e.contains("'W2C_0'"), "{e}");
-        let e = Releases::plan(&[r("x", 1.0)], |_| Some((100.0, vec![(4.8, -150.0), (4.8, 150.0)])), &ego)
-            .unwrap_err();
+        let e = Releases::plan(&[r("x", 1.0)], |_| Some((100.0, vec![(4.8, -150.0), (4.8, 150.0)])), &ego).unwrap_err();
         assert!(e.contains("'x'") && e.contains("depart time"), "{e}");
     }
 }

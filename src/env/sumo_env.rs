@@ -22,8 +22,8 @@ const VEHICLE_CONTEXT: u8 = response_of(subscribe_context_cmd(DOM_VEHICLE));
 
 use crate::env::geometry::{boxes_overlap, Pose};
 use crate::env::network::Network;
-use crate::env::release::Releases;
 use crate::env::observation::{sectors, state_vector, within_radius, RoadPosition, Track, TtcPredictor, TTC_HORIZON};
+use crate::env::release::Releases;
 use crate::env::reward;
 use crate::env::sumo::Sumo;
 use crate::env::{Action, Ending, Environment, Observation, StepInfo, Transition};
@@ -499,7 +499,14 @@ impl Environment for SumoEnv {
         for due in self.releases.due(self.ego.state.x, self.ego.state.y, self.ego.state.speed) {
             let r = due.release;
             self.batch
-                .vehicle_add_at(&r.id, &r.route, &r.vtype, "now", &format!("{:.2}", due.depart_pos), &r.speed.to_string())
+                .vehicle_add_at(
+                    &r.id,
+                    &r.route,
+                    &r.vtype,
+                    "now",
+                    &format!("{:.2}", due.depart_pos),
+                    &r.speed.to_string(),
+                )
                 .vehicle_set_speed(&r.id, r.speed)
                 // Safe speed only (leaders): it holds its speed through the turn instead of
                 // slowing to the internal lane's limit (9 m/s fell to 6.3 at scene B's left turn).
