@@ -4,7 +4,9 @@
 //! and the gate's loss, eq (17).
 
 use candle_core::{Result, Tensor, Var};
-use candle_nn::{AdamW, Optimizer};
+use candle_nn::Optimizer;
+
+use crate::agent::adam::Adam;
 
 use super::adamw;
 use super::config::{GateConfig, GateMode};
@@ -21,7 +23,7 @@ pub struct Gate {
     pub values: GateParams,
     /// This episode's signals (0.5 / 0.5 at its start).
     pub signals: Signals,
-    pub opt: AdamW,
+    pub opt: Adam,
 }
 
 fn logit(p: f64) -> f32 {

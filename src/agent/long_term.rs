@@ -6,7 +6,9 @@
 use std::time::Instant;
 
 use candle_core::{Result, Tensor};
-use candle_nn::{AdamW, Optimizer};
+use candle_nn::Optimizer;
+
+use crate::agent::adam::Adam;
 
 use super::config::LongTermConfig;
 use super::nets::{
@@ -36,8 +38,8 @@ pub struct LongTermPolicy {
     /// The reward and cost critics (one optimiser).
     pub critic_params: Params,
     pub target_params: Params,
-    pub opt_actor: AdamW,
-    pub opt_critics: AdamW,
+    pub opt_actor: Adam,
+    pub opt_critics: Adam,
     /// Eq (7)'s duals: the fear cost multiplier and the KL temperature.
     pub lambda: f64,
     pub eta: f64,

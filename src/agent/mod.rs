@@ -18,6 +18,7 @@
 //!
 //! Storing the transition and the offline update (eq 16-20) are in [`offline`].
 
+pub(crate) mod adam;
 pub(crate) mod buffer;
 pub(crate) mod checkpoint;
 pub mod config;
@@ -36,8 +37,9 @@ pub(crate) mod world_model;
 
 use std::time::Instant;
 
+use adam::Adam;
 use candle_core::{Device, Result, Tensor, Var};
-use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+use candle_nn::{Optimizer, ParamsAdamW};
 
 use crate::env::{Action, Observation};
 use crate::profile::{Phase, Profile};
@@ -176,8 +178,8 @@ pub struct Online<'a> {
     pub profile: &'a mut Profile,
 }
 
-fn adamw(vars: Vec<Var>, lr: f64) -> Result<AdamW> {
-    AdamW::new(vars, ParamsAdamW { lr, weight_decay: 0.0, ..ParamsAdamW::default() })
+fn adamw(vars: Vec<Var>, lr: f64) -> Result<Adam> {
+    Adam::new(vars, ParamsAdamW { lr, weight_decay: 0.0, ..ParamsAdamW::default() })
 }
 
 /// The four parts and the agent's own state.

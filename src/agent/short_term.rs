@@ -3,7 +3,9 @@
 //! the dynamic fear boundary (eq 12-15); its offline loss is eq (19).
 
 use candle_core::{Result, Tensor};
-use candle_nn::{AdamW, Optimizer};
+use candle_nn::Optimizer;
+
+use crate::agent::adam::Adam;
 
 use super::config::{ProjectionMode, ShortTermConfig};
 use super::nets::{vec_of, Critics, ShortActor};
@@ -22,8 +24,8 @@ pub struct ShortTermPolicy {
     pub actor_params: Params,
     pub critic_params: Params,
     pub target_params: Params,
-    pub opt_actor: AdamW,
-    pub opt_critic: AdamW,
+    pub opt_actor: Adam,
+    pub opt_critic: Adam,
 }
 
 /// Eq (19)'s two losses.

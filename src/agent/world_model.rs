@@ -2,8 +2,8 @@
 //! normaliser (fitted once, at the first offline update, then frozen) and its optimiser; the
 //! scene imagination of eq (2)-(3) and the model's loss, eq (16).
 
+use super::adam::Adam;
 use candle_core::{DType, Result, Tensor, D};
-use candle_nn::AdamW;
 
 use super::config::WorldModelConfig;
 use super::nets::{normal_tensor, sample_tanh_gaussian, vec_of, Actor, EnvModel, Normaliser};
@@ -21,7 +21,7 @@ pub struct WorldModel {
     pub normaliser: Normaliser,
     /// Buffer rows the normaliser was fitted on (0: not yet).
     pub fitted_at: usize,
-    pub opt: AdamW,
+    pub opt: Adam,
 }
 
 /// Eq (16)'s two terms for one batch.

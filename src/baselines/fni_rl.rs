@@ -31,7 +31,9 @@
 use std::path::Path;
 
 use candle_core::{Device, Result as CResult, Tensor, Var, D};
-use candle_nn::{AdamW, Optimizer};
+use candle_nn::Optimizer;
+
+use crate::agent::adam::Adam;
 use serde::{Deserialize, Serialize};
 
 use super::config::{FniRlConfig, PenaltyHorizon};
@@ -75,11 +77,11 @@ pub struct FniRl {
     pub target: Critics,
     pub dual_params: Params,
     pub log_beta: Var,
-    opt_model: AdamW,
-    opt_actor: AdamW,
-    opt_adversary: AdamW,
-    opt_critics: AdamW,
-    opt_beta: AdamW,
+    opt_model: Adam,
+    opt_actor: Adam,
+    opt_adversary: Adam,
+    opt_critics: Adam,
+    opt_beta: Adam,
     pub replay: Replay,
     pub virtual_states: StateRing,
     pub steps: usize,

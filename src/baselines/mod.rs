@@ -112,9 +112,9 @@ pub fn method_names() -> [&'static str; 2] {
 }
 
 /// Adam (AdamW without weight decay), as the agent's optimisers.
-pub(crate) fn adam(vars: Vec<candle_core::Var>, lr: f64) -> candle_core::Result<candle_nn::AdamW> {
+pub(crate) fn adam(vars: Vec<candle_core::Var>, lr: f64) -> candle_core::Result<crate::agent::adam::Adam> {
     use candle_nn::Optimizer;
-    candle_nn::AdamW::new(vars, candle_nn::ParamsAdamW { lr, weight_decay: 0.0, ..Default::default() })
+    crate::agent::adam::Adam::new(vars, candle_nn::ParamsAdamW { lr, weight_decay: 0.0, ..Default::default() })
 }
 
 /// `n` standard normals from brainsad's generator as a tensor of `shape`.

@@ -12,7 +12,9 @@
 use std::path::Path;
 
 use candle_core::{Device, Result as CResult, Tensor, Var};
-use candle_nn::{AdamW, Optimizer};
+use candle_nn::Optimizer;
+
+use crate::agent::adam::Adam;
 use serde::{Deserialize, Serialize};
 
 use super::config::SacLagConfig;
@@ -48,10 +50,10 @@ pub struct SacLag {
     pub dual_params: Params,
     pub log_alpha: Var,
     pub lambda: Var,
-    opt_actor: AdamW,
-    opt_critics: AdamW,
-    opt_alpha: AdamW,
-    opt_lambda: AdamW,
+    opt_actor: Adam,
+    opt_critics: Adam,
+    opt_alpha: Adam,
+    opt_lambda: Adam,
     pub replay: Replay,
     /// Transitions stored, updates run, episodes begun.
     pub steps: usize,
