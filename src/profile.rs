@@ -34,6 +34,20 @@ pub enum Phase {
     Buffer,
     /// Eq (16)-(20): the offline update, every `offline_every` steps.
     Offline,
+    /// Parts of the offline update (each also inside [`Phase::Offline`]): sampling its batches,
+    OfflineBatches,
+    /// eq (16)'s model loss,
+    OfflineModel,
+    /// eq (17)'s gate loss (the signals replayed up to the window included),
+    OfflineGate,
+    /// eq (18)'s reward and cost critic losses (their TD targets included),
+    OfflineLong,
+    /// eq (19)'s short-term critic and actor losses,
+    OfflineShort,
+    /// eq (20)'s sum and both backward passes,
+    OfflineBackward,
+    /// the optimiser steps and the targets' Polyak averaging.
+    OfflineSteps,
     /// Observers: the step and episode tables.
     Tables,
     /// Observers: the Rerun recording.
@@ -43,7 +57,7 @@ pub enum Phase {
 }
 
 impl Phase {
-    pub const ALL: [Phase; 14] = [
+    pub const ALL: [Phase; 21] = [
         Phase::Reset,
         Phase::Candidates,
         Phase::Imagination,
@@ -55,6 +69,13 @@ impl Phase {
         Phase::Environment,
         Phase::Buffer,
         Phase::Offline,
+        Phase::OfflineBatches,
+        Phase::OfflineModel,
+        Phase::OfflineGate,
+        Phase::OfflineLong,
+        Phase::OfflineShort,
+        Phase::OfflineBackward,
+        Phase::OfflineSteps,
         Phase::Tables,
         Phase::Trace,
         Phase::Progress,
@@ -73,13 +94,35 @@ impl Phase {
             Phase::Environment => "environment step",
             Phase::Buffer => "buffer",
             Phase::Offline => "offline update (eq 16-20)",
+            Phase::OfflineBatches => "- of which: batches",
+            Phase::OfflineModel => "- of which: model loss (eq 16)",
+            Phase::OfflineGate => "- of which: gate loss (eq 17)",
+            Phase::OfflineLong => "- of which: long-term critics (eq 18)",
+            Phase::OfflineShort => "- of which: short-term losses (eq 19)",
+            Phase::OfflineBackward => "- of which: backward (eq 20)",
+            Phase::OfflineSteps => "- of which: optimisers, Polyak",
             Phase::Tables => "observer: tables",
             Phase::Trace => "observer: trace",
             Phase::Progress => "observer: log, progress",
         }
     }
 
-    /// Part of the agent's compute (against the environment and the writers).
+    /// The phase this one is a part of (its time is inside that phase's too).
+    pub fn part_of(&self) -> Option<Phase> {
+        match self {
+            Phase::OfflineBatches
+            | Phase::OfflineModel
+            | Phase::OfflineGate
+            | Phase::OfflineLong
+            | Phase::OfflineShort
+            | Phase::OfflineBackward
+            | Phase::OfflineSteps => Some(Phase::Offline),
+            _ => None,
+        }
+    }
+
+    /// Part of the agent's compute (against the environment and the writers); the parts of a
+    /// phase are counted in it, not again.
     pub fn is_agent(&self) -> bool {
         matches!(
             self,
@@ -148,8 +191,9 @@ impl Profile {
         }
     }
 
+    /// The time of the top-level phases (a part's time is already in its phase's).
     pub fn total(&self) -> f64 {
-        self.seconds.iter().sum()
+        Phase::ALL.iter().filter(|p| p.part_of().is_none()).map(|p| self.seconds(*p)).sum()
     }
 }
 
@@ -185,5 +229,12 @@ mod tests {
         assert_eq!((b.count(Phase::MStep), b.count(Phase::Environment)), (2, 2));
         assert!((b.total() - 0.010).abs() < 1e-12);
         assert!(Phase::Offline.is_agent() && !Phase::Trace.is_agent());
+        // A part's time is inside its phase's: 2 ms of offline update, 1.5 ms of it backward,
+        // adds 2 ms to the total, not 3.5.
+        b.add(Phase::Offline, Duration::from_millis(2));
+        b.add(Phase::OfflineBackward, Duration::from_micros(1500));
+        assert!((b.total() - 0.012).abs() < 1e-12);
+        assert_eq!(Phase::OfflineBackward.part_of(), Some(Phase::Offline));
+        assert!(!Phase::OfflineBackward.is_agent());
     }
 }

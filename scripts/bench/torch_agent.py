@@ -3,7 +3,11 @@
 
 Runs brainsad's default online-step and offline-update shapes in PyTorch on one CPU thread:
 K = 5 ensemble members of 2 x 256 MLPs, N_c = 32 candidates, L = 5 imagination steps, N_q = 2
-critics, batch 64; and a plain 1024^3 matmul. It installs torch with pip into brainsad's cache
+critics, batch 64, a 29-dim state; the online step once the M-step trains (the E-step's reward
+and cost critics over the current state and `online_batch` = 16 buffer states, N_c candidates
+each, and eq (11)'s step over those 17 states), as `brainsad bench agent` measures it; and a
+plain 1024^3 matmul. `brainsad bench agent` runs this script itself right after its own
+measurements when the venv below exists, so both sides are timed in one run. It installs torch with pip into brainsad's cache
 by itself (once; the PyPI wheel is large) and writes its figures to
 <cache>/bench-torch.json, which `brainsad bench agent` prints next to its own.
 Usage: python3 scripts/bench/torch_agent.py [--reps 30]
@@ -42,7 +46,7 @@ def main():
 
     torch.set_num_threads(1)
     reps = int(sys.argv[sys.argv.index("--reps") + 1]) if "--reps" in sys.argv else 30
-    K, H, L, NC, NQ, S, A, B = 5, 256, 5, 32, 2, 26, 2, 64
+    K, H, L, NC, NQ, S, A, B, M = 5, 256, 5, 32, 2, 29, 2, 64, 16
 
     def median(f):
         f()
@@ -113,29 +117,44 @@ def main():
         inp = torch.cat([x, act], -1).expand(NQ, x.shape[0], S + A)
         return net(inp).squeeze(-1)
 
-    recent = torch.rand(16, S) * 2 - 1
+    recent = torch.rand(M, S) * 2 - 1
 
     def online():
         with torch.no_grad():
             mu, ls = policy(s)
             c = torch.tanh(mu + ls.exp() * torch.randn(NC, A))
         imagine(c)
-        with torch.no_grad():
-            qr = q(critics[0], s.expand(NC, S), c).mean(0)
-            w = torch.softmax(qr, 0)
-        mu, ls = policy(s)
-        u = torch.atanh(c.clamp(-0.999, 0.999))
-        logp = (-0.5 * ((u - mu) / ls.exp()) ** 2 - ls).sum(-1)
+        # The E-step: N_c fresh candidates at each of the M buffer states, the reward and cost
+        # critics over all (1 + M) N_c of them, per-state softmax weights.
         states = torch.cat([s, recent])
+        with torch.no_grad():
+            mu_r, ls_r = policy(recent)
+            c_r = torch.tanh(mu_r.repeat_interleave(NC, 0) + ls_r.exp().repeat_interleave(NC, 0)
+                             * torch.randn(M * NC, A))
+            cands = torch.cat([c, c_r])
+            s_rep = states.repeat_interleave(NC, 0)
+            qr = q(critics[0], s_rep, cands).mean(0)
+            qc = q(critics[1], s_rep, cands).mean(0)
+            w = torch.softmax((qr - 0.1 * qc).reshape(M + 1, NC), -1).reshape(-1)
+        # The M-step over the 1 + M states.
         mu_b, ls_b = policy(states)
+        u = torch.atanh(cands.clamp(-0.999, 0.999))
+        mu_rep, ls_rep = mu_b.repeat_interleave(NC, 0), ls_b.repeat_interleave(NC, 0)
+        logp = (-0.5 * ((u - mu_rep) / ls_rep.exp()) ** 2 - ls_rep).sum(-1)
         with torch.no_grad():
             out = actor_old(states.unsqueeze(0)).squeeze(0)
             mu_o, ls_o = out[:, :A], out[:, A:].clamp(-1.5, 1.0)
         kl = (ls_o - ls_b + (torch.exp(2 * ls_b) + (mu_b - mu_o) ** 2) / (2 * torch.exp(2 * ls_o)) - 0.5).sum(-1).mean()
-        loss = -(w * logp).sum() + 10 * kl
+        loss = -(w * logp).sum() / (M + 1) + 10 * kl
         opt_actor.zero_grad()
         loss.backward()
         opt_actor.step()
+        with torch.no_grad():
+            for po, pa in zip(actor_old.parameters(), actor.parameters()):
+                po.mul_(0.995).add_(0.005 * pa)
+            # The executed action, from the updated policy.
+            mu, ls = policy(s)
+            torch.tanh(mu + ls.exp() * torch.randn_like(mu))
 
     online_ms = median(online)
 

@@ -106,7 +106,7 @@ impl LongTermPolicy {
     /// Step 1 of the online step: `nc` candidates from the old long-term policy at `s`
     /// (candidate 0 is the prior action), [N_c, A], detached.
     pub fn sample_candidates(&self, s: &[f32], nc: usize, rng: &mut Rng) -> Result<Tensor> {
-        let (mu, ls) = self.actor.dist(&state_rows(s)?)?;
+        let (mu, ls) = self.actor.dist_infer(&state_rows(s)?)?;
         sample_tanh_gaussian(
             &mu.broadcast_as((nc, ACTION_DIM))?.contiguous()?,
             &ls.broadcast_as((nc, ACTION_DIM))?.contiguous()?,
@@ -128,9 +128,9 @@ impl LongTermPolicy {
         let m = states.len() / OBS_DIM;
         let s_rep = repeat_rows(&state_rows(states)?, n / m)?;
         let q_r: Vec<f64> =
-            vec_of(&self.reward_critics.mean_q(&s_rep, candidates)?)?.into_iter().map(f64::from).collect();
+            vec_of(&self.reward_critics.mean_q_infer(&s_rep, candidates)?)?.into_iter().map(f64::from).collect();
         let q_c: Vec<f64> =
-            vec_of(&self.cost_critics.mean_q(&s_rep, candidates)?)?.into_iter().map(f64::from).collect();
+            vec_of(&self.cost_critics.mean_q_infer(&s_rep, candidates)?)?.into_iter().map(f64::from).collect();
         let psi: Vec<f64> =
             q_c.iter().zip(fears).map(|(c, f)| fear_cost(*c, *f, cfg.phi, cfg.gamma, sw.fear_in_cost)).collect();
         let lambda = if sw.fear_cost_multiplier { self.lambda } else { 0.0 };
@@ -159,7 +159,7 @@ impl LongTermPolicy {
             return Ok((s.to_vec(), candidates.clone(), fears.to_vec()));
         }
         let nc = cfg.candidates;
-        let (mu, ls) = self.actor.dist(&state_rows(&batch.s)?)?;
+        let (mu, ls) = self.actor.dist_infer(&state_rows(&batch.s)?)?;
         let drawn_cands = sample_tanh_gaussian(&repeat_rows(&mu, nc)?, &repeat_rows(&ls, nc)?, rng)?;
         let mut states = s.to_vec();
         states.extend(batch.s);
@@ -207,7 +207,7 @@ impl LongTermPolicy {
         let t = on.profile.lap(Phase::MStep, t);
         let step = PolicyStep::Long { weight_entropy: weight_entropy(&w[..nc]), weights: w[..nc].to_vec(), actor_loss };
         // The executed action: sampled from the updated policy theta_t (its mean when frozen).
-        let (mu, ls) = self.actor.dist(&state_rows(s)?)?;
+        let (mu, ls) = self.actor.dist_infer(&state_rows(s)?)?;
         let a = if on.learning { vec_of(&sample_tanh_gaussian(&mu, &ls, on.rng)?)? } else { vec_of(&mu.tanh()?)? };
         on.profile.lap(Phase::LongAction, t);
         Ok(([a[0], a[1]], step))
@@ -232,7 +232,7 @@ impl LongTermPolicy {
         let logp = tanh_gaussian_log_prob(&repeat_rows(&mu, n / m)?, &repeat_rows(&ls, n / m)?, candidates)?;
         let mut loss = (((logp * wt)?.sum_all()? / m as f64)?.neg()? + (mean_penalty(&mu)? * cfg.actor_mean_penalty)?)?;
         if kl_weight > 0.0 {
-            let (mu_o, ls_o) = self.actor_target.dist(&st)?;
+            let (mu_o, ls_o) = self.actor_target.dist_infer(&st)?;
             let kl = gaussian_kl(&mu, &ls, &mu_o.detach(), &ls_o.detach())?.mean_all()?;
             loss = (loss + (kl * kl_weight)?)?;
         }
@@ -248,11 +248,11 @@ impl LongTermPolicy {
         let dev = &candle_core::Device::Cpu;
         let rows = |v: &[f32], cols: usize| Tensor::from_slice(v, (v.len() / cols, cols), dev);
         let (s, a, s2) = (rows(&lb.s, OBS_DIM)?, rows(&lb.a, ACTION_DIM)?, rows(&lb.s_next, OBS_DIM)?);
-        let (mu, ls) = self.actor.dist(&s2)?;
+        let (mu, ls) = self.actor.dist_infer(&s2)?;
         let eps = Tensor::from_vec(rng.normals(lb.len * ACTION_DIM), (lb.len, ACTION_DIM), dev)?;
         let a2 = (mu + (ls.exp()? * eps)?)?.tanh()?.detach();
-        let qr_next: Vec<f32> = self.reward_target.mean_q(&s2, &a2)?.to_vec1()?;
-        let qc_next: Vec<f32> = self.cost_target.mean_q(&s2, &a2)?.to_vec1()?;
+        let qr_next: Vec<f32> = self.reward_target.mean_q_infer(&s2, &a2)?.to_vec1()?;
+        let qc_next: Vec<f32> = self.cost_target.mean_q_infer(&s2, &a2)?.to_vec1()?;
         let yr = Tensor::from_vec(td_targets(&lb.r, &lb.done, &qr_next, gamma), lb.len, dev)?;
         let yc = Tensor::from_vec(td_targets(&lb.c, &lb.done, &qc_next, gamma), lb.len, dev)?;
         Ok(CriticLoss {

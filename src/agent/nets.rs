@@ -8,7 +8,7 @@
 //! - [`Actor`]: the long-term tanh-Gaussian policy. [`ShortActor`]: the short-term
 //!   deterministic tanh policy. [`Critics`]: N_q Q-networks over (s, a).
 
-use candle_core::{DType, Device, Result, Tensor, Var, D};
+use candle_core::{CpuStorage, DType, Device, InplaceOp2, Layout, Result, Tensor, Var, D};
 
 pub use super::params::Params;
 use super::params::{NetSpec, Vb};
@@ -63,6 +63,19 @@ impl EnsembleMlp {
         }
         Ok(h)
     }
+    /// [`EnsembleMlp::forward`] without a gradient, for the values alone (the online step's
+    /// imagination, candidates and critics, the offline update's targets): the same matmuls,
+    /// each output's bias and ReLU added in place in one pass instead of two new tensors, and
+    /// no backprop graph recorded. The values are forward's, bit for bit.
+    pub fn infer(&self, x: &Tensor) -> Result<Tensor> {
+        let mut h = x.detach();
+        let last = self.layers.len() - 1;
+        for (i, l) in self.layers.iter().enumerate() {
+            h = h.matmul(&l.w.as_tensor().detach())?;
+            h.inplace_op2(&l.b.as_tensor().detach(), &BiasRelu { relu: i < last })?;
+        }
+        Ok(h)
+    }
     /// Broadcasts x [B, in] to every member: [M, B, in].
     pub fn spread(&self, x: &Tensor) -> Result<Tensor> {
         let (b, d) = x.dims2()?;
@@ -78,6 +91,39 @@ impl EnsembleMlp {
             for (tv, sv) in [(&t.w, &s.w), (&t.b, &s.b)] {
                 let mixed = ((tv.as_tensor() * (1.0 - tau))? + (sv.as_tensor() * tau)?)?;
                 tv.set(&mixed.detach())?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// h [M, B, out] += b [M, 1, out] (h + b, as `broadcast_add`), then max(h, 0) when `relu`
+/// (as `relu`), in place.
+struct BiasRelu {
+    relu: bool,
+}
+
+impl InplaceOp2 for BiasRelu {
+    fn name(&self) -> &'static str {
+        "bias-relu"
+    }
+
+    fn cpu_fwd(&self, h: &mut CpuStorage, hl: &Layout, b: &CpuStorage, bl: &Layout) -> Result<()> {
+        let (CpuStorage::F32(h), CpuStorage::F32(b)) = (h, b) else { candle_core::bail!("bias-relu: f32 only") };
+        let (Some((h0, h1)), Some((b0, b1))) = (hl.contiguous_offsets(), bl.contiguous_offsets()) else {
+            candle_core::bail!("bias-relu: contiguous tensors only")
+        };
+        let (h, b) = (&mut h[h0..h1], &b[b0..b1]);
+        let (m, out) = match (hl.dims(), bl.dims()) {
+            ([m, _, out], [bm, 1, bout]) if m == bm && out == bout => (*m, *out),
+            (hd, bd) => candle_core::bail!("bias-relu: {hd:?} + {bd:?}"),
+        };
+        for (hm, bm) in h.chunks_exact_mut(h.len() / m.max(1)).zip(b.chunks_exact(out)) {
+            for row in hm.chunks_exact_mut(out) {
+                for (x, bias) in row.iter_mut().zip(bm) {
+                    let y = *x + *bias;
+                    *x = if self.relu { y.max(0f32) } else { y };
+                }
             }
         }
         Ok(())
@@ -152,7 +198,14 @@ impl EnvModel {
     }
     /// z [K, B, S] (normalised state), a [K, B, A].
     pub fn forward(&self, z: &Tensor, a: &Tensor) -> Result<ModelOut> {
-        let out = self.net.forward(&Tensor::cat(&[z, a], D::Minus1)?)?;
+        self.heads(self.net.forward(&Tensor::cat(&[z, a], D::Minus1)?)?)
+    }
+    /// [`EnvModel::forward`] without a gradient (imagination).
+    pub fn infer(&self, z: &Tensor, a: &Tensor) -> Result<ModelOut> {
+        self.heads(self.net.infer(&Tensor::cat(&[z, a], D::Minus1)?)?)
+    }
+    /// The network's output [K, B, 2S + 1] split into its three heads.
+    fn heads(&self, out: Tensor) -> Result<ModelOut> {
         let s = self.state_dim;
         let raw_std = out.narrow(D::Minus1, s, s)?;
         Ok(ModelOut {
@@ -197,7 +250,15 @@ impl Actor {
     /// s [B, S] (or [1, B, S] already spread) -> (mu, log_std), each [B, A].
     pub fn dist(&self, s: &Tensor) -> Result<(Tensor, Tensor)> {
         let x = if s.rank() == 2 { s.unsqueeze(0)? } else { s.clone() };
-        let out = self.net.forward(&x)?.squeeze(0)?;
+        self.split(self.net.forward(&x)?.squeeze(0)?)
+    }
+    /// [`Actor::dist`] without a gradient (sampling actions).
+    pub fn dist_infer(&self, s: &Tensor) -> Result<(Tensor, Tensor)> {
+        let x = if s.rank() == 2 { s.unsqueeze(0)? } else { s.clone() };
+        self.split(self.net.infer(&x)?.squeeze(0)?)
+    }
+    /// The network's output [B, 2A] as (mu, log_std).
+    fn split(&self, out: Tensor) -> Result<(Tensor, Tensor)> {
         let a = self.action_dim;
         let log_std = soft_bound(&out.narrow(D::Minus1, a, a)?, self.log_std_min, ACTOR_LOG_STD_MAX)?;
         Ok((out.narrow(D::Minus1, 0, a)?, log_std))
@@ -252,6 +313,10 @@ impl ShortActor {
     pub fn forward(&self, s: &Tensor) -> Result<Tensor> {
         self.net.forward(&s.unsqueeze(0)?)?.squeeze(0)?.tanh()
     }
+    /// [`ShortActor::forward`] without a gradient.
+    pub fn infer(&self, s: &Tensor) -> Result<Tensor> {
+        self.net.infer(&s.unsqueeze(0)?)?.squeeze(0)?.tanh()
+    }
 }
 
 /// N_q critics over (s, a).
@@ -275,6 +340,11 @@ impl Critics {
     /// The ensemble mean, [B].
     pub fn mean_q(&self, s: &Tensor, a: &Tensor) -> Result<Tensor> {
         self.q(s, a)?.mean(0)
+    }
+    /// [`Critics::mean_q`] without a gradient (the E-step's values, TD targets).
+    pub fn mean_q_infer(&self, s: &Tensor, a: &Tensor) -> Result<Tensor> {
+        let x = self.net.spread(&Tensor::cat(&[s, a], D::Minus1)?)?;
+        self.net.infer(&x)?.squeeze(D::Minus1)?.mean(0)
     }
 }
 

@@ -7,6 +7,8 @@
 //! against. The parts join in Section 3.4's order (`Agent::training_stage`): the model first,
 //! then the gate, then the critics and the short-term actor.
 
+use std::time::Instant;
+
 use candle_core::{Result, Tensor};
 use candle_nn::Optimizer;
 
@@ -14,6 +16,7 @@ use super::buffer::{Batch, Row, Rows, NO_BOUND};
 use super::{Agent, StepTrace, Switches};
 use crate::env::{Ending, Observation, Transition};
 use crate::episode::UpdateSchedule;
+use crate::profile::Phase;
 
 /// The losses of one offline update (NaN where a part had no rows yet).
 #[derive(Debug, Clone, PartialEq)]
@@ -129,17 +132,19 @@ impl Agent {
 
     /// [`Agent::offline_update`], timed into the profile.
     pub fn timed_update(&mut self) -> Result<LossTrace> {
-        let start = std::time::Instant::now();
+        let start = Instant::now();
         let loss = self.offline_update()?;
-        self.profile.lap(crate::profile::Phase::Offline, start);
+        self.profile.lap(Phase::Offline, start);
         Ok(loss)
     }
 
     /// Eq (20) once, on freshly sampled batches.
     pub fn offline_update(&mut self) -> Result<LossTrace> {
         // The model's normaliser: fitted once on the warm-up's rows, then frozen.
+        let t = Instant::now();
         self.world.fit_normaliser_once(&self.buffer, self.cfg.normaliser_std_floor);
         let batches = self.sample_batches();
+        self.profile.lap(Phase::OfflineBatches, t);
         self.update_on(&batches)
     }
 
@@ -176,10 +181,12 @@ impl Agent {
         if batches.all.len == 0 {
             return Ok(trace);
         }
+        let t = Instant::now();
         // Eq (16): the world model on every row.
         let m = self.world.loss(&batches.all)?;
         (trace.model_nll, trace.model_bce) = (value(&m.nll)?, value(&m.bce)?);
         let model = (m.nll + (m.bce * cfg.col_weight)?)?;
+        let t = self.profile.lap(Phase::OfflineModel, t);
         // Eq (17): the gate along a window of a stored episode (only when the gate is learned).
         let gate = if stage.gate && sw.learned_gate {
             self.gate.loss(&batches.segment, &batches.segment_prefix, &cfg.gate())?
@@ -187,6 +194,7 @@ impl Agent {
             None
         };
         trace.gate = gate.as_ref().map(value).transpose()?.unwrap_or(f64::NAN);
+        let t = self.profile.lap(Phase::OfflineGate, t);
         // Eq (18): the reward and cost critics on long-term rows.
         let long = if stage.critics && batches.long.len > 0 {
             let l = self.long.critic_loss(&batches.long, cfg.gamma, &mut self.rng)?;
@@ -195,6 +203,7 @@ impl Agent {
         } else {
             None
         };
+        let t = self.profile.lap(Phase::OfflineLong, t);
         // Eq (19): the short-term critic and actor on short-term rows.
         let short = if stage.critics && batches.short.len > 0 {
             let l = self.short.loss(&batches.short, &cfg.short_term(), sw.projection)?;
@@ -203,6 +212,7 @@ impl Agent {
         } else {
             None
         };
+        let t = self.profile.lap(Phase::OfflineShort, t);
         let (short_critic, short_actor) = match short {
             Some(l) => (Some(l.critic), Some((l.actor * cfg.w_short)?)),
             None => (None, None),
@@ -221,6 +231,7 @@ impl Agent {
         // correction: an idle part must not age).
         let grads = total.backward()?;
         let actor_grads = short_actor.map(|la| la.backward()).transpose()?;
+        let t = self.profile.lap(Phase::OfflineBackward, t);
         self.world.opt.step(&grads)?;
         if trace.reward_critic.is_finite() || trace.short_critic.is_finite() {
             self.long.step_critics(&grads)?;
@@ -234,6 +245,7 @@ impl Agent {
         }
         self.long.polyak_targets(cfg.tau)?;
         self.short.polyak_target(cfg.tau)?;
+        self.profile.lap(Phase::OfflineSteps, t);
         self.updates += 1;
         Ok(trace)
     }

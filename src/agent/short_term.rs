@@ -79,7 +79,7 @@ impl ShortTermPolicy {
     /// Eq (12)-(15): the risk action plus exploration noise (none when frozen), projected.
     pub fn step(&self, obs: &Observation, max_brake: f64, on: &mut Online) -> Result<(Action, PolicyStep)> {
         let s = Tensor::from_slice(&obs.state, (1, OBS_DIM), &candle_core::Device::Cpu)?;
-        let a = vec_of(&self.actor.forward(&s)?)?;
+        let a = vec_of(&self.actor.infer(&s)?)?;
         let noise = if on.learning { on.short.short_noise as f32 } else { 0.0 };
         let risk = [a[0] + noise * on.rng.normal(), a[1] + noise * on.rng.normal()];
         let bound = bound_of(obs, max_brake, &on.short);
@@ -93,7 +93,7 @@ impl ShortTermPolicy {
         let dev = &candle_core::Device::Cpu;
         let rows = |v: &[f32], cols: usize| Tensor::from_slice(v, (v.len() / cols, cols), dev);
         let (s, a, s2) = (rows(&sb.s, OBS_DIM)?, rows(&sb.a, ACTION_DIM)?, rows(&sb.s_next, OBS_DIM)?);
-        let raw_next = self.actor.forward(&s2)?.flatten_all()?.to_vec1::<f32>()?;
+        let raw_next = self.actor.infer(&s2)?.flatten_all()?.to_vec1::<f32>()?;
         let mut safe_next = Vec::with_capacity(raw_next.len());
         for (i, a) in raw_next.chunks(ACTION_DIM).enumerate() {
             let bound = (sb.bound_next[i] < NO_BOUND).then_some(sb.bound_next[i] as f64);
@@ -101,7 +101,7 @@ impl ShortTermPolicy {
             safe_next.extend(safe_action([a[0], a[1]], bound, lateral, projection));
         }
         let a2 = rows(&safe_next, ACTION_DIM)?;
-        let q_next: Vec<f32> = self.target.mean_q(&s2, &a2)?.to_vec1()?;
+        let q_next: Vec<f32> = self.target.mean_q_infer(&s2, &a2)?.to_vec1()?;
         let y = Tensor::from_vec(td_targets(&sb.r, &sb.done, &q_next, cfg.gamma), sb.len, dev)?;
         let critic = ensemble_mse(&self.critic.q(&s, &a)?, &y)?;
         let a_hat = self.actor.forward(&s)?;

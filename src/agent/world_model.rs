@@ -78,7 +78,7 @@ impl WorldModel {
         let mut p_sum = Tensor::zeros((k, n), DType::F32, dev)?;
         let mut sigma_sum = Tensor::zeros((k, n), DType::F32, dev)?;
         for step in 0..l {
-            let out = self.model.forward(&z, &a)?;
+            let out = self.model.infer(&z, &a)?;
             let sigma = out.log_std.exp()?;
             p_sum = (p_sum + candle_nn::ops::sigmoid(&out.col_logit)?.squeeze(D::Minus1)?)?;
             // The state deviation in state units (sigma_z times the normaliser's std), so a
@@ -89,7 +89,7 @@ impl WorldModel {
             if step + 1 < l {
                 // The old policy acts at the imagined state (back in state units).
                 let s_hat = z.broadcast_mul(&std)?.broadcast_add(&mean)?.reshape((k * n, OBS_DIM))?;
-                let (mu, ls) = actor.dist(&s_hat)?;
+                let (mu, ls) = actor.dist_infer(&s_hat)?;
                 a = sample_tanh_gaussian(&mu, &ls, rng)?.reshape((k, n, ACTION_DIM))?;
             }
         }

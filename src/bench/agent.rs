@@ -100,6 +100,10 @@ pub fn run(args: &BenchAgentOptions) -> Result<()> {
         });
     }
     agent.steps = cfg.warmup_steps;
+    // Every part trains, as in a run's steady state (Section 3.4's stages all reached): the
+    // online step's E-step and M-step over the current state and `online_batch` buffer states,
+    // the offline update's model, gate, critics and short-term actor.
+    agent.updates = cfg.m_step_from_update.max(cfg.critics_from_update).max(cfg.gate_from_update);
     let obs = random_observation(&mut rng);
     let s = obs.state;
     let st = Tensor::from_slice(&s, (1, OBS_DIM), &dev)?;
@@ -151,21 +155,61 @@ pub fn run(args: &BenchAgentOptions) -> Result<()> {
     let offline = time(args.reps, || Ok(agent.update_on(&batches).map(|_| ())?))?;
     println!("  offline update (eq 20):        {:8.2} ms   (target < 40 ms)", offline * 1e3);
 
-    // PyTorch's figures for the same shapes, if its script has run on this machine.
+    // PyTorch's figures for the same shapes: measured now, right after ours, when its venv exists
+    // (scripts/bench/torch_agent.py makes it); otherwise those of its last run, if any.
     let torch = crate::env::sumo::cache_dir().join("bench-torch.json");
+    let measured_now = run_torch(args.reps);
+    let ours = online + offline / cfg.offline_every as f64;
     match std::fs::read_to_string(&torch) {
         Ok(text) => {
             let v: serde_json::Value = serde_json::from_str(&text).unwrap_or_default();
             let f = |k: &str| v.get(k).and_then(|x| x.as_f64()).unwrap_or(f64::NAN);
             println!(
-                "  PyTorch {} (from {}):",
+                "  PyTorch {} ({}, {}):",
                 v.get("torch").and_then(|x| x.as_str()).unwrap_or("?"),
+                if measured_now { "measured in this run" } else { "an earlier run's figures" },
                 torch.display()
             );
             println!("    1024^3 matmul {:.2} ms; imagination {:.2} ms (ours {:.2}); online step {:.2} ms (ours {:.2}); offline update {:.2} ms (ours {:.2})",
                 f("matmul_ms"), f("imagination_ms"), imagine * 1e3, f("online_ms"), online * 1e3, f("offline_ms"), offline * 1e3);
+            let theirs = (f("online_ms") + f("offline_ms") / cfg.offline_every as f64) / 1e3;
+            println!(
+                "  agent compute per environment step (online step + offline update / {}): ours {:.2} ms, PyTorch {:.2} ms: {:.2}x (target >= 1.5x)",
+                cfg.offline_every,
+                ours * 1e3,
+                theirs * 1e3,
+                theirs / ours
+            );
         }
-        Err(_) => println!("  PyTorch: not measured here (run scripts/bench/torch_agent.py; it installs torch itself)"),
+        Err(_) => {
+            println!(
+                "  agent compute per environment step (online step + offline update / {}): {:.2} ms",
+                cfg.offline_every,
+                ours * 1e3
+            );
+            println!("  PyTorch: not measured here (run scripts/bench/torch_agent.py once; it installs torch itself)")
+        }
     }
     Ok(())
+}
+
+/// Runs scripts/bench/torch_agent.py with its own venv's Python when both exist (the script
+/// writes its figures to the cache); true when it ran and succeeded.
+fn run_torch(reps: usize) -> bool {
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/bench/torch_agent.py");
+    let python = crate::env::sumo::cache_dir().join("bench-torch/bin/python3");
+    if !script.exists() || !python.exists() {
+        return false;
+    }
+    match std::process::Command::new(&python).arg(&script).args(["--reps", &reps.to_string()]).output() {
+        Ok(out) if out.status.success() => true,
+        Ok(out) => {
+            eprintln!("bench agent: {} failed: {}", script.display(), String::from_utf8_lossy(&out.stderr).trim());
+            false
+        }
+        Err(e) => {
+            eprintln!("bench agent: cannot run {}: {e}", python.display());
+            false
+        }
+    }
 }

@@ -29,6 +29,8 @@ pub struct BenchTrainOptions {
     pub keep: Option<PathBuf>,
     /// The spec whose runs the projection counts.
     pub project: PathBuf,
+    /// Threads for candle's matmuls (set by the caller before any pool starts).
+    pub threads: usize,
 }
 
 /// The spec of the benchmark's one run.
@@ -149,10 +151,12 @@ pub fn run(args: &BenchTrainOptions, sumo_flag: Option<&Path>) -> Result<()> {
     let sizes =
         if args.small { "the learning benchmark's sizes (K 3, L 3, N_c 16, hidden 64)" } else { "the default sizes" };
     println!(
-        "# bench train: scene {}, {} episodes, combo-01-full at {sizes}, trace {}\n",
+        "# bench train: scene {}, {} episodes, combo-01-full at {sizes}, trace {}, {} matmul thread{}\n",
         args.scene,
         args.episodes,
-        if args.trace { "on" } else { "off" }
+        if args.trace { "on" } else { "off" },
+        args.threads,
+        if args.threads == 1 { "" } else { "s" }
     );
     println!("{}", breakdown(&prof, process.elapsed().as_secs_f64()));
     let spe = prof.steps as f64 / prof.episodes.max(1) as f64;

@@ -361,6 +361,9 @@ pub struct BenchTrainArgs {
     /// The spec whose runs the projection counts.
     #[arg(long, default_value = "experiments/ablations.yaml")]
     pub project: PathBuf,
+    /// Threads for candle's matmuls (1: what each run of a sweep at -j <cores> gets).
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
 }
 
 impl BenchTrainArgs {
@@ -373,6 +376,7 @@ impl BenchTrainArgs {
             seed: self.seed,
             keep: self.keep,
             project: self.project,
+            threads: self.threads,
         }
     }
 }

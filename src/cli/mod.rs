@@ -230,7 +230,10 @@ pub fn run(cli: Cli) -> Result<()> {
             let stop = install_stop(Some("\nbrainsad: stopping after the running episodes (completed runs are kept)"));
             crate::bench::learning::run(&args.resolve(), sumo_flag, &stop)
         }
-        Command::Bench(BenchCommand::Train(args)) => crate::bench::train::run(&args.resolve(), sumo_flag),
+        Command::Bench(BenchCommand::Train(args)) => {
+            set_matmul_threads(args.threads);
+            crate::bench::train::run(&args.resolve(), sumo_flag)
+        }
     }
 }
 
