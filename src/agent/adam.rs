@@ -66,20 +66,20 @@ impl InplaceOp1 for Update<'_> {
             candle_core::bail!("adam: {} values against a gradient of {}", theta.len(), self.grad.len());
         }
         let c = self.c;
-        for i in 0..theta.len() {
-            let g = self.grad[i];
+        let moments = m.iter_mut().zip(v.iter_mut());
+        for ((t, g), (m, v)) in theta.iter_mut().zip(self.grad).zip(moments) {
             // candle-nn: next_m = m * beta1 + g * (1 - beta1); next_v = v * beta2 + g^2 (1 - beta2);
             // theta' = theta (1 - lr wd) - lr (next_m scale_m) / (sqrt(next_v scale_v) + eps);
             // every `* x` and `+ x` of a tensor is `v * x + 0` / `v * 1 + x` in f32.
-            let next_m = (m[i] * c.beta1 + 0.0) + (g * c.one_minus_beta1 + 0.0);
-            let next_v = (v[i] * c.beta2 + 0.0) + ((g * g) * c.one_minus_beta2 + 0.0);
+            let next_m = (*m * c.beta1 + 0.0) + (g * c.one_minus_beta1 + 0.0);
+            let next_v = (*v * c.beta2 + 0.0) + ((g * g) * c.one_minus_beta2 + 0.0);
             let m_hat = next_m * c.scale_m + 0.0;
             let v_hat = next_v * c.scale_v + 0.0;
-            let decayed = theta[i] * c.decay + 0.0;
+            let decayed = *t * c.decay + 0.0;
             let adjusted = m_hat / (v_hat.sqrt() + c.eps);
-            theta[i] = decayed - (adjusted * c.lr + 0.0);
-            m[i] = next_m;
-            v[i] = next_v;
+            *t = decayed - (adjusted * c.lr + 0.0);
+            *m = next_m;
+            *v = next_v;
         }
         Ok(())
     }

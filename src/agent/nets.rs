@@ -85,12 +85,13 @@ impl EnsembleMlp {
     pub fn copy_from(&self, src: &EnsembleMlp) -> Result<()> {
         self.polyak(src, 1.0)
     }
-    /// target <- (1 - tau) target + tau src.
+    /// target <- (1 - tau) target + tau src, in place (the values of
+    /// `(target * (1 - tau)) + (src * tau)` in candle's f32 ops, bit for bit).
     pub fn polyak(&self, src: &EnsembleMlp, tau: f64) -> Result<()> {
+        let mix = Polyak { keep: (1.0 - tau) as f32, take: tau as f32 };
         for (t, s) in self.layers.iter().zip(&src.layers) {
             for (tv, sv) in [(&t.w, &s.w), (&t.b, &s.b)] {
-                let mixed = ((tv.as_tensor() * (1.0 - tau))? + (sv.as_tensor() * tau)?)?;
-                tv.set(&mixed.detach())?;
+                tv.as_tensor().inplace_op2(&sv.as_tensor().detach(), &mix)?;
             }
         }
         Ok(())
@@ -125,6 +126,32 @@ impl InplaceOp2 for BiasRelu {
                     *x = if self.relu { y.max(0f32) } else { y };
                 }
             }
+        }
+        Ok(())
+    }
+}
+
+/// target = (target * keep + 0) + (src * take + 0), in place (`tensor * x` is `affine(x, 0)`).
+struct Polyak {
+    keep: f32,
+    take: f32,
+}
+
+impl InplaceOp2 for Polyak {
+    fn name(&self) -> &'static str {
+        "polyak"
+    }
+
+    fn cpu_fwd(&self, t: &mut CpuStorage, tl: &Layout, s: &CpuStorage, sl: &Layout) -> Result<()> {
+        let (CpuStorage::F32(t), CpuStorage::F32(s)) = (t, s) else { candle_core::bail!("polyak: f32 only") };
+        let (Some((t0, t1)), Some((s0, s1))) = (tl.contiguous_offsets(), sl.contiguous_offsets()) else {
+            candle_core::bail!("polyak: contiguous tensors only")
+        };
+        if t1 - t0 != s1 - s0 {
+            candle_core::bail!("polyak: {:?} towards {:?}", tl.dims(), sl.dims());
+        }
+        for (t, s) in t[t0..t1].iter_mut().zip(&s[s0..s1]) {
+            *t = (*t * self.keep + 0.0) + (*s * self.take + 0.0);
         }
         Ok(())
     }
