@@ -464,6 +464,55 @@ mod tests {
         assert!((kl[0] - 0.635_335).abs() < 1e-5, "{kl:?}");
     }
 
+    fn bits(t: &Tensor) -> Vec<u32> {
+        t.flatten_all().unwrap().to_vec1::<f32>().unwrap().iter().map(|f| f.to_bits()).collect()
+    }
+
+    #[test]
+    fn infer_gives_forwards_values_bit_for_bit() {
+        // A 3-member MLP 4 -> 5 -> 5 -> 2 on 6 rows per member: the values-only forward (bias and
+        // ReLU in place, no graph) against the graph-recording one, and its output has no
+        // gradient to give (no graph: backward finds no variable).
+        let dev = Device::Cpu;
+        let mut p = Params::default();
+        let mut rng = Rng::new(5);
+        let spec = NetSpec { name: "m", members: 3, sizes: vec![4, 5, 5, 2] };
+        let init = InitialWeights::draw(&[spec], &mut rng, &dev).unwrap();
+        let net = EnsembleMlp::new(&init.vb().pp("m"), &mut p).unwrap();
+        let x = normal_tensor(&[3, 6, 4], &mut rng, &dev).unwrap();
+        let (a, b) = (net.forward(&x).unwrap(), net.infer(&x).unwrap());
+        assert_eq!(a.dims(), b.dims());
+        assert_eq!(bits(&a), bits(&b));
+        // Some hidden units are cut by the ReLU (negative pre-activations exist), so the test
+        // exercises both branches.
+        let h = net.layers[0].forward(&x).unwrap();
+        assert!(h.flatten_all().unwrap().to_vec1::<f32>().unwrap().iter().any(|v| *v < 0.0));
+        assert!(b.sum_all().unwrap().backward().unwrap().get(net.layers[0].w.as_tensor()).is_none());
+    }
+
+    #[test]
+    fn polyak_in_place_is_candles_formula_bit_for_bit() {
+        // The in-place mix against (t * (1 - tau)) + (s * tau) computed with candle's ops.
+        let dev = Device::Cpu;
+        let mut p = Params::default();
+        let mut rng = Rng::new(6);
+        let spec = |name| NetSpec { name, members: 2, sizes: vec![3, 4, 1] };
+        let init = InitialWeights::draw(&[spec("a"), spec("b")], &mut rng, &dev).unwrap();
+        let a = EnsembleMlp::new(&init.vb().pp("a"), &mut p).unwrap();
+        let b = EnsembleMlp::new(&init.vb().pp("b"), &mut p).unwrap();
+        let tau = 0.005;
+        let expected: Vec<Vec<u32>> = b
+            .layers
+            .iter()
+            .zip(&a.layers)
+            .flat_map(|(t, s)| [(&t.w, &s.w), (&t.b, &s.b)])
+            .map(|(t, s)| bits(&((t.as_tensor() * (1.0 - tau)).unwrap() + (s.as_tensor() * tau).unwrap()).unwrap()))
+            .collect();
+        b.polyak(&a, tau).unwrap();
+        let got: Vec<Vec<u32>> = b.layers.iter().flat_map(|l| [bits(l.w.as_tensor()), bits(l.b.as_tensor())]).collect();
+        assert_eq!(got, expected);
+    }
+
     #[test]
     fn polyak_moves_targets_towards_sources() {
         let dev = Device::Cpu;
