@@ -8,7 +8,7 @@
 //! - [`Actor`]: the long-term tanh-Gaussian policy. [`ShortActor`]: the short-term
 //!   deterministic tanh policy. [`Critics`]: N_q Q-networks over (s, a).
 
-use candle_core::{DType, Device, Result, Tensor, Var, D};
+use candle_core::{CpuStorage, DType, Device, InplaceOp2, Layout, Result, Tensor, Var, D};
 
 pub use super::params::Params;
 use super::params::{NetSpec, Vb};
@@ -63,6 +63,19 @@ impl EnsembleMlp {
         }
         Ok(h)
     }
+    /// [`EnsembleMlp::forward`] without a gradient, for the values alone (the online step's
+    /// imagination, candidates and critics, the offline update's targets): the same matmuls,
+    /// each output's bias and ReLU added in place in one pass instead of two new tensors, and
+    /// no backprop graph recorded. The values are forward's, bit for bit.
+    pub fn infer(&self, x: &Tensor) -> Result<Tensor> {
+        let mut h = x.detach();
+        let last = self.layers.len() - 1;
+        for (i, l) in self.layers.iter().enumerate() {
+            h = h.matmul(&l.w.as_tensor().detach())?;
+            h.inplace_op2(&l.b.as_tensor().detach(), &BiasRelu { relu: i < last })?;
+        }
+        Ok(h)
+    }
     /// Broadcasts x [B, in] to every member: [M, B, in].
     pub fn spread(&self, x: &Tensor) -> Result<Tensor> {
         let (b, d) = x.dims2()?;
@@ -72,13 +85,73 @@ impl EnsembleMlp {
     pub fn copy_from(&self, src: &EnsembleMlp) -> Result<()> {
         self.polyak(src, 1.0)
     }
-    /// target <- (1 - tau) target + tau src.
+    /// target <- (1 - tau) target + tau src, in place (the values of
+    /// `(target * (1 - tau)) + (src * tau)` in candle's f32 ops, bit for bit).
     pub fn polyak(&self, src: &EnsembleMlp, tau: f64) -> Result<()> {
+        let mix = Polyak { keep: (1.0 - tau) as f32, take: tau as f32 };
         for (t, s) in self.layers.iter().zip(&src.layers) {
             for (tv, sv) in [(&t.w, &s.w), (&t.b, &s.b)] {
-                let mixed = ((tv.as_tensor() * (1.0 - tau))? + (sv.as_tensor() * tau)?)?;
-                tv.set(&mixed.detach())?;
+                tv.as_tensor().inplace_op2(&sv.as_tensor().detach(), &mix)?;
             }
+        }
+        Ok(())
+    }
+}
+
+/// h [M, B, out] += b [M, 1, out] (h + b, as `broadcast_add`), then max(h, 0) when `relu`
+/// (as `relu`), in place.
+struct BiasRelu {
+    relu: bool,
+}
+
+impl InplaceOp2 for BiasRelu {
+    fn name(&self) -> &'static str {
+        "bias-relu"
+    }
+
+    fn cpu_fwd(&self, h: &mut CpuStorage, hl: &Layout, b: &CpuStorage, bl: &Layout) -> Result<()> {
+        let (CpuStorage::F32(h), CpuStorage::F32(b)) = (h, b) else { candle_core::bail!("bias-relu: f32 only") };
+        let (Some((h0, h1)), Some((b0, b1))) = (hl.contiguous_offsets(), bl.contiguous_offsets()) else {
+            candle_core::bail!("bias-relu: contiguous tensors only")
+        };
+        let (h, b) = (&mut h[h0..h1], &b[b0..b1]);
+        let (m, out) = match (hl.dims(), bl.dims()) {
+            ([m, _, out], [bm, 1, bout]) if m == bm && out == bout => (*m, *out),
+            (hd, bd) => candle_core::bail!("bias-relu: {hd:?} + {bd:?}"),
+        };
+        for (hm, bm) in h.chunks_exact_mut(h.len() / m.max(1)).zip(b.chunks_exact(out)) {
+            for row in hm.chunks_exact_mut(out) {
+                for (x, bias) in row.iter_mut().zip(bm) {
+                    let y = *x + *bias;
+                    *x = if self.relu { y.max(0f32) } else { y };
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// target = (target * keep + 0) + (src * take + 0), in place (`tensor * x` is `affine(x, 0)`).
+struct Polyak {
+    keep: f32,
+    take: f32,
+}
+
+impl InplaceOp2 for Polyak {
+    fn name(&self) -> &'static str {
+        "polyak"
+    }
+
+    fn cpu_fwd(&self, t: &mut CpuStorage, tl: &Layout, s: &CpuStorage, sl: &Layout) -> Result<()> {
+        let (CpuStorage::F32(t), CpuStorage::F32(s)) = (t, s) else { candle_core::bail!("polyak: f32 only") };
+        let (Some((t0, t1)), Some((s0, s1))) = (tl.contiguous_offsets(), sl.contiguous_offsets()) else {
+            candle_core::bail!("polyak: contiguous tensors only")
+        };
+        if t1 - t0 != s1 - s0 {
+            candle_core::bail!("polyak: {:?} towards {:?}", tl.dims(), sl.dims());
+        }
+        for (t, s) in t[t0..t1].iter_mut().zip(&s[s0..s1]) {
+            *t = (*t * self.keep + 0.0) + (*s * self.take + 0.0);
         }
         Ok(())
     }
@@ -152,7 +225,14 @@ impl EnvModel {
     }
     /// z [K, B, S] (normalised state), a [K, B, A].
     pub fn forward(&self, z: &Tensor, a: &Tensor) -> Result<ModelOut> {
-        let out = self.net.forward(&Tensor::cat(&[z, a], D::Minus1)?)?;
+        self.heads(self.net.forward(&Tensor::cat(&[z, a], D::Minus1)?)?)
+    }
+    /// [`EnvModel::forward`] without a gradient (imagination).
+    pub fn infer(&self, z: &Tensor, a: &Tensor) -> Result<ModelOut> {
+        self.heads(self.net.infer(&Tensor::cat(&[z, a], D::Minus1)?)?)
+    }
+    /// The network's output [K, B, 2S + 1] split into its three heads.
+    fn heads(&self, out: Tensor) -> Result<ModelOut> {
         let s = self.state_dim;
         let raw_std = out.narrow(D::Minus1, s, s)?;
         Ok(ModelOut {
@@ -197,7 +277,15 @@ impl Actor {
     /// s [B, S] (or [1, B, S] already spread) -> (mu, log_std), each [B, A].
     pub fn dist(&self, s: &Tensor) -> Result<(Tensor, Tensor)> {
         let x = if s.rank() == 2 { s.unsqueeze(0)? } else { s.clone() };
-        let out = self.net.forward(&x)?.squeeze(0)?;
+        self.split(self.net.forward(&x)?.squeeze(0)?)
+    }
+    /// [`Actor::dist`] without a gradient (sampling actions).
+    pub fn dist_infer(&self, s: &Tensor) -> Result<(Tensor, Tensor)> {
+        let x = if s.rank() == 2 { s.unsqueeze(0)? } else { s.clone() };
+        self.split(self.net.infer(&x)?.squeeze(0)?)
+    }
+    /// The network's output [B, 2A] as (mu, log_std).
+    fn split(&self, out: Tensor) -> Result<(Tensor, Tensor)> {
         let a = self.action_dim;
         let log_std = soft_bound(&out.narrow(D::Minus1, a, a)?, self.log_std_min, ACTOR_LOG_STD_MAX)?;
         Ok((out.narrow(D::Minus1, 0, a)?, log_std))
@@ -252,6 +340,10 @@ impl ShortActor {
     pub fn forward(&self, s: &Tensor) -> Result<Tensor> {
         self.net.forward(&s.unsqueeze(0)?)?.squeeze(0)?.tanh()
     }
+    /// [`ShortActor::forward`] without a gradient.
+    pub fn infer(&self, s: &Tensor) -> Result<Tensor> {
+        self.net.infer(&s.unsqueeze(0)?)?.squeeze(0)?.tanh()
+    }
 }
 
 /// N_q critics over (s, a).
@@ -275,6 +367,11 @@ impl Critics {
     /// The ensemble mean, [B].
     pub fn mean_q(&self, s: &Tensor, a: &Tensor) -> Result<Tensor> {
         self.q(s, a)?.mean(0)
+    }
+    /// [`Critics::mean_q`] without a gradient (the E-step's values, TD targets).
+    pub fn mean_q_infer(&self, s: &Tensor, a: &Tensor) -> Result<Tensor> {
+        let x = self.net.spread(&Tensor::cat(&[s, a], D::Minus1)?)?;
+        self.net.infer(&x)?.squeeze(D::Minus1)?.mean(0)
     }
 }
 
@@ -365,6 +462,55 @@ mod tests {
         let t = |v: f32| Tensor::new(&[[v]], &dev).unwrap();
         let kl = gaussian_kl(&t(1.0), &t(0.0), &t(0.0), &t(1.0)).unwrap().to_vec1::<f32>().unwrap();
         assert!((kl[0] - 0.635_335).abs() < 1e-5, "{kl:?}");
+    }
+
+    fn bits(t: &Tensor) -> Vec<u32> {
+        t.flatten_all().unwrap().to_vec1::<f32>().unwrap().iter().map(|f| f.to_bits()).collect()
+    }
+
+    #[test]
+    fn infer_gives_forwards_values_bit_for_bit() {
+        // A 3-member MLP 4 -> 5 -> 5 -> 2 on 6 rows per member: the values-only forward (bias and
+        // ReLU in place, no graph) against the graph-recording one, and its output has no
+        // gradient to give (no graph: backward finds no variable).
+        let dev = Device::Cpu;
+        let mut p = Params::default();
+        let mut rng = Rng::new(5);
+        let spec = NetSpec { name: "m", members: 3, sizes: vec![4, 5, 5, 2] };
+        let init = InitialWeights::draw(&[spec], &mut rng, &dev).unwrap();
+        let net = EnsembleMlp::new(&init.vb().pp("m"), &mut p).unwrap();
+        let x = normal_tensor(&[3, 6, 4], &mut rng, &dev).unwrap();
+        let (a, b) = (net.forward(&x).unwrap(), net.infer(&x).unwrap());
+        assert_eq!(a.dims(), b.dims());
+        assert_eq!(bits(&a), bits(&b));
+        // Some hidden units are cut by the ReLU (negative pre-activations exist), so the test
+        // exercises both branches.
+        let h = net.layers[0].forward(&x).unwrap();
+        assert!(h.flatten_all().unwrap().to_vec1::<f32>().unwrap().iter().any(|v| *v < 0.0));
+        assert!(b.sum_all().unwrap().backward().unwrap().get(net.layers[0].w.as_tensor()).is_none());
+    }
+
+    #[test]
+    fn polyak_in_place_is_candles_formula_bit_for_bit() {
+        // The in-place mix against (t * (1 - tau)) + (s * tau) computed with candle's ops.
+        let dev = Device::Cpu;
+        let mut p = Params::default();
+        let mut rng = Rng::new(6);
+        let spec = |name| NetSpec { name, members: 2, sizes: vec![3, 4, 1] };
+        let init = InitialWeights::draw(&[spec("a"), spec("b")], &mut rng, &dev).unwrap();
+        let a = EnsembleMlp::new(&init.vb().pp("a"), &mut p).unwrap();
+        let b = EnsembleMlp::new(&init.vb().pp("b"), &mut p).unwrap();
+        let tau = 0.005;
+        let expected: Vec<Vec<u32>> = b
+            .layers
+            .iter()
+            .zip(&a.layers)
+            .flat_map(|(t, s)| [(&t.w, &s.w), (&t.b, &s.b)])
+            .map(|(t, s)| bits(&((t.as_tensor() * (1.0 - tau)).unwrap() + (s.as_tensor() * tau).unwrap()).unwrap()))
+            .collect();
+        b.polyak(&a, tau).unwrap();
+        let got: Vec<Vec<u32>> = b.layers.iter().flat_map(|l| [bits(l.w.as_tensor()), bits(l.b.as_tensor())]).collect();
+        assert_eq!(got, expected);
     }
 
     #[test]

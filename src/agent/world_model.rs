@@ -2,8 +2,8 @@
 //! normaliser (fitted once, at the first offline update, then frozen) and its optimiser; the
 //! scene imagination of eq (2)-(3) and the model's loss, eq (16).
 
+use super::adam::Adam;
 use candle_core::{DType, Result, Tensor, D};
-use candle_nn::AdamW;
 
 use super::config::WorldModelConfig;
 use super::nets::{normal_tensor, sample_tanh_gaussian, vec_of, Actor, EnvModel, Normaliser};
@@ -21,7 +21,7 @@ pub struct WorldModel {
     pub normaliser: Normaliser,
     /// Buffer rows the normaliser was fitted on (0: not yet).
     pub fitted_at: usize,
-    pub opt: AdamW,
+    pub opt: Adam,
 }
 
 /// Eq (16)'s two terms for one batch.
@@ -79,7 +79,7 @@ impl WorldModel {
         let mut p_sum = Tensor::zeros((k, n), DType::F32, dev)?;
         let mut sigma_sum = Tensor::zeros((k, n), DType::F32, dev)?;
         for step in 0..l {
-            let out = self.model.forward(&z, &a)?;
+            let out = self.model.infer(&z, &a)?;
             let sigma = out.log_std.exp()?;
             p_sum = (p_sum + candle_nn::ops::sigmoid(&out.col_logit)?.squeeze(D::Minus1)?)?;
             // The state deviation in state units (sigma_z times the normaliser's std), so a
@@ -94,7 +94,7 @@ impl WorldModel {
             if step + 1 < l {
                 // The old policy acts at the imagined state (back in state units).
                 let s_hat = z.broadcast_mul(&std)?.broadcast_add(&mean)?.reshape((k * n, OBS_DIM))?;
-                let (mu, ls) = actor.dist(&s_hat)?;
+                let (mu, ls) = actor.dist_infer(&s_hat)?;
                 a = sample_tanh_gaussian(&mu, &ls, rng)?.reshape((k, n, ACTION_DIM))?;
             }
         }
