@@ -294,7 +294,7 @@ fn with_uniform_tail(candidates: Tensor, nc: usize, explore: usize, rng: &mut Rn
             *v = rng.symmetric();
         }
     }
-    Ok(Tensor::from_vec(rows, candidates.shape(), candidates.device())?)
+    Tensor::from_vec(rows, candidates.shape(), candidates.device())
 }
 
 #[cfg(test)]
