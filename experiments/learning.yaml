@@ -7,7 +7,8 @@
 # 150-episode FULL run took 18.5 min on this 2-core machine (issue 11), 18 learner runs about
 # 3 h at -j 2; at these sizes a run takes 3-9 min. Delete the `agent` line to measure the
 # defaults. scripted-full-throttle (steer 0, accelerate 1, blind to the traffic) is the trivial
-# reference: it reaches the goal in 67 of 100 episodes on A and in every one on B.
+# reference: it reaches the goal in 67 of 100 episodes on A and in none on B (B's sudden vehicle,
+# released by the ego's approach, meets it every time).
 name: learning
 scenes: [A, B]
 methods: [combo-01-full, combo-05-long-only, combo-08-short-only, scripted-idm, scripted-cautious, scripted-full-throttle]
