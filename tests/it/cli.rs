@@ -17,8 +17,8 @@ fn scene_list_snapshot() {
     assert_eq!(code, 0);
     let expected = "\
 A          600 steps  ego turns left; 2 flows from ahead (straight, left) at 0.7/s
-B          600 steps  ego straight; 3 flows from ahead at 0.8/s; sudden aside left-turner at 39 s, 9 m/s
-C          600 steps  ego straight; 5 flows from ahead; sudden aside right-turner (43 s) and left-turner (45 s)
+B          600 steps  ego straight; 3 flows from ahead at 0.8/s; sudden aside left-turner at 9 m/s, released 50 m before the junction
+C          600 steps  ego straight; 5 flows from ahead; sudden aside right-turner and left-turner released by the ego's approach
 stress    3000 steps  6 intersections in a row, complexity easy-hard-easy, uneven spacing
 ";
     assert_eq!(out, expected);
