@@ -349,7 +349,7 @@ impl Network {
 }
 
 /// The point at arc length `s` along a polyline (clamped to its ends).
-fn point_along(shape: &[(f64, f64)], s: f64) -> (f64, f64) {
+pub(crate) fn point_along(shape: &[(f64, f64)], s: f64) -> (f64, f64) {
     let mut left = s.max(0.0);
     for w in shape.windows(2) {
         let seg = (w[1].0 - w[0].0).hypot(w[1].1 - w[0].1);

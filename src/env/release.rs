@@ -15,6 +15,8 @@
 //! episode's bookkeeping; `SumoEnv` gives it the paths from the network and queues the
 //! insertions in a step's message.
 
+use crate::env::network::point_along;
+
 /// Two centre lines this close (m) carry vehicles that touch: a car's width (1.8 m) plus a
 /// margin, below the 3.2 m between adjacent lanes' centres.
 pub const MEETING_GAP: f64 = 2.0;
@@ -48,20 +50,6 @@ pub struct Release {
     pub distance: f64,
     /// Seconds after the ego it reaches the meeting point.
     pub meet_delay: f64,
-}
-
-/// The point at arc length `s` along a polyline (clamped to its ends).
-fn point_along(path: &[(f64, f64)], s: f64) -> (f64, f64) {
-    let mut left = s.max(0.0);
-    for w in path.windows(2) {
-        let seg = (w[1].0 - w[0].0).hypot(w[1].1 - w[0].1);
-        if left <= seg && seg > 0.0 {
-            let f = left / seg;
-            return (w[0].0 + f * (w[1].0 - w[0].0), w[0].1 + f * (w[1].1 - w[0].1));
-        }
-        left -= seg;
-    }
-    path.last().copied().unwrap_or_default()
 }
 
 /// The distance from a point to a polyline, m.
