@@ -2,8 +2,8 @@
 //! observation (eq 1 plus the physical neighbour data eq 12 needs), reward, cost, the ending,
 //! and a per-step info record. [`sumo_env::SumoEnv`] implements it against SUMO ([`sumo`]
 //! finds or installs it), with the observation of [`observation`], the reward and cost of
-//! [`reward`], the lanes of [`network`] and the shapes of [`geometry`]; [`scripted`] holds the
-//! scripted drivers.
+//! [`reward`], the lanes of [`network`], the shapes of [`geometry`] and the sudden vehicles
+//! the ego's approach releases ([`release`]); [`scripted`] holds the scripted drivers.
 
 pub mod geometry;
 pub(crate) mod network;
