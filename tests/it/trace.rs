@@ -179,6 +179,24 @@ fn the_real_viewer_renders_a_smoke_run_headless() {
     let png = artefacts.join("trace-viewer-smoke.png");
     let _ = std::fs::remove_file(&png);
     let home = tempdir("trace-viewer-home");
+    // The viewer takes its screenshot after its first frames, and under load the recording may
+    // not have streamed in by then: once, beside the SUMO tests, the scene view showed the road
+    // but no ego ("ego pixels 0"), and the same run passed alone. So up to 3 renders, each
+    // checked in full; the test fails when none shows the recording.
+    let mut failures = Vec::new();
+    for attempt in 1..=3 {
+        let _ = std::fs::remove_file(&png);
+        match render_and_check(&viewer, &rrd, &png, &home) {
+            Ok(()) => return,
+            Err(why) => failures.push(format!("render {attempt}: {why}")),
+        }
+    }
+    panic!("the viewer's screenshot did not show the recording:\n{}", failures.join("\n"));
+}
+
+/// One headless render of `rrd` to `png`, then the checks: the size, not blank, and the scene
+/// view's grey road and red ego.
+fn render_and_check(viewer: &Path, rrd: &Path, png: &Path, home: &Path) -> Result<(), String> {
     // --new: a viewer of its own even when one is listening on the default port. The viewer
     // 0.36.3 can panic while quitting after the screenshot ("Failed to take store hub"): the
     // exit code is not the test, the PNG is.
@@ -186,10 +204,10 @@ fn the_real_viewer_renders_a_smoke_run_headless() {
     // running beside it should not wait for it.
     let o = std::process::Command::new("nice")
         .args(["-n", "19", "timeout", "300", "xvfb-run", "-a", "-s", "-screen 0 1600x900x24"])
-        .arg(&viewer)
+        .arg(viewer)
         .args(["--new", "--window-size", "1600x900", "--screenshot-to"])
-        .arg(&png)
-        .arg(&rrd)
+        .arg(png)
+        .arg(rrd)
         // A viewer of its own state: a layout remembered from an earlier session would
         // override the recording's default blueprint.
         .env("XDG_CONFIG_HOME", home.join("config"))
@@ -197,18 +215,23 @@ fn the_real_viewer_renders_a_smoke_run_headless() {
         .env("XDG_CACHE_HOME", home.join("cache"))
         .output()
         .unwrap();
-    let log = String::from_utf8_lossy(&o.stderr);
-    assert!(png.is_file(), "no screenshot ({}): {log}", o.status);
-    let (w, h, px) = decode_png(&png);
+    if !png.is_file() {
+        return Err(format!("no screenshot ({}): {}", o.status, String::from_utf8_lossy(&o.stderr)));
+    }
+    let (w, h, px) = decode_png(png);
     eprintln!("viewer screenshot: {} ({w}x{h})", png.display());
-    assert!(w >= 1600 && h >= 900, "{w}x{h}");
+    if w < 1600 || h < 900 {
+        return Err(format!("{w}x{h}"));
+    }
     // Not blank: many colours, and the most common one (the background) under 90%.
     let mut counts = std::collections::HashMap::new();
     for p in &px {
         *counts.entry(*p).or_insert(0usize) += 1;
     }
     let top = counts.values().max().copied().unwrap_or(0);
-    assert!(counts.len() > 200 && top < px.len() * 9 / 10, "{} colours, top {top} of {}", counts.len(), px.len());
+    if counts.len() <= 200 || top >= px.len() * 9 / 10 {
+        return Err(format!("{} colours, top {top} of {}", counts.len(), px.len()));
+    }
     // The default layout's scene view (the left 40%, from under the top bar to the events)
     // draws the grey road and the red ego.
     let scene = |pred: &dyn Fn([u8; 3]) -> bool| {
@@ -220,6 +243,8 @@ fn the_real_viewer_renders_a_smoke_run_headless() {
     };
     let road = scene(&|[r, g, b]| r > 110 && r < 190 && r.abs_diff(g) < 12 && g.abs_diff(b) < 12);
     let ego = scene(&|[r, g, b]| r > 170 && g < 70 && b < 70);
-    assert!(road > 20_000, "road pixels in the scene view: {road}");
-    assert!(ego > 100, "ego pixels in the scene view: {ego}");
+    if road <= 20_000 || ego <= 100 {
+        return Err(format!("road pixels in the scene view: {road}, ego pixels: {ego}"));
+    }
+    Ok(())
 }
