@@ -211,6 +211,14 @@ pub struct AgentConfig {
     pub gate_gamma_init: f64,
     pub gate_w_init: f64,
     pub gate_bias_init: f64,
+    /// After a step of the short-term policy, the next this many steps stay with it whatever
+    /// g_PFC says (a hold; eq 4 has none). On the released scene C (FULL with
+    /// `imagination_noise: false`, 3 seeds), 50 of the 83 collisions of episodes 100-149 came
+    /// after the gate had handed back within the last 5 s: the short-term policy brakes, Fear
+    /// falls with the speed, g rises above 0.5 and the long-term policy accelerates into the
+    /// crossing vehicle (docs/learning.md). Only eq (4)'s learned gate (combos 1-3) holds.
+    /// Read in `Gate::select`. Default 0 (the paper).
+    pub gate_hold_steps: usize,
     /// Newton steps of the eta dual per online step. Default 5.
     pub eta_steps: usize,
     /// The ablation switches (combo 1 = FULL by default).
@@ -276,6 +284,7 @@ impl Default for AgentConfig {
             gate_gamma_init: 0.1,
             gate_w_init: 4.0,
             gate_bias_init: -4.0 / 3.0,
+            gate_hold_steps: 0,
             eta_steps: 5,
             ablation: Ablation::default(),
         }
@@ -415,6 +424,7 @@ config_section!(
         gate_gamma_init: f64,
         gate_w_init: f64,
         gate_bias_init: f64,
+        gate_hold_steps: usize,
         lr_gate: f64,
         gate_w_safe: f64,
         gate_w_reward: f64,

@@ -23,11 +23,22 @@ pub struct Gate {
     pub values: GateParams,
     /// This episode's signals (0.5 / 0.5 at its start).
     pub signals: Signals,
+    /// `GateConfig::gate_hold_steps`.
+    pub hold_steps: usize,
+    /// Steps since the short-term policy last acted in this episode (None: not yet).
+    since_short: Option<usize>,
     pub opt: Adam,
 }
 
 fn logit(p: f64) -> f32 {
     (p / (1.0 - p)).ln() as f32
+}
+
+/// The hold (`AgentConfig::gate_hold_steps`): eq (4)'s choice `long`, unless eq (4) last chose
+/// the short-term policy `since_short` steps before the previous one (0 = the previous step)
+/// and that is fewer than `hold`. `hold` 0 is eq (4) itself.
+pub fn held_choice(long: bool, since_short: Option<usize>, hold: usize) -> bool {
+    long && !since_short.is_some_and(|n| n < hold)
 }
 
 impl Gate {
@@ -52,7 +63,15 @@ impl Gate {
         let opt = adamw(params.vars(), cfg.lr_gate)?;
         let values =
             GateParams { eta_ne: 0.0, gamma_ne: 0.0, eta_5ht: 0.0, gamma_5ht: 0.0, w_5ht: 1.0, w_ne: 1.0, bias: 0.0 };
-        let mut gate = Gate { raw, params, values, signals: Signals::default(), opt };
+        let mut gate = Gate {
+            raw,
+            params,
+            values,
+            signals: Signals::default(),
+            hold_steps: cfg.gate_hold_steps,
+            since_short: None,
+            opt,
+        };
         gate.refresh()?;
         Ok(gate)
     }
@@ -90,10 +109,13 @@ impl Gate {
     /// Signals back to 0.5 at an episode's start.
     pub fn start_episode(&mut self) {
         self.signals = Signals::default();
+        self.since_short = None;
     }
 
     /// Eq (4) with the prior action's Fear, and the ablations' alternatives (`mode`):
-    /// (g_PFC, long-term selected?).
+    /// (g_PFC, long-term selected?). With a hold (`hold_steps` > 0, learned gate only) the
+    /// short-term policy keeps the `hold_steps` steps after eq (4) last chose it; g is returned
+    /// as eq (4) gives it.
     pub fn select(&mut self, fear: f64, mode: GateMode, rng: &mut Rng) -> (f64, bool) {
         let (signals, g) = gate_step(&self.values, self.signals, fear);
         self.signals = signals;
@@ -103,7 +125,11 @@ impl Gate {
             GateMode::LongOnly => 1.0,
             GateMode::ShortOnly => 0.0,
         };
-        (g, g > 0.5)
+        let hold = if mode == GateMode::Learned { self.hold_steps } else { 0 };
+        let long = held_choice(g > 0.5, self.since_short, hold);
+        // The hold counts from eq (4)'s own choices, so a held step does not extend it.
+        self.since_short = if g > 0.5 { self.since_short.map(|n| n + 1) } else { Some(0) };
+        (g, long)
     }
 
     /// Eq (17) along `segment`, a window of a stored episode, its signals replayed from 0.5
@@ -122,5 +148,55 @@ impl Gate {
     pub fn step(&mut self, grads: &candle_core::backprop::GradStore) -> Result<()> {
         self.opt.step(grads)?;
         self.refresh()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_hold_keeps_the_short_term_policy_for_its_steps_after_eq_4_last_chose_it() {
+        // No hold: eq (4)'s choice, whenever the short-term policy last acted.
+        assert!(held_choice(true, Some(0), 0));
+        // Never short in this episode: nothing to hold.
+        assert!(held_choice(true, None, 3));
+        // Eq (4) chose short on the previous step (0) and 2 steps before it: still held with 3.
+        assert!(!held_choice(true, Some(0), 3) && !held_choice(true, Some(2), 3));
+        // 3 steps before the previous one: the hold of 3 is over.
+        assert!(held_choice(true, Some(3), 3));
+        // A hold never turns a short-term choice into a long-term one.
+        assert!(!held_choice(false, Some(10), 3));
+    }
+
+    #[test]
+    fn select_holds_for_exactly_hold_steps_after_a_short_term_choice() {
+        let cfg = GateConfig { gate_hold_steps: 2, ..crate::agent::config::AgentConfig::default().gate() };
+        let mut rng = Rng::new(1);
+        let init = crate::agent::params::InitialWeights::draw(&[], &mut rng, &candle_core::Device::Cpu).unwrap();
+        let mut gate = Gate::new(&cfg, init.vb().pp("gate")).unwrap();
+        // With the default start (W 4, bias -4/3, eta 0.9, gamma 0.1) Fear 0.9 drives g below
+        // 0.5 within a few steps and Fear 0 back above it; record eq (4)'s g and the choice.
+        let mut steps = Vec::new();
+        for fear in [0.9; 8].into_iter().chain([0.0; 30]) {
+            let (g, long) = gate.select(fear, GateMode::Learned, &mut rng);
+            steps.push((g > 0.5, long));
+        }
+        let last_short = steps.iter().rposition(|(eq4, _)| !eq4).expect("eq 4 chose short");
+        // The 2 steps after eq (4)'s last short-term choice are held, whatever eq (4) says ...
+        assert!(steps[last_short + 1..=last_short + 2].iter().all(|(eq4, long)| *eq4 && !long), "{steps:?}");
+        // ... and from the third on, eq (4) decides again.
+        assert!(steps[last_short + 3..].iter().all(|(eq4, long)| eq4 == long), "{steps:?}");
+        // Without the hold the same Fear gives eq (4)'s choice on every step.
+        gate.hold_steps = 0;
+        gate.start_episode();
+        for fear in [0.9; 8].into_iter().chain([0.0; 30]) {
+            let (g, long) = gate.select(fear, GateMode::Learned, &mut rng);
+            assert_eq!(g > 0.5, long);
+        }
+        // Other gate modes never hold.
+        gate.hold_steps = 5;
+        assert!(!gate.select(0.0, GateMode::ShortOnly, &mut rng).1);
+        assert!(gate.select(0.0, GateMode::LongOnly, &mut rng).1);
     }
 }
