@@ -212,12 +212,12 @@ pub struct AgentConfig {
     pub gate_w_init: f64,
     pub gate_bias_init: f64,
     /// After a step of the short-term policy, the next this many steps stay with it whatever
-    /// g_PFC says (a hold; eq 4 has none). On the released scene C (FULL with
-    /// `imagination_noise: false`, 3 seeds), 50 of the 83 collisions of episodes 100-149 came
-    /// after the gate had handed back within the last 5 s: the short-term policy brakes, Fear
-    /// falls with the speed, g rises above 0.5 and the long-term policy accelerates into the
-    /// crossing vehicle (docs/learning.md). Only eq (4)'s learned gate (combos 1-3) holds.
-    /// Read in `Gate::select`. Default 0 (the paper).
+    /// g_PFC says (a hold; eq 4 has none). On the released scene C (FULL, 3 seeds), 33 of the
+    /// 80 collisions of episodes 100-149 came after the gate had handed back within the last
+    /// 5 s: the short-term policy brakes, Fear falls with the speed, g rises above 0.5 and the
+    /// long-term policy accelerates into the crossing vehicle. A hold of 20 steps removes those
+    /// (3 of 72 left) but not the collisions (results/reproduction/gate-hold/). Only eq (4)'s
+    /// learned gate (combos 1-3) holds. Read in `Gate::select`. Default 0 (the paper).
     pub gate_hold_steps: usize,
     /// Newton steps of the eta dual per online step. Default 5.
     pub eta_steps: usize,
