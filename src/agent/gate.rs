@@ -38,7 +38,7 @@ fn logit(p: f64) -> f32 {
 /// the short-term policy `since_short` steps before the previous one (0 = the previous step)
 /// and that is fewer than `hold`. `hold` 0 is eq (4) itself.
 pub fn held_choice(long: bool, since_short: Option<usize>, hold: usize) -> bool {
-    long && !since_short.is_some_and(|n| n < hold)
+    long && since_short.is_none_or(|n| n >= hold)
 }
 
 impl Gate {
