@@ -201,7 +201,7 @@ pub fn run(cli: Cli) -> Result<()> {
             let stop = if options.backend == crate::experiment::sweep::Backend::Slurm {
                 install_stop(None)
             } else {
-                set_matmul_threads(crate::experiment::sweep::matmul_threads(options.jobs));
+                set_matmul_threads(crate::experiment::sweep::matmul_threads());
                 install_stop(Some("\nbrainsad: stopping after the running episodes (completed runs are kept)"))
             };
             let s = crate::experiment::sweep::sweep(&options, sumo_flag, &stop)?;
@@ -214,6 +214,7 @@ pub fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Run(args) => {
+            set_matmul_threads(crate::experiment::sweep::matmul_threads());
             let stop = install_stop(Some("brainsad: stopping after the running episode (the run is left to redo)"));
             crate::experiment::run_one::run(&args.resolve(), sumo_flag, &stop)
         }
@@ -226,7 +227,7 @@ pub fn run(cli: Cli) -> Result<()> {
             crate::bench::agent::run(&args.resolve())
         }
         Command::Bench(BenchCommand::Learning(args)) => {
-            set_matmul_threads(crate::experiment::sweep::matmul_threads(args.jobs));
+            set_matmul_threads(crate::experiment::sweep::matmul_threads());
             let stop = install_stop(Some("\nbrainsad: stopping after the running episodes (completed runs are kept)"));
             crate::bench::learning::run(&args.resolve(), sumo_flag, &stop)
         }

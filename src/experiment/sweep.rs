@@ -294,11 +294,14 @@ pub enum Outcome {
     Interrupted,
 }
 
-/// The rayon threads each of a local sweep's runs may use for its matmuls: the cores shared
-/// among the `--jobs` runs at once (the command line sets it once, before any pool starts).
-pub fn matmul_threads(jobs: Option<usize>) -> usize {
-    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2);
-    (cores / jobs.unwrap_or(cores).max(1)).max(1)
+/// The rayon threads each run uses for its matmuls, whatever `--jobs` is: RAYON_NUM_THREADS
+/// when it is set (a Slurm task sets it to its CPUs), else 1. At this agent's shapes a second
+/// thread waits more than it helps: on 2 idle cores a FULL run at the default sizes took 21.5
+/// ms a step with 2 threads (the cores / jobs rule's share at -j 1) and 13 ms with one while a
+/// second run shared the machine, with the same results (docs/performance.md, "Runs in
+/// parallel"). The command line sets it once, before any pool starts.
+pub fn matmul_threads() -> usize {
+    std::env::var("RAYON_NUM_THREADS").ok().and_then(|v| v.parse().ok()).filter(|n: &usize| *n > 0).unwrap_or(1)
 }
 
 pub fn sweep(
