@@ -361,7 +361,7 @@ pub struct BenchTrainArgs {
     /// The spec whose runs the projection counts.
     #[arg(long, default_value = "experiments/ablations.yaml")]
     pub project: PathBuf,
-    /// Threads for candle's matmuls (1: what each run of a sweep at -j <cores> gets).
+    /// Threads for candle's matmuls (1: what each run of a sweep gets, at any -j).
     #[arg(long, default_value_t = 1)]
     pub threads: usize,
 }
