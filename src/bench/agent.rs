@@ -136,9 +136,25 @@ pub fn run(args: &BenchAgentOptions) -> Result<()> {
     })?;
     let w = posterior_weights(&q, 1.0);
     let mstep = time(args.reps, || Ok(agent.m_step(&s, &cands, &w, cfg.kl_weight).map(|_| ())?))?;
-    let online = time(args.reps, || Ok(agent.act(&obs, 6.0).map(|_| ())?))?;
+    // The online step timed is the long-term one (candidates, imagination, gate, E-step,
+    // M-step, the executed action), the step scripts/bench/torch_agent.py mirrors: the gate's
+    // bias is raised so eq (4) always selects it. (Before, the random state's Fear made the gate
+    // pick the short-term step on every call, which skips the E-step and M-step.) Set after the
+    // parts above are timed; the offline update below still trains the gate (eq 17).
+    agent.gate.raw[6].set(&Tensor::new(100f32, &dev)?)?;
+    agent.gate.refresh()?;
+    let (mut calls, mut long_calls) = (0usize, 0usize);
+    let online = time(args.reps, || {
+        let (_, trace) = agent.act(&obs, 6.0)?;
+        calls += 1;
+        long_calls += usize::from(trace.is_long());
+        Ok(())
+    })?;
     let gflops = im_flops / imagine / 1e9;
-    println!("  online step (act, long-term):  {:8.2} ms   (target < 12 ms)", online * 1e3);
+    println!(
+        "  online step (act, long-term):  {:8.2} ms   (target < 12 ms; long-term on {long_calls} of {calls} calls)",
+        online * 1e3
+    );
     println!("    candidates:                  {:8.2} ms", sample * 1e3);
     println!(
         "    imagination:                 {:8.2} ms   {:6.1} GFLOP/s = {:.0}% of the plain matmul (target >= 70%)",
