@@ -132,6 +132,13 @@ impl Gate {
         (g, long)
     }
 
+    /// Sets eq (4)'s bias (the last of `raw`) and reads the parameters out again. `bench agent`
+    /// raises it so that every online step it times is a long-term one.
+    pub fn set_bias(&mut self, bias: f32) -> Result<()> {
+        self.raw[6].set(&Tensor::new(bias, self.raw[6].device())?)?;
+        self.refresh()
+    }
+
     /// Eq (17) along `segment`, a window of a stored episode, its signals replayed from 0.5
     /// over `prefix`, the Fear of that episode's rows before the window. None for no window.
     pub fn loss(&self, segment: &[Row], prefix: &[f32], cfg: &GateConfig) -> Result<Option<Tensor>> {

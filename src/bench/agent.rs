@@ -141,8 +141,7 @@ pub fn run(args: &BenchAgentOptions) -> Result<()> {
     // bias is raised so eq (4) always selects it. (Before, the random state's Fear made the gate
     // pick the short-term step on every call, which skips the E-step and M-step.) Set after the
     // parts above are timed; the offline update below still trains the gate (eq 17).
-    agent.gate.raw[6].set(&Tensor::new(100f32, &dev)?)?;
-    agent.gate.refresh()?;
+    agent.gate.set_bias(100.0)?;
     let (mut calls, mut long_calls) = (0usize, 0usize);
     let online = time(args.reps, || {
         let (_, trace) = agent.act(&obs, 6.0)?;
