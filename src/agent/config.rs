@@ -117,6 +117,17 @@ pub struct AgentConfig {
     pub lambda_init: f64,
     /// lambda's projected dual-ascent rate. Default 0.01.
     pub lambda_lr: f64,
+    /// How eq (7)'s fear constraint E_q[Psi] <= eps_F sets lambda. false (the reading guide):
+    /// one lambda shared by every state, moved by projected dual ascent on E_q[Psi] averaged
+    /// over the E-step's states (`lambda_lr`). true: eq (7) solved at each state, as eq (7)
+    /// states it (a constraint at s_t): the smallest lambda >= 0 whose weights meet the bound
+    /// there (`posterior::solve_lambda`), so lambda is 0 where the candidates' Psi is low and
+    /// grows the moment Fear or Q_cost rises (eta is then fitted to Q_R alone, so one state's
+    /// large lambda does not flatten the others' weights); `lambda_init` and `lambda_lr` are
+    /// then unused.
+    /// With the defaults the shared lambda never left 0 on scenes A-C (E_q[Psi] stayed under
+    /// eps_F 0.2, docs/learning.md). Read in `LongTermPolicy::step`. Default false.
+    pub lambda_per_state: bool,
     /// dist_r (eq 12): risk-neighbour distance, m. Default 30.
     pub dist_risk: f64,
     /// TTC_r (eq 12): risk-neighbour TTC, s. Default 3.
@@ -251,6 +262,7 @@ impl Default for AgentConfig {
             eta_init: 1.0,
             lambda_init: 0.0,
             lambda_lr: 0.01,
+            lambda_per_state: false,
             dist_risk: 30.0,
             ttc_risk: 3.0,
             dist_min: 2.0,
@@ -389,6 +401,7 @@ config_section!(
         eta_init: f64,
         lambda_init: f64,
         lambda_lr: f64,
+        lambda_per_state: bool,
         phi: f64,
         gamma: f64,
         tau: f64,

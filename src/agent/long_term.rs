@@ -18,7 +18,9 @@ use super::params::{NetSpec, Params, Vb};
 use super::{adamw, Online, PolicyStep, Switches, ACTION_DIM};
 use crate::agent::buffer::{Batch, ReplayBuffer, Rows};
 use crate::agent::losses::{ensemble_mse, td_targets};
-use crate::agent::posterior::{advantages, fear_cost, fit_eta_batch, posterior_weights, update_lambda, weight_entropy};
+use crate::agent::posterior::{
+    advantages, fear_cost, fit_eta_batch, posterior_weights, solve_lambda, update_lambda, weight_entropy,
+};
 use crate::env::observation::OBS_DIM;
 use crate::env::Action;
 use crate::profile::Phase;
@@ -118,8 +120,23 @@ impl LongTermPolicy {
     }
 
     /// Eq (5)-(6) and the advantages of eq (9) for M states' candidates (M x N_c rows,
-    /// state-major): (Psi, Q_R - lambda Psi) per candidate.
+    /// state-major), at the shared lambda: (Psi, Q_R - lambda Psi) per candidate.
     pub fn advantages_of(
+        &self,
+        states: &[f32],
+        candidates: &Tensor,
+        fears: &[f64],
+        cfg: &LongTermConfig,
+        sw: &Switches,
+    ) -> Result<(Vec<f64>, Vec<f64>)> {
+        let (q_r, psi) = self.reward_and_fear_cost(states, candidates, fears, cfg, sw)?;
+        let lambda = if sw.fear_cost_multiplier { self.lambda } else { 0.0 };
+        Ok((psi.clone(), advantages(&q_r, &psi, lambda)))
+    }
+
+    /// Eq (5)-(6) for M states' candidates (M x N_c rows, state-major): (Q_R, Psi) per
+    /// candidate.
+    fn reward_and_fear_cost(
         &self,
         states: &[f32],
         candidates: &Tensor,
@@ -136,8 +153,23 @@ impl LongTermPolicy {
             vec_of(&self.cost_critics.mean_q_infer(&s_rep, candidates)?)?.into_iter().map(f64::from).collect();
         let psi: Vec<f64> =
             q_c.iter().zip(fears).map(|(c, f)| fear_cost(*c, *f, cfg.phi, cfg.gamma, sw.fear_in_cost)).collect();
-        let lambda = if sw.fear_cost_multiplier { self.lambda } else { 0.0 };
-        Ok((psi.clone(), advantages(&q_r, &psi, lambda)))
+        Ok((q_r, psi))
+    }
+
+    /// The advantages Q_R - lambda_s Psi of every state's candidates with eq (7) solved at each
+    /// state (`AgentConfig::lambda_per_state`, `posterior::solve_lambda`) at temperature `eta`;
+    /// and the first state's lambda.
+    fn per_state_advantages(q_r: &[f64], psi: &[f64], nc: usize, eta: f64, eps_fear: f64) -> (Vec<f64>, f64) {
+        let mut adv = Vec::with_capacity(q_r.len());
+        let mut first = 0.0;
+        for (i, (q, p)) in q_r.chunks(nc).zip(psi.chunks(nc)).enumerate() {
+            let lambda = solve_lambda(q, p, eta, eps_fear);
+            if i == 0 {
+                first = lambda;
+            }
+            adv.extend(advantages(q, p, lambda));
+        }
+        (adv, first)
     }
 
     /// Eq (11)'s s_t ~ Buff: `online_batch` buffer states drawn uniformly, each with N_c fresh
@@ -197,13 +229,32 @@ impl LongTermPolicy {
         } else {
             (s.to_vec(), candidates.clone(), fears.to_vec())
         };
-        let (psi, adv) = self.advantages_of(&states, &cands, &all_fears, cfg, sw)?;
+        let (q_r, psi) = self.reward_and_fear_cost(&states, &cands, &all_fears, cfg, sw)?;
+        let per_state_lambda = sw.fear_cost_multiplier && cfg.lambda_per_state;
+        let adv = if per_state_lambda {
+            // Eq (7) at each state. eta is fitted to Q_R alone: a state whose bound needs a
+            // large lambda would otherwise raise the shared eta and flatten every other
+            // state's weights. The weights then meet the fear bound at their state, and the
+            // trust region where lambda is 0.
+            if sw.kl_weight.is_some() && learn {
+                let per_state: Vec<&[f64]> = q_r.chunks(nc).collect();
+                self.eta = fit_eta_batch(&per_state, self.eta, cfg.eps_kl, cfg.eta_steps);
+            }
+            let (adv, lambda) = Self::per_state_advantages(&q_r, &psi, nc, self.eta, cfg.eps_fear);
+            self.lambda = lambda;
+            adv
+        } else {
+            let lambda = if sw.fear_cost_multiplier { self.lambda } else { 0.0 };
+            let adv = advantages(&q_r, &psi, lambda);
+            if sw.kl_weight.is_some() && learn {
+                let per_state: Vec<&[f64]> = adv.chunks(nc).collect();
+                self.eta = fit_eta_batch(&per_state, self.eta, cfg.eps_kl, cfg.eta_steps);
+            }
+            adv
+        };
         let per_state: Vec<&[f64]> = adv.chunks(nc).collect();
-        if sw.kl_weight.is_some() && learn {
-            self.eta = fit_eta_batch(&per_state, self.eta, cfg.eps_kl, cfg.eta_steps);
-        }
         let w: Vec<f64> = per_state.iter().flat_map(|a| posterior_weights(a, self.eta)).collect();
-        if sw.fear_cost_multiplier && learn {
+        if sw.fear_cost_multiplier && !per_state_lambda && learn {
             // E_q[Psi], the mean over the states.
             let expected: f64 = w.iter().zip(&psi).map(|(w, p)| w * p).sum::<f64>() / per_state.len() as f64;
             self.lambda = update_lambda(self.lambda, expected, cfg.eps_fear, cfg.lambda_lr);

@@ -1,7 +1,8 @@
 //! Eq (6)-(10): the long-term policy's E-step. For N_c candidates drawn from the old policy,
 //! the fear cost Psi (eq 6), the posterior weights softmax((Q_R - lambda Psi) / eta) (eq 9-10,
-//! the sample-based MPO E-step), the temperature eta fitted by the KL dual, and lambda by
-//! projected dual ascent on E_q[Psi] <= eps_F. Pure functions on f64 slices.
+//! the sample-based MPO E-step), the temperature eta fitted by the KL dual, and lambda for
+//! E_q[Psi] <= eps_F: by projected dual ascent (one lambda for all states) or solved at each
+//! state. Pure functions on f64 slices.
 
 /// Eq (6): Psi = phi * Q_cost * (1 - gamma) + (1 - phi) * Fear. Q_cost estimates a discounted
 /// sum of per-step costs in [0, 1], so (1 - gamma) brings it to Fear's [0, 1] scale. Without
@@ -81,6 +82,43 @@ pub fn update_lambda(lambda: f64, expected_psi: f64, eps_fear: f64, lr: f64) -> 
     (lambda + lr * (expected_psi - eps_fear)).max(0.0)
 }
 
+/// The largest lambda [`solve_lambda`] returns: where no lambda meets the bound (every
+/// candidate's Psi above eps_F), the weights at this lambda sit on the least-feared candidates
+/// (a Psi gap of 1e-3 outweighs a Q_R gap of 10).
+pub const LAMBDA_MAX: f64 = 1e4;
+
+/// E_q[Psi] under the weights of eq (9)-(10) at multiplier `lambda`.
+fn expected_psi(q_reward: &[f64], psi: &[f64], lambda: f64, eta: f64) -> f64 {
+    let w = posterior_weights(&advantages(q_reward, psi, lambda), eta);
+    w.iter().zip(psi).map(|(w, p)| w * p).sum()
+}
+
+/// Eq (7)'s fear constraint solved at one state (`AgentConfig::lambda_per_state`): the lambda
+/// minimising the dual g(lambda) = lambda eps_F + eta log mean_i exp((Q_R,i - lambda Psi_i) /
+/// eta) over lambda >= 0 at a fixed eta. g is convex with g'(lambda) = eps_F - E_q[Psi], and
+/// E_q[Psi] falls as lambda grows (its derivative is -Var_q[Psi] / eta), so: 0 when the
+/// constraint already holds at lambda = 0; else the lambda where E_q[Psi] = eps_F (bisection
+/// on log lambda); [`LAMBDA_MAX`] when even that cannot bring E_q[Psi] down to eps_F.
+pub fn solve_lambda(q_reward: &[f64], psi: &[f64], eta: f64, eps_fear: f64) -> f64 {
+    if expected_psi(q_reward, psi, 0.0, eta) <= eps_fear {
+        return 0.0;
+    }
+    if expected_psi(q_reward, psi, LAMBDA_MAX, eta) > eps_fear {
+        return LAMBDA_MAX;
+    }
+    // E_q[Psi] > eps_F at lo, <= eps_F at hi.
+    let (mut lo, mut hi) = (1e-6f64.ln(), LAMBDA_MAX.ln());
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if expected_psi(q_reward, psi, mid.exp(), eta) > eps_fear {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    hi.exp()
+}
+
 /// Entropy of the weights, nats (log N_c for uniform weights).
 pub fn weight_entropy(w: &[f64]) -> f64 {
     -w.iter().filter(|x| **x > 0.0).map(|x| x * x.ln()).sum::<f64>()
@@ -89,6 +127,26 @@ pub fn weight_entropy(w: &[f64]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_per_state_lambda_by_hand() {
+        // Two candidates, Q_R = [1, 0], Psi = [0.5, 0], eta 1. At lambda 0 the weights are
+        // e / (e + 1) = 0.731 and 0.269, so E_q[Psi] = 0.5 x 0.731 = 0.366.
+        let (q, psi) = ([1.0, 0.0], [0.5, 0.0]);
+        // eps_F 0.4 >= 0.366: the constraint holds, lambda 0.
+        assert_eq!(solve_lambda(&q, &psi, 1.0, 0.4), 0.0);
+        // eps_F 0.25: E_q[Psi] = 0.5 w_1 = 0.25 needs w_1 = 1/2, i.e. equal advantages,
+        // 1 - 0.5 lambda = 0: lambda = 2.
+        assert!((solve_lambda(&q, &psi, 1.0, 0.25) - 2.0).abs() < 1e-6);
+        // At eta 0.5 the same equal advantages are needed: still 2 (eta scales both sides).
+        assert!((solve_lambda(&q, &psi, 0.5, 0.25) - 2.0).abs() < 1e-6);
+        // Psi = [0.5, 0.3] with eps_F 0.2: no weights reach 0.2 (min Psi 0.3), so LAMBDA_MAX,
+        // where the weight sits on the least-feared candidate.
+        let psi2 = [0.5, 0.3];
+        assert_eq!(solve_lambda(&q, &psi2, 1.0, 0.2), LAMBDA_MAX);
+        let w = posterior_weights(&advantages(&q, &psi2, LAMBDA_MAX), 1.0);
+        assert!(w[1] > 1.0 - 1e-9, "{w:?}");
+    }
 
     #[test]
     fn psi_by_hand() {
