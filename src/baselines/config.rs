@@ -71,6 +71,16 @@ impl Default for SacLagConfig {
     }
 }
 
+/// Which stored rewards give SMBPO's reward range (`FniRlConfig::penalty_reward_range`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PenaltyRewardRange {
+    /// Every stored step's reward (the code).
+    All,
+    /// The rewards of the steps that do not end the episode.
+    Running,
+}
+
 /// What H of SMBPO's penalty C counts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -137,6 +147,22 @@ pub struct FniRlConfig {
     pub virtual_capacity: usize,
     /// H of the SMBPO penalty. Default `rollout` (SMBPO's; see [`PenaltyHorizon`]).
     pub penalty_horizon: PenaltyHorizon,
+    /// The rewards whose range sets SMBPO's C: `all` (every stored step, as the code) or
+    /// `running` (the steps that do not end the episode). The code's reward v / 10 - cost has no
+    /// terminal terms, so its C (about 1.1, a violation's value -113) sits at the scale of its
+    /// returns; ours has +20 on success and -30 on a crash, which make C about 33 and a
+    /// violation's value about -3300, 30 times a successful episode's return; over the running
+    /// steps C is about 1.1 again. With `all` (and the entropy term) the toy task's
+    /// protagonist learnt to stand still (docs/baselines.md). Default `running`.
+    pub penalty_reward_range: PenaltyRewardRange,
+    /// The protagonist's entropy term, which the code does not have: None (the code: a
+    /// Gaussian around tanh(mean), loss mean(beta fear - Q)), or SAC's (the code's base,
+    /// pytorch_sac): a tanh-squashed Gaussian protagonist whose loss adds alpha log pi, alpha
+    /// tuned by SAC's temperature loss against this target entropy in nats (SAC's -|A| = -2),
+    /// Adam at `lr_actor`, from 1. On our 2-D action the code's protagonist saturates the steer
+    /// on the toy task with or without the fear term (docs/baselines.md); `null` is the code's.
+    /// Default -2.
+    pub entropy_target: Option<f64>,
     /// Warm-up and cadence of the solver updates. Defaults: 1000 steps acting with the
     /// untrained policy (no random warm-up), then 8 solver updates per real step (the code).
     /// The solver also waits for the world model's first fit.
@@ -173,6 +199,8 @@ impl Default for FniRlConfig {
             buffer_capacity: 1_000_000,
             virtual_capacity: 100_000,
             penalty_horizon: PenaltyHorizon::Rollout,
+            entropy_target: Some(-2.0),
+            penalty_reward_range: PenaltyRewardRange::Running,
             schedule: Schedule { warmup_steps: 1000, random_warmup: false, update_every: 1, updates_per_step: 8 },
         }
     }
@@ -243,6 +271,7 @@ impl FniRlConfig {
             ("gamma", self.gamma, 0.0, 0.9999, false),
             ("tau", self.tau, 0.0, 1.0, true),
             ("reward_scale", self.reward_scale, 0.0, 1e3, true),
+            ("entropy_target", self.entropy_target.unwrap_or(0.0), -1e3, 1e3, false),
             ("schedule.update_every", s.update_every as f64, 0.0, 1e6, true),
         ])
     }
@@ -264,6 +293,9 @@ mod tests {
         assert!(e.contains("unknown field `warmup`"), "{e}");
         let f: FniRlConfig = serde_yaml::from_str("penalty_horizon: last_episode\n").unwrap();
         assert_eq!(f.penalty_horizon, PenaltyHorizon::LastEpisode);
+        // The released code's: SMBPO's range over every step, no entropy term.
+        let f: FniRlConfig = serde_yaml::from_str("penalty_reward_range: all\nentropy_target: null\n").unwrap();
+        assert_eq!((f.penalty_reward_range, f.entropy_target), (PenaltyRewardRange::All, None));
     }
 
     #[test]
@@ -274,5 +306,7 @@ mod tests {
         assert!(f.validate().unwrap_err().starts_with("adversary_weight: -0.1"));
         let f = FniRlConfig { horizon: 0, ..FniRlConfig::default() };
         assert!(f.validate().unwrap_err().starts_with("horizon: 0 is out of range; expected a value in (0"));
+        let f = FniRlConfig { entropy_target: Some(f64::NAN), ..FniRlConfig::default() };
+        assert!(f.validate().unwrap_err().starts_with("entropy_target: NaN"));
     }
 }

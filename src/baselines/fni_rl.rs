@@ -27,6 +27,12 @@
 //! - SMBPO's H defaults to the rollout horizon, not the last episode's safe steps
 //!   (`PenaltyHorizon`).
 //! - Evaluation acts with the protagonist's mean alone (the adversary perturbs training).
+//! - The protagonist is SAC's tanh-squashed Gaussian with an entropy term alpha log pi, alpha
+//!   tuned against a target entropy (`entropy_target`; the code has none): on our 2-D action
+//!   the code's protagonist saturated the steer on the toy task, with or without the fear term.
+//! - SMBPO's reward range is over the steps that do not end the episode
+//!   (`penalty_reward_range`): our terminal +20 / -30 would make a violation's value about
+//!   -3300, 30 times a successful return (the code's reward has no terminal terms).
 
 use std::path::Path;
 
@@ -36,8 +42,10 @@ use candle_nn::Optimizer;
 use crate::agent::adam::Adam;
 use serde::{Deserialize, Serialize};
 
-use super::config::{FniRlConfig, PenaltyHorizon};
-use super::losses::{beta_loss, ensemble_gaussian_nll, fni_actor_loss, fni_td_targets, rollout_fear, smbpo_penalty};
+use super::config::{FniRlConfig, PenaltyHorizon, PenaltyRewardRange};
+use super::losses::{
+    alpha_loss, beta_loss, ensemble_gaussian_nll, fni_actor_loss, fni_td_targets, rollout_fear, smbpo_penalty,
+};
 use super::nets::{rows, GaussianPolicy, Squash, WorldModel};
 use super::replay::{Replay, StateRing, Step};
 use super::{adam, normals, store, value, values, Learner, Named};
@@ -77,11 +85,15 @@ pub struct FniRl {
     pub target: Critics,
     pub dual_params: Params,
     pub log_beta: Var,
+    /// log alpha of the protagonist's entropy term (`FniRlConfig::entropy_target`; unused
+    /// without it).
+    pub log_alpha: Var,
     opt_model: Adam,
     opt_actor: Adam,
     opt_adversary: Adam,
     opt_critics: Adam,
     opt_beta: Adam,
+    opt_alpha: Adam,
     pub replay: Replay,
     pub virtual_states: StateRing,
     pub steps: usize,
@@ -126,18 +138,10 @@ impl FniRl {
         let model = WorldModel::new(&mut model_params, cfg.ensemble_size, s, A, cfg.model_hidden, &mut rng, &dev)?;
         // The code's actors output a log-variance clamped to (-10, 5), the adversary's to (-5, 10).
         let mut actor_params = Params::default();
-        let actor = GaussianPolicy::new(
-            &mut actor_params,
-            "fni.actor",
-            s,
-            A,
-            h,
-            Squash::Mean,
-            0.5,
-            (-5.0, 2.5),
-            &mut rng,
-            &dev,
-        )?;
+        // With an entropy term (`entropy_target`), SAC's tanh-squashed protagonist.
+        let squash = if cfg.entropy_target.is_some() { Squash::Sample } else { Squash::Mean };
+        let actor =
+            GaussianPolicy::new(&mut actor_params, "fni.actor", s, A, h, squash, 0.5, (-5.0, 2.5), &mut rng, &dev)?;
         let mut adversary_params = Params::default();
         let adversary = GaussianPolicy::new(
             &mut adversary_params,
@@ -167,12 +171,15 @@ impl FniRl {
         let mut dual_params = Params::default();
         let log_beta = Var::new(&[cfg.beta_init.ln() as f32], &dev)?;
         dual_params.named.push(("fni.log_beta".into(), log_beta.clone()));
+        let log_alpha = Var::new(&[0f32], &dev)?;
+        dual_params.named.push(("fni.log_alpha".into(), log_alpha.clone()));
         Ok(FniRl {
             opt_model: adam(model_params.vars(), cfg.lr_model)?,
             opt_actor: adam(actor_params.vars(), cfg.lr_actor)?,
             opt_adversary: adam(adversary_params.vars(), cfg.lr_adversary)?,
             opt_critics: adam(critic_params.vars(), cfg.lr_critic)?,
             opt_beta: adam(vec![log_beta.clone()], cfg.lr_beta)?,
+            opt_alpha: adam(vec![log_alpha.clone()], cfg.lr_actor)?,
             replay: Replay::new(cfg.buffer_capacity),
             virtual_states: StateRing::new(cfg.virtual_capacity),
             cfg,
@@ -192,6 +199,7 @@ impl FniRl {
             target,
             dual_params,
             log_beta,
+            log_alpha,
             steps: 0,
             updates: 0,
             episode: 0,
@@ -203,6 +211,24 @@ impl FniRl {
 
     pub fn beta(&self) -> CResult<f64> {
         Ok(value(self.log_beta.as_tensor())?.exp())
+    }
+
+    pub fn alpha(&self) -> CResult<f64> {
+        Ok(value(self.log_alpha.as_tensor())?.exp())
+    }
+
+    /// The protagonist's loss at states `s` with fear `fear` [B]: mean(beta fear - min Q(s, a))
+    /// with a ~ pi(s), plus alpha mean(log pi(a | s)) with an entropy term; and log pi (for
+    /// the temperature's loss) when there is one.
+    fn protagonist_loss(&mut self, s: &Tensor, fear: &Tensor, beta: f64) -> CResult<(Tensor, Option<Tensor>)> {
+        let n = s.dim(0)?;
+        let sampled = self.actor.rsample(s, &normals(&mut self.rng, &[n, A])?)?;
+        let q = self.critics.q(s, &sampled.action.clamp(-1.0, 1.0)?)?.min(0)?;
+        let loss = fni_actor_loss(fear, &q, beta)?;
+        match (self.cfg.entropy_target, sampled.log_prob) {
+            (Some(_), Some(log_pi)) => Ok(((loss + (log_pi.mean_all()? * self.alpha()?)?)?, Some(log_pi))),
+            _ => Ok((loss, None)),
+        }
     }
 
     /// The mixed action (1 - m) a_pro + m a_adv at raw states `s` [B, S], sampled, clipped to
@@ -300,20 +326,25 @@ impl FniRl {
         let fear_next = values(&self.rollout(&s2, false)?.fear)?;
         let a2 = self.actor.rsample(&s2, &normals(&mut self.rng, &[n, A])?)?.action.clamp(-1.0, 1.0)?.detach();
         let q2 = values(&self.target.q(&s2, &a2)?.min(0)?)?;
-        let (r_min, r_max) = self.replay.reward_range.unwrap_or((0.0, 0.0));
+        let range = match self.cfg.penalty_reward_range {
+            PenaltyRewardRange::All => self.replay.reward_range,
+            PenaltyRewardRange::Running => self.replay.running_reward_range.or(self.replay.reward_range),
+        };
+        let (r_min, r_max) = range.unwrap_or((0.0, 0.0));
         let penalty = smbpo_penalty(r_min as f64, r_max as f64, self.cfg.gamma, self.penalty_horizon(), beta);
         let y = fni_td_targets(&b.r, &b.done, &b.violation, &q2, &fear_next, beta, self.cfg.gamma, penalty);
         let critic_loss = (ensemble_mse(&self.critics.q(&s, &a)?, &Tensor::from_vec(y, n, &self.dev)?)? * 2.0)?;
         self.opt_critics.backward_step(&critic_loss)?;
         // --- protagonist, adversary, beta on one rollout from s (both gradients before either step) ---
         let ro = self.rollout(&s, false)?;
-        let a_pi = self.actor.rsample(&s, &normals(&mut self.rng, &[n, A])?)?.action.clamp(-1.0, 1.0)?;
-        let q = self.critics.q(&s, &a_pi)?.min(0)?;
-        let actor_loss = fni_actor_loss(&ro.fear, &q, beta)?;
+        let (actor_loss, log_pi) = self.protagonist_loss(&s, &ro.fear, beta)?;
         let adversary_loss = ro.fear.mean_all()?.neg()?;
         let (g_actor, g_adversary) = (actor_loss.backward()?, adversary_loss.backward()?);
         self.opt_actor.step(&g_actor)?;
         self.opt_adversary.step(&g_adversary)?;
+        if let (Some(target), Some(log_pi)) = (self.cfg.entropy_target, &log_pi) {
+            self.opt_alpha.backward_step(&alpha_loss(self.log_alpha.as_tensor(), log_pi, target)?)?;
+        }
         let fear = value(&ro.fear.mean_all()?)?;
         self.opt_beta.backward_step(&beta_loss(self.log_beta.as_tensor(), &ro.fear, self.cfg.fear_target)?)?;
         // --- the extra protagonist step on real + virtual states ---
@@ -323,8 +354,7 @@ impl FniRl {
             states.extend(self.virtual_states.sample(self.cfg.extra_virtual_states, &mut self.rng));
             let sx = rows(&states, OBS_DIM)?;
             let ro = self.rollout(&sx, false)?;
-            let ax = self.actor.rsample(&sx, &normals(&mut self.rng, &[sx.dim(0)?, A])?)?.action.clamp(-1.0, 1.0)?;
-            let loss = fni_actor_loss(&ro.fear, &self.critics.q(&sx, &ax)?.min(0)?, beta)?;
+            let (loss, _) = self.protagonist_loss(&sx, &ro.fear, beta)?;
             self.opt_actor.step(&loss.backward()?)?;
             extra = value(&loss)?;
         }
@@ -336,6 +366,7 @@ impl FniRl {
             ("actor_virtual", extra),
             ("adversary_fear", fear),
             ("beta", self.beta()?),
+            ("alpha", self.alpha()?),
             ("penalty", penalty),
         ])
     }

@@ -38,11 +38,20 @@ pub struct Replay {
     written: usize,
     /// Smallest and largest reward stored so far.
     pub reward_range: Option<(f32, f32)>,
+    /// The same over the steps that do not end the episode (`done` false: the terminal
+    /// success and crash terms left out).
+    pub running_reward_range: Option<(f32, f32)>,
 }
 
 impl Replay {
     pub fn new(capacity: usize) -> Self {
-        Replay { rows: Vec::new(), capacity: capacity.max(1), written: 0, reward_range: None }
+        Replay {
+            rows: Vec::new(),
+            capacity: capacity.max(1),
+            written: 0,
+            reward_range: None,
+            running_reward_range: None,
+        }
     }
     pub fn len(&self) -> usize {
         self.rows.len()
@@ -53,6 +62,10 @@ impl Replay {
     pub fn push(&mut self, step: Step) {
         let (lo, hi) = self.reward_range.unwrap_or((step.r, step.r));
         self.reward_range = Some((lo.min(step.r), hi.max(step.r)));
+        if !step.done {
+            let (lo, hi) = self.running_reward_range.unwrap_or((step.r, step.r));
+            self.running_reward_range = Some((lo.min(step.r), hi.max(step.r)));
+        }
         if self.rows.len() < self.capacity {
             self.rows.push(step);
         } else {
@@ -147,6 +160,14 @@ mod tests {
         let batch = b.sample(50, &mut Rng::new(1));
         assert!(batch.r.iter().all(|r| *r == 1.0 || *r == 2.0) && batch.violation.iter().all(|v| *v == 0.0));
         assert_eq!(batch.s.len(), 50 * OBS_DIM);
+        // The running range leaves out the steps that end the episode: a +20 success and a
+        // -30 crash widen the full range only.
+        let mut b = Replay::new(8);
+        for (r, done) in [(0.5, false), (20.5, true), (-1.0, false), (-30.0, true)] {
+            b.push(Step { done, ..step(r) });
+        }
+        assert_eq!(b.reward_range, Some((-30.0, 20.5)));
+        assert_eq!(b.running_reward_range, Some((-1.0, 0.5)));
     }
 
     #[test]

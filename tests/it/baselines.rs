@@ -4,7 +4,7 @@
 //! released code's defect), and a short run against real SUMO.
 
 use brainsad::agent::offline::LossTrace;
-use brainsad::baselines::config::{FniRlConfig, SacLagConfig};
+use brainsad::baselines::config::{FniRlConfig, PenaltyRewardRange, SacLagConfig};
 use brainsad::baselines::fni_rl::FniRl;
 use brainsad::baselines::policy::Baseline;
 use brainsad::baselines::sac_lag::SacLag;
@@ -145,15 +145,11 @@ fn sac_lag_learns_the_toy_task() {
     assert_learned("sac-lag", &log, seed);
 }
 
-/// Not yet passing, so not run by the suite: measured on seed 3 (150 episodes, the sizes
-/// below), FNI-RL's protagonist saturates the steer within ~150 solver updates of the warm-up's
-/// end (mean steer 0.2 -> 0.7 -> 0.8 over episodes 2-4) and every later episode leaves the
-/// road; neither a centred start (std 1 or e^-1) nor a reward scale of 0.05 changed that
-/// (100-150 episodes). Its loss has no entropy term, the steer's Q is flat but for the edge, and the
-/// SMBPO targets (-3116 with our reward range) swamp the critic's Adam statistics.
-/// docs/baselines.md says what is left.
+/// With the released code's protagonist (no entropy term, SMBPO's range over every reward) this
+/// failed: on seed 3 the steer saturated within ~150 solver updates and every later episode left
+/// the road or timed out (docs/baselines.md). With SAC's entropy term and the running reward
+/// range (the defaults) it succeeds in every episode from about episode 100.
 #[test]
-#[ignore]
 fn fni_rl_learns_the_toy_task() {
     let seed = 3;
     let mut learner = Baseline::new(FniRl::new(small_fni(), seed).unwrap());
@@ -191,6 +187,32 @@ fn fni_rls_adversary_and_protagonist_receive_the_fears_gradient() {
     x.update_once().unwrap();
     y.update_once().unwrap();
     assert!(weights(&x.actor_params) != weights(&y.actor_params), "beta fear does not reach the protagonist");
+}
+
+#[test]
+fn fni_rls_entropy_term_tunes_alpha_and_smbpos_range_can_leave_out_the_terminal_rewards() {
+    // With `entropy_target`, one solver update moves alpha off its start of 1; with
+    // `penalty_reward_range: running` the SMBPO penalty is C = (r_max - r_min) / gamma^H - r_max
+    // + (1 - gamma) beta / gamma^H over the rewards of the steps that did not end an episode.
+    let mut cfg = small_fni();
+    cfg.entropy_target = Some(-2.0);
+    cfg.penalty_reward_range = PenaltyRewardRange::Running;
+    cfg.schedule.warmup_steps = usize::MAX; // only the model fits while driving
+    let mut l = Baseline::new(FniRl::new(cfg, 7).unwrap());
+    drive(&mut l, &mut ToyEnv::new(), 10, 1000);
+    let mut l = l.learner;
+    assert_eq!(l.alpha().unwrap(), 1.0);
+    let beta = l.beta().unwrap();
+    let named = l.update_once().unwrap();
+    assert!(l.alpha().unwrap() != 1.0, "alpha did not move");
+    let (lo, hi) = l.replay.running_reward_range.unwrap();
+    let (all_lo, all_hi) = l.replay.reward_range.unwrap();
+    // Some of the untrained policy's 10 episodes ended with a terminal term (+20 or -30).
+    assert!(all_hi - all_lo > hi - lo + 19.0, "{all_lo} {all_hi} vs {lo} {hi}");
+    let g = 0.99f64.powi(3);
+    let expected = (hi - lo) as f64 / g - hi as f64 + 0.01 * beta / g;
+    let penalty = named.iter().find(|(n, _)| *n == "penalty").unwrap().1;
+    assert!((penalty - expected).abs() < 1e-4, "{penalty} vs {expected}");
 }
 
 #[test]
