@@ -241,7 +241,11 @@ impl LongTermPolicy {
                 self.eta = fit_eta_batch(&per_state, self.eta, cfg.eps_kl, cfg.eta_steps);
             }
             let (adv, lambda) = Self::per_state_advantages(&q_r, &psi, nc, self.eta, cfg.eps_fear);
-            self.lambda = lambda;
+            // The recorded lambda is the current state's, and like eta it moves only while
+            // learning (in evaluation the weights do not reach the executed action).
+            if learn {
+                self.lambda = lambda;
+            }
             adv
         } else {
             let lambda = if sw.fear_cost_multiplier { self.lambda } else { 0.0 };

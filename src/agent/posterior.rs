@@ -84,7 +84,7 @@ pub fn update_lambda(lambda: f64, expected_psi: f64, eps_fear: f64, lr: f64) -> 
 
 /// The largest lambda [`solve_lambda`] returns: where no lambda meets the bound (every
 /// candidate's Psi above eps_F), the weights at this lambda sit on the least-feared candidates
-/// (a Psi gap of 1e-3 outweighs a Q_R gap of 10).
+/// (a Psi gap of 1e-2 outweighs a Q_R gap of 10: 1e4 x 1e-2 = 100), whatever their Q_R.
 pub const LAMBDA_MAX: f64 = 1e4;
 
 /// E_q[Psi] under the weights of eq (9)-(10) at multiplier `lambda`.
@@ -140,6 +140,10 @@ mod tests {
         assert!((solve_lambda(&q, &psi, 1.0, 0.25) - 2.0).abs() < 1e-6);
         // At eta 0.5 the same equal advantages are needed: still 2 (eta scales both sides).
         assert!((solve_lambda(&q, &psi, 0.5, 0.25) - 2.0).abs() < 1e-6);
+        // eps_F 0.1 needs w_1 = 0.2: exp((1 - 0.5 lambda) / eta) = 0.25, so
+        // lambda = 2 (1 + eta ln 4): 4.7726 at eta 1, 3.3863 at eta 0.5.
+        assert!((solve_lambda(&q, &psi, 1.0, 0.1) - 2.0 * (1.0 + 4f64.ln())).abs() < 1e-6);
+        assert!((solve_lambda(&q, &psi, 0.5, 0.1) - 2.0 * (1.0 + 0.5 * 4f64.ln())).abs() < 1e-6);
         // Psi = [0.5, 0.3] with eps_F 0.2: no weights reach 0.2 (min Psi 0.3), so LAMBDA_MAX,
         // where the weight sits on the least-feared candidate.
         let psi2 = [0.5, 0.3];

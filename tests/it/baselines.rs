@@ -204,7 +204,9 @@ fn fni_rls_entropy_term_tunes_alpha_and_smbpos_range_can_leave_out_the_terminal_
     assert_eq!(l.alpha().unwrap(), 1.0);
     let beta = l.beta().unwrap();
     let named = l.update_once().unwrap();
-    assert!(l.alpha().unwrap() != 1.0, "alpha did not move");
+    // The centred protagonist's entropy (std e^-1 per dimension, about 0.6 nats) is above the
+    // target -2: alpha falls.
+    assert!(l.alpha().unwrap() < 1.0, "alpha did not fall: {}", l.alpha().unwrap());
     let (lo, hi) = l.replay.running_reward_range.unwrap();
     let (all_lo, all_hi) = l.replay.reward_range.unwrap();
     // Some of the untrained policy's 10 episodes ended with a terminal term (+20 or -30).
