@@ -82,8 +82,8 @@ impl WorldModel {
             let out = self.model.infer(&z, &a)?;
             let sigma = out.log_std.exp()?;
             p_sum = (p_sum + candle_nn::ops::sigmoid(&out.col_logit)?.squeeze(D::Minus1)?)?;
-            // The state deviation in state units (sigma_z times the normaliser's std), so a
-            // dimension the warm-up saw nearly constant does not dominate Fear.
+            // The state deviation in the model's normalised units (sigma_z); state units were
+            // tried on the toy task and moved the gate's calibration (docs/learning.md).
             sigma_sum = (sigma_sum + sigma.mean(D::Minus1)?)?;
             z = if noise {
                 let eps = normal_tensor(&[k, n, OBS_DIM], rng, dev)?;
