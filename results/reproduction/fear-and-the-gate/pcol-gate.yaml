@@ -1,5 +1,5 @@
 # Issue 9's experiment: the gate on collision risk alone. Over episodes 100-149 of FULL on A and
-# the released B, Fear's state-deviation half was 91-100% of Fear and carried no crash
+# the released B, Fear's state-deviation half was 91-100% of Fear (91-93% on B) and carried no crash
 # information on B (AUC 0.49-0.56), while p_col's AUC was 0.66-0.94 (docs/learning.md, "How much
 # of Fear is risk"). Here Fear = p_col (beta 1, combo 3's Fear) and eq (4)'s bias starts where
 # a steady Fear of 0.1 is the switch (g = sigmoid(W (1 - 2 f) + bias) = 0.5 at f = 0.1 with
