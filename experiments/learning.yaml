@@ -6,7 +6,7 @@
 # The agent: K 3, L 3, N_c 16 (the quickstart's), every network at the tool's default width 256.
 # At the full default sizes (K 5, L 5, N_c 32) one 150-episode FULL run took 18.5 min on this
 # 2-core machine (issue 11), 18 learner runs about 3 h at -j 2; at these sizes a FULL run takes
-# 8-11 min (about 6 at width 64, which this benchmark used until 2026-12-21; at 64 FULL's last-50 SR
+# 8.3-11.8 min (2-6.5 at width 64, which this benchmark used until 2026-12-21; at 64 FULL's last-50 SR
 # on the released B was 52, 48, 50 against 56, 58, 56 at 256: docs/learning.md). Delete the
 # `agent` line to measure the defaults. scripted-full-throttle (steer 0, accelerate 1, blind to
 # the traffic) is the trivial reference: it reaches the goal in about two thirds of the episodes
