@@ -128,6 +128,15 @@ pub struct AgentConfig {
     /// With the defaults the shared lambda never left 0 on scenes A-C (E_q[Psi] stayed under
     /// eps_F 0.2, docs/learning.md). Read in `LongTermPolicy::step`. Default false.
     pub lambda_per_state: bool,
+    /// How eq (7)'s KL bound eps_KL sets eta over the E-step's states (the current one and
+    /// `online_batch` buffer states). false (MPO's batch E-step): one eta minimising the dual
+    /// averaged over the states, so the states with the widest spread of Q_R spend the KL
+    /// budget and a state whose candidates differ by little (at the top speed, review 18's
+    /// finding 2) gets nearly uniform weights. true: each state's own dual, so every state's
+    /// weights sit at KL eps_KL from its prior, however narrow its spread
+    /// (`posterior::tests::a_per_state_eta_gives_every_state_the_trust_regions_kl`); the
+    /// recorded eta is the current state's. Read in `LongTermPolicy::fit_etas`. Default false.
+    pub eta_per_state: bool,
     /// dist_r (eq 12): risk-neighbour distance, m. Default 30.
     pub dist_risk: f64,
     /// TTC_r (eq 12): risk-neighbour TTC, s. Default 3.
@@ -263,6 +272,7 @@ impl Default for AgentConfig {
             lambda_init: 0.0,
             lambda_lr: 0.01,
             lambda_per_state: false,
+            eta_per_state: false,
             dist_risk: 30.0,
             ttc_risk: 3.0,
             dist_min: 2.0,
@@ -402,6 +412,7 @@ config_section!(
         lambda_init: f64,
         lambda_lr: f64,
         lambda_per_state: bool,
+        eta_per_state: bool,
         phi: f64,
         gamma: f64,
         tau: f64,

@@ -19,7 +19,8 @@ use super::{adamw, Online, PolicyStep, Switches, ACTION_DIM};
 use crate::agent::buffer::{Batch, ReplayBuffer, Rows};
 use crate::agent::losses::{ensemble_mse, td_targets};
 use crate::agent::posterior::{
-    advantages, fear_cost, fit_eta_batch, posterior_weights, solve_lambda, update_lambda, weight_entropy,
+    advantages, e_step_signal, fear_cost, fit_eta, fit_eta_batch, posterior_weights, solve_lambda, update_lambda,
+    weight_entropy,
 };
 use crate::env::observation::OBS_DIM;
 use crate::env::Action;
@@ -129,13 +130,13 @@ impl LongTermPolicy {
         cfg: &LongTermConfig,
         sw: &Switches,
     ) -> Result<(Vec<f64>, Vec<f64>)> {
-        let (q_r, psi) = self.reward_and_fear_cost(states, candidates, fears, cfg, sw)?;
+        let (q_r, psi, _) = self.reward_and_fear_cost(states, candidates, fears, cfg, sw)?;
         let lambda = if sw.fear_cost_multiplier { self.lambda } else { 0.0 };
         Ok((psi.clone(), advantages(&q_r, &psi, lambda)))
     }
 
     /// Eq (5)-(6) for M states' candidates (M x N_c rows, state-major): (Q_R, Psi) per
-    /// candidate.
+    /// candidate, and each reward critic's values of the first state's candidates.
     fn reward_and_fear_cost(
         &self,
         states: &[f32],
@@ -143,27 +144,46 @@ impl LongTermPolicy {
         fears: &[f64],
         cfg: &LongTermConfig,
         sw: &Switches,
-    ) -> Result<(Vec<f64>, Vec<f64>)> {
+    ) -> Result<(Vec<f64>, Vec<f64>, Vec<Vec<f64>>)> {
         let n = candidates.dim(0)?;
         let m = states.len() / OBS_DIM;
         let s_rep = repeat_rows(&state_rows(states)?, n / m)?;
-        let q_r: Vec<f64> =
-            vec_of(&self.reward_critics.mean_q_infer(&s_rep, candidates)?)?.into_iter().map(f64::from).collect();
+        let members = self.reward_critics.q_infer(&s_rep, candidates)?;
+        let q_r: Vec<f64> = vec_of(&members.mean(0)?)?.into_iter().map(f64::from).collect();
+        let first: Vec<Vec<f32>> = members.narrow(1, 0, n / m)?.to_vec2()?;
+        let first = first.into_iter().map(|v| v.into_iter().map(f64::from).collect()).collect();
         let q_c: Vec<f64> =
             vec_of(&self.cost_critics.mean_q_infer(&s_rep, candidates)?)?.into_iter().map(f64::from).collect();
         let psi: Vec<f64> =
             q_c.iter().zip(fears).map(|(c, f)| fear_cost(*c, *f, cfg.phi, cfg.gamma, sw.fear_in_cost)).collect();
-        Ok((q_r, psi))
+        Ok((q_r, psi, first))
+    }
+
+    /// eta for each of the E-step's states (`adv`, one slice per state): eq (7)'s KL dual over
+    /// the batch, one eta shared by the states; or with `AgentConfig::eta_per_state` each
+    /// state's own dual, warm-started from the last current state's eta. Refitted only while
+    /// learning with the trust region on; else the current eta for every state. The first
+    /// (the current state's) becomes `self.eta`.
+    fn fit_etas(&mut self, adv: &[&[f64]], fit: bool, cfg: &LongTermConfig) -> Vec<f64> {
+        let etas = if !fit {
+            vec![self.eta; adv.len()]
+        } else if cfg.eta_per_state {
+            adv.iter().map(|a| fit_eta(a, self.eta, cfg.eps_kl, cfg.eta_steps)).collect()
+        } else {
+            vec![fit_eta_batch(adv, self.eta, cfg.eps_kl, cfg.eta_steps); adv.len()]
+        };
+        self.eta = etas[0];
+        etas
     }
 
     /// The advantages Q_R - lambda_s Psi of every state's candidates with eq (7) solved at each
-    /// state (`AgentConfig::lambda_per_state`, `posterior::solve_lambda`) at temperature `eta`;
-    /// and the first state's lambda.
-    fn per_state_advantages(q_r: &[f64], psi: &[f64], nc: usize, eta: f64, eps_fear: f64) -> (Vec<f64>, f64) {
+    /// state (`AgentConfig::lambda_per_state`, `posterior::solve_lambda`) at that state's
+    /// temperature `etas[s]`; and the first state's lambda.
+    fn per_state_advantages(q_r: &[f64], psi: &[f64], nc: usize, etas: &[f64], eps_fear: f64) -> (Vec<f64>, f64) {
         let mut adv = Vec::with_capacity(q_r.len());
         let mut first = 0.0;
         for (i, (q, p)) in q_r.chunks(nc).zip(psi.chunks(nc)).enumerate() {
-            let lambda = solve_lambda(q, p, eta, eps_fear);
+            let lambda = solve_lambda(q, p, etas[i], eps_fear);
             if i == 0 {
                 first = lambda;
             }
@@ -229,35 +249,30 @@ impl LongTermPolicy {
         } else {
             (s.to_vec(), candidates.clone(), fears.to_vec())
         };
-        let (q_r, psi) = self.reward_and_fear_cost(&states, &cands, &all_fears, cfg, sw)?;
+        let (q_r, psi, first_members) = self.reward_and_fear_cost(&states, &cands, &all_fears, cfg, sw)?;
         let per_state_lambda = sw.fear_cost_multiplier && cfg.lambda_per_state;
-        let adv = if per_state_lambda {
+        let fit_eta = sw.kl_weight.is_some() && learn;
+        let (adv, etas) = if per_state_lambda {
             // Eq (7) at each state. eta is fitted to Q_R alone: a state whose bound needs a
             // large lambda would otherwise raise the shared eta and flatten every other
             // state's weights. The weights then meet the fear bound at their state, and the
             // trust region where lambda is 0.
-            if sw.kl_weight.is_some() && learn {
-                let per_state: Vec<&[f64]> = q_r.chunks(nc).collect();
-                self.eta = fit_eta_batch(&per_state, self.eta, cfg.eps_kl, cfg.eta_steps);
-            }
-            let (adv, lambda) = Self::per_state_advantages(&q_r, &psi, nc, self.eta, cfg.eps_fear);
+            let etas = self.fit_etas(&q_r.chunks(nc).collect::<Vec<_>>(), fit_eta, cfg);
+            let (adv, lambda) = Self::per_state_advantages(&q_r, &psi, nc, &etas, cfg.eps_fear);
             // The recorded lambda is the current state's, and like eta it moves only while
             // learning (in evaluation the weights do not reach the executed action).
             if learn {
                 self.lambda = lambda;
             }
-            adv
+            (adv, etas)
         } else {
             let lambda = if sw.fear_cost_multiplier { self.lambda } else { 0.0 };
             let adv = advantages(&q_r, &psi, lambda);
-            if sw.kl_weight.is_some() && learn {
-                let per_state: Vec<&[f64]> = adv.chunks(nc).collect();
-                self.eta = fit_eta_batch(&per_state, self.eta, cfg.eps_kl, cfg.eta_steps);
-            }
-            adv
+            let etas = self.fit_etas(&adv.chunks(nc).collect::<Vec<_>>(), fit_eta, cfg);
+            (adv, etas)
         };
         let per_state: Vec<&[f64]> = adv.chunks(nc).collect();
-        let w: Vec<f64> = per_state.iter().flat_map(|a| posterior_weights(a, self.eta)).collect();
+        let w: Vec<f64> = per_state.iter().zip(&etas).flat_map(|(a, eta)| posterior_weights(a, *eta)).collect();
         if sw.fear_cost_multiplier && !per_state_lambda && learn {
             // E_q[Psi], the mean over the states.
             let expected: f64 = w.iter().zip(&psi).map(|(w, p)| w * p).sum::<f64>() / per_state.len() as f64;
@@ -268,7 +283,13 @@ impl LongTermPolicy {
         let actor_loss =
             if learn { Some(self.m_step(&states, &cands, &w, sw.kl_weight.unwrap_or(0.0), cfg)?) } else { None };
         let t = on.profile.lap(Phase::MStep, t);
-        let step = PolicyStep::Long { weight_entropy: weight_entropy(&w[..nc]), weights: w[..nc].to_vec(), actor_loss };
+        let accel: Vec<f64> = vec_of(&candidates.narrow(1, 1, 1)?.flatten_all()?)?.into_iter().map(f64::from).collect();
+        let step = PolicyStep::Long {
+            weight_entropy: weight_entropy(&w[..nc]),
+            weights: w[..nc].to_vec(),
+            actor_loss,
+            e_step: e_step_signal(&first_members, &accel, &w[..nc]),
+        };
         // The executed action: sampled from the updated policy theta_t (its mean when frozen).
         let (mu, ls) = self.actor.dist_infer(&state_rows(s)?)?;
         let a = if on.learning { vec_of(&sample_tanh_gaussian(&mu, &ls, on.rng)?)? } else { vec_of(&mu.tanh()?)? };

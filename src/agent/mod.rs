@@ -49,6 +49,7 @@ use config::{AgentConfig, GateMode, LongTermConfig, ProjectionMode, ShortTermCon
 use gate::Gate;
 use long_term::LongTermPolicy;
 use params::{InitialWeights, Params};
+pub use posterior::EStepSignal;
 use short_term::ShortTermPolicy;
 use world_model::WorldModel;
 
@@ -68,8 +69,8 @@ pub struct Imagined {
 #[derive(Debug, Clone, PartialEq)]
 pub enum PolicyStep {
     /// Eq (6)-(11): the candidates' posterior weights and their entropy; the M-step's loss
-    /// (None before the M-step trains and in evaluation).
-    Long { weights: Vec<f64>, weight_entropy: f64, actor_loss: Option<f64> },
+    /// (None before the M-step trains and in evaluation); what the E-step saw at the state.
+    Long { weights: Vec<f64>, weight_entropy: f64, actor_loss: Option<f64>, e_step: EStepSignal },
     /// Eq (12)-(15): the risk action, its projection (the executed action) and the bound used.
     Short { risk_action: Action, safe_action: Action, brake_bound: Option<f64> },
 }
@@ -108,6 +109,13 @@ impl StepTrace {
         match &self.policy {
             PolicyStep::Short { risk_action, .. } => Some(*risk_action),
             PolicyStep::Long { .. } => None,
+        }
+    }
+    /// The E-step's signal at the state (long-term steps only).
+    pub fn e_step(&self) -> Option<EStepSignal> {
+        match &self.policy {
+            PolicyStep::Long { e_step, .. } => Some(*e_step),
+            PolicyStep::Short { .. } => None,
         }
     }
     pub fn brake_bound(&self) -> Option<f64> {

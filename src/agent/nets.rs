@@ -370,8 +370,12 @@ impl Critics {
     }
     /// [`Critics::mean_q`] without a gradient (the E-step's values, TD targets).
     pub fn mean_q_infer(&self, s: &Tensor, a: &Tensor) -> Result<Tensor> {
+        self.q_infer(s, a)?.mean(0)
+    }
+    /// [`Critics::q`] without a gradient: every member's value, [N_q, B].
+    pub fn q_infer(&self, s: &Tensor, a: &Tensor) -> Result<Tensor> {
         let x = self.net.spread(&Tensor::cat(&[s, a], D::Minus1)?)?;
-        self.net.infer(&x)?.squeeze(D::Minus1)?.mean(0)
+        self.net.infer(&x)?.squeeze(D::Minus1)
     }
 }
 

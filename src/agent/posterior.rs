@@ -124,9 +124,83 @@ pub fn weight_entropy(w: &[f64]) -> f64 {
     -w.iter().filter(|x| **x > 0.0).map(|x| x * x.ln()).sum::<f64>()
 }
 
+/// What the E-step saw at one state (docs/learning.md, review 18's finding 1): whether its
+/// candidates' values carry a signal above the reward critics' own disagreement, and which way
+/// the weights move the accelerate command. Recorded for the current state of every long-term
+/// step (the steps table's `q_spread`, `q_disagreement`, `q_accel_slope`, `accel_shift`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EStepSignal {
+    /// The std over the candidates of the critics' mean Q_R: the signal eq (9) exponentiates.
+    pub q_spread: f64,
+    /// The mean over the candidates of the std over the reward critics of Q_R (the noise the
+    /// signal must beat).
+    pub q_disagreement: f64,
+    /// The least-squares slope of the mean Q_R on the candidates' accelerate command, per unit
+    /// of command: negative where the critics value braking above accelerating.
+    pub q_accel_slope: f64,
+    /// E_w[a_v] - mean_i a_v: how far the posterior moves the accelerate command from the
+    /// candidates' mean (negative: towards braking).
+    pub accel_shift: f64,
+}
+
+/// [`EStepSignal`] of one state from each reward critic's values of its candidates
+/// (`members[k][i]`), the candidates' accelerate commands and their weights.
+pub fn e_step_signal(members: &[Vec<f64>], accel: &[f64], w: &[f64]) -> EStepSignal {
+    let n = accel.len();
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    let std = |v: &[f64]| {
+        let m = mean(v);
+        (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len().max(1) as f64).sqrt()
+    };
+    let q: Vec<f64> = (0..n).map(|i| mean(&members.iter().map(|m| m[i]).collect::<Vec<_>>())).collect();
+    let disagreement =
+        mean(&(0..n).map(|i| std(&members.iter().map(|m| m[i]).collect::<Vec<_>>())).collect::<Vec<_>>());
+    let (qm, am) = (mean(&q), mean(accel));
+    let cov: f64 = q.iter().zip(accel).map(|(q, a)| (q - qm) * (a - am)).sum();
+    let var_a: f64 = accel.iter().map(|a| (a - am).powi(2)).sum();
+    let slope = if var_a > 1e-12 { cov / var_a } else { 0.0 };
+    let shifted: f64 = w.iter().zip(accel).map(|(w, a)| w * a).sum();
+    EStepSignal { q_spread: std(&q), q_disagreement: disagreement, q_accel_slope: slope, accel_shift: shifted - am }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_e_step_signal_by_hand() {
+        // Two critics, three candidates with accelerate commands -1, 0, 1.
+        // Critic 1: [2, 1, 0]; critic 2: [4, 1, 2]. Means [3, 1, 1]: their mean 5/3, std
+        // sqrt(((4/3)^2 + 2 (2/3)^2) / 3) = sqrt(8/9) = 0.942809.
+        // Per candidate the critics' std: |2-4|/2 = 1, 0, |0-2|/2 = 1: mean 2/3.
+        // Slope: cov = sum (q - 5/3)(a - 0) = (4/3)(-1) + (-2/3)(1) = -2, var = 2: -1 (the
+        // critics prefer braking by 1 per unit of command).
+        // Weights [0.5, 0.25, 0.25]: E_w[a] = -0.25, the candidates' mean 0: shift -0.25.
+        let members = vec![vec![2.0, 1.0, 0.0], vec![4.0, 1.0, 2.0]];
+        let s = e_step_signal(&members, &[-1.0, 0.0, 1.0], &[0.5, 0.25, 0.25]);
+        assert!((s.q_spread - (8.0f64 / 9.0).sqrt()).abs() < 1e-12, "{s:?}");
+        assert!((s.q_disagreement - 2.0 / 3.0).abs() < 1e-12, "{s:?}");
+        assert!((s.q_accel_slope + 1.0).abs() < 1e-12, "{s:?}");
+        assert!((s.accel_shift + 0.25).abs() < 1e-12, "{s:?}");
+        // Candidates all at one command: no slope to fit, 0.
+        assert_eq!(e_step_signal(&members, &[0.5; 3], &[0.5, 0.25, 0.25]).q_accel_slope, 0.0);
+    }
+
+    #[test]
+    fn a_per_state_eta_gives_every_state_the_trust_regions_kl() {
+        // Two states whose advantages differ in scale only: [1, 0, 0, 0] and [0.05, 0, 0, 0].
+        // Each state's own eta solves its own dual, so eta scales with the spread (20x here)
+        // and both states' weights sit at the same KL to uniform, near eps 0.1. One shared eta
+        // spends the budget on the wide state: the narrow state's weights stay almost uniform.
+        let (wide, narrow) = ([1.0, 0.0, 0.0, 0.0], [0.05, 0.0, 0.0, 0.0]);
+        let kl = |w: &[f64]| w.iter().map(|w| w * (w * 4.0).ln()).sum::<f64>();
+        let (e1, e2) = (fit_eta(&wide, 1.0, 0.1, 30), fit_eta(&narrow, 1.0, 0.1, 30));
+        assert!((e1 / e2 - 20.0).abs() < 1e-6, "{e1} {e2}");
+        let (k1, k2) = (kl(&posterior_weights(&wide, e1)), kl(&posterior_weights(&narrow, e2)));
+        assert!((k1 - k2).abs() < 1e-9 && (k1 - 0.1).abs() < 0.02, "{k1} {k2}");
+        let shared = fit_eta_batch(&[&wide, &narrow], 1.0, 0.1, 30);
+        assert!(kl(&posterior_weights(&narrow, shared)) < 0.01 * k2, "{shared}");
+    }
 
     #[test]
     fn the_per_state_lambda_by_hand() {

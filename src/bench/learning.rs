@@ -218,6 +218,16 @@ pub fn run(args: &BenchLearningOptions, sumo_flag: Option<&Path>, stop: &crate::
         }
     }
     let (out, planned) = plan_runs(&args.spec, &Default::default())?;
+    // With nothing finished the tables would be empty: never overwrite the committed ones so.
+    if args.no_run && !planned.iter().any(|r| r.status == Status::Done) {
+        return Err(Error::Usage(format!(
+            "bench learning --no-run: none of the {} runs of {} has finished under {}, so there is nothing to tabulate \
+             (its windows.md is left as it was); run it without --no-run, or point the spec's `output` at the runs",
+            planned.len(),
+            args.spec.display(),
+            out.display()
+        )));
+    }
     let (md, csv) = tabulate(&planned, args.window)?;
     std::fs::create_dir_all(&out).map_err(|e| Error::io(&out, e))?;
     for (name, text) in [("windows.md", &md), ("windows.csv", &csv)] {

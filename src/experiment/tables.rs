@@ -143,6 +143,11 @@ step_columns!(|ep, n, d, t| {
         PolicyStep::Long { weight_entropy, .. } => Some(*weight_entropy),
         PolicyStep::Short { .. } => None,
     }),
+    // What the E-step saw at the step's state (`posterior::EStepSignal`, long-term steps).
+    q_spread: Option<f64> = d.trace.as_ref().and_then(|x| x.e_step()).map(|e| e.q_spread),
+    q_disagreement: Option<f64> = d.trace.as_ref().and_then(|x| x.e_step()).map(|e| e.q_disagreement),
+    q_accel_slope: Option<f64> = d.trace.as_ref().and_then(|x| x.e_step()).map(|e| e.q_accel_slope),
+    accel_shift: Option<f64> = d.trace.as_ref().and_then(|x| x.e_step()).map(|e| e.accel_shift),
 });
 
 /// Records a run's steps and episodes into `dir`.

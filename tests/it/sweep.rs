@@ -173,6 +173,15 @@ fn a_killed_sweep_resumes_without_redoing_completed_runs_and_agrees_with_a_clean
         };
         assert!(seeds(&eval_eps).iter().all(|s| !seeds(&train_eps).contains(s)));
     }
+    // With no run finished, --no-run refuses to write empty tables over existing ones.
+    let nothing = tempdir("bench-nothing-done");
+    std::fs::create_dir_all(nothing.join("results/smoke")).unwrap();
+    std::fs::write(nothing.join("results/smoke/windows.md"), "the committed tables").unwrap();
+    let (code, _, err) =
+        run_in(&nothing, &["bench", "learning", "--spec", spec.to_str().unwrap(), "--no-run", "--window", "1"]);
+    assert_eq!(code, 2, "a usage error: {err}");
+    assert!(err.contains("none of the 4 runs") && err.contains("without --no-run"), "{err}");
+    assert_eq!(std::fs::read_to_string(nothing.join("results/smoke/windows.md")).unwrap(), "the committed tables");
     // The learning benchmark's tables over the finished runs.
     let (code, out, err) =
         run_in(&clean, &["bench", "learning", "--spec", spec.to_str().unwrap(), "--no-run", "--window", "1"]);
