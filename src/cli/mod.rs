@@ -77,9 +77,12 @@ pub struct ScenarioArgs {
     /// Custom scenario: the inserted ego's depart time, s.
     #[arg(long, default_value_t = 0.0)]
     pub ego_depart: f64,
-    /// Override the scene's step cap.
+    /// Override the scene's step cap (0.1 s simulation steps).
     #[arg(long)]
     pub max_steps: Option<u32>,
+    /// Hold each action for this many 0.1 s simulation steps (the spec's `action_repeat`).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    pub action_repeat: u32,
 }
 
 #[derive(Copy, Clone, Debug, ValueEnum, PartialEq)]
@@ -149,7 +152,12 @@ impl ScenarioArgs {
     /// Stage two: the environment for these arguments.
     pub fn open_env(&self, sumo: &Sumo, record_poses: bool) -> Result<SumoEnv> {
         let scene = prepare::prepare(&self.scene, sumo, &self.custom())?;
-        let opts = EnvOptions { record_poses, max_steps: self.max_steps, ..EnvOptions::default() };
+        let opts = EnvOptions {
+            record_poses,
+            max_steps: self.max_steps,
+            action_repeat: self.action_repeat,
+            ..EnvOptions::default()
+        };
         SumoEnv::new(sumo, scene, opts)
     }
 }

@@ -78,8 +78,13 @@ pub struct Transition {
 pub trait Environment {
     /// Starts a new episode with `seed`.
     fn reset(&mut self, seed: u64) -> Result<Observation>;
-    /// Applies one action for one 0.1 s step.
+    /// Applies one action for one step ([`Environment::step_length`]).
     fn step(&mut self, action: Action) -> Result<Transition>;
+    /// Simulated seconds of one step: 0.1 (the paper), or its multiple under the spec's
+    /// `action_repeat`.
+    fn step_length(&self) -> f64 {
+        sumo_env::DT
+    }
     /// The ego's maximum braking, m/s^2 (positive), which normalises eq (15)'s bound.
     fn max_brake(&self) -> f64;
     /// The ego's maximum acceleration, m/s^2.

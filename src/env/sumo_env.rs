@@ -80,15 +80,23 @@ const SIM_VARS: &[u8] = &[VAR_TIME, VAR_DEPARTED_VEHICLES_IDS, VAR_ARRIVED_VEHIC
 pub struct EnvOptions {
     /// Subscribe to every vehicle of the scene (for traces); off = only the sensing radius.
     pub record_poses: bool,
-    /// Override the scene's step cap.
+    /// Override the scene's step cap (in 0.1 s simulation steps, whatever `action_repeat`).
     pub max_steps: Option<u32>,
+    /// Simulation steps of 0.1 s each action is held for (the spec's `action_repeat`): one
+    /// environment step is this many of SUMO's, its reward and cost their sums. 1 = the paper.
+    pub action_repeat: u32,
     /// Where SUMO's stderr file goes.
     pub log_dir: std::path::PathBuf,
 }
 
 impl Default for EnvOptions {
     fn default() -> Self {
-        EnvOptions { record_poses: true, max_steps: None, log_dir: std::env::temp_dir().join("brainsad-sumo") }
+        EnvOptions {
+            record_poses: true,
+            max_steps: None,
+            action_repeat: 1,
+            log_dir: std::env::temp_dir().join("brainsad-sumo"),
+        }
     }
 }
 
@@ -475,10 +483,54 @@ impl Environment for SumoEnv {
         Ok(obs)
     }
 
+    /// `action` held for `action_repeat` simulation steps (fewer when the episode ends within
+    /// them): the last one's observation and record, the sums of their reward, cost and
+    /// progress, the lowest TTC, every refused command.
     fn step(&mut self, action: Action) -> Result<Transition> {
         if self.done {
             return Err(Error::Env("step after the episode ended: call reset first".into()));
         }
+        let mut t = self.sim_step(action)?;
+        for _ in 1..self.opts.action_repeat.max(1) {
+            if t.ending.is_some() {
+                break;
+            }
+            let next = self.sim_step(action)?;
+            let mut refused = std::mem::take(&mut t.info.refused);
+            refused.extend(next.info.refused.iter().cloned());
+            let min_ttc = t.info.min_ttc.min(next.info.min_ttc);
+            let progress = t.info.progress + next.info.progress;
+            t = Transition { reward: t.reward + next.reward, cost: t.cost + next.cost, ..next };
+            t.info.refused = refused;
+            t.info.min_ttc = min_ttc;
+            t.info.progress = progress;
+        }
+        Ok(t)
+    }
+
+    fn step_length(&self) -> f64 {
+        DT * self.opts.action_repeat.max(1) as f64
+    }
+
+    fn max_brake(&self) -> f64 {
+        self.scene.ego_decel
+    }
+    fn max_accel(&self) -> f64 {
+        self.scene.ego_accel
+    }
+    fn max_steps(&self) -> u32 {
+        self.max_sim_steps().div_ceil(self.opts.action_repeat.max(1))
+    }
+}
+
+impl SumoEnv {
+    /// The step cap in simulation steps.
+    fn max_sim_steps(&self) -> u32 {
+        self.opts.max_steps.unwrap_or(self.scene.max_steps)
+    }
+
+    /// One 0.1 s simulation step under `action`.
+    fn sim_step(&mut self, action: Action) -> Result<Transition> {
         let steer = action[0].clamp(-1.0, 1.0) as f64;
         let accel_cmd = action[1].clamp(-1.0, 1.0) as f64;
         let accel = if accel_cmd >= 0.0 { accel_cmd * self.scene.ego_accel } else { accel_cmd * self.scene.ego_decel };
@@ -578,7 +630,7 @@ impl Environment for SumoEnv {
             Some(Ending::OffRoad)
         } else if arrived {
             Some(Ending::Success)
-        } else if self.steps >= self.max_steps() {
+        } else if self.steps >= self.max_sim_steps() {
             Some(Ending::Timeout)
         } else {
             None
@@ -625,16 +677,6 @@ impl Environment for SumoEnv {
         self.done = ending.is_some();
         self.last_obs = Some(obs.clone());
         Ok(Transition { obs, reward, cost, ending, info })
-    }
-
-    fn max_brake(&self) -> f64 {
-        self.scene.ego_decel
-    }
-    fn max_accel(&self) -> f64 {
-        self.scene.ego_accel
-    }
-    fn max_steps(&self) -> u32 {
-        self.opts.max_steps.unwrap_or(self.scene.max_steps)
     }
 }
 

@@ -13,7 +13,6 @@ use std::time::Instant;
 pub use policy::{Decision, EgoLimits, Policy, UpdateSchedule};
 
 use crate::agent::offline::LossTrace;
-use crate::env::sumo_env::DT;
 use crate::env::{Ending, Environment, Observation, Transition};
 use crate::error::{Error, Result};
 use crate::profile::{Phase, Profile};
@@ -34,7 +33,8 @@ pub struct EpisodeStats {
     /// Mean Fear of Brain-SAD's prior action (NaN for other policies).
     pub mean_fear: f64,
     /// Sim time when the first action was applied (the first step's time minus one step) and
-    /// at the last step, s: `end_time - start_time = steps * DT`.
+    /// at the last step, s: `end_time - start_time = steps * step length` (0.1 s times the
+    /// spec's `action_repeat`; the last step may be cut short by the episode's end).
     pub start_time: f64,
     pub end_time: f64,
 }
@@ -103,7 +103,7 @@ pub fn run_episodes(
         let mut obs = env.reset(seed)?;
         profile.lap(Phase::Reset, t0);
         policy.start_episode();
-        let mut tally = Tally::default();
+        let mut tally = Tally { step_length: env.step_length(), ..Tally::default() };
         loop {
             // --- act (Brain-SAD: imagination, gate, long- or short-term step, eq 2-15) ---
             let decision = policy.act(&obs, &limits)?;
@@ -147,6 +147,8 @@ struct Tally {
     reward: f64,
     cost: f64,
     start_time: Option<f64>,
+    /// The environment's step, s.
+    step_length: f64,
     /// Brain-SAD's steps: (seen, long-term, Fear sum).
     brain_sad: Option<(u32, u32, f64)>,
 }
@@ -156,7 +158,7 @@ impl Tally {
         self.steps += 1;
         self.reward += t.reward;
         self.cost += t.cost;
-        self.start_time.get_or_insert(t.info.time - DT);
+        self.start_time.get_or_insert(t.info.time - self.step_length);
         if let Some(tr) = &d.trace {
             let b = self.brain_sad.get_or_insert((0, 0, 0.0));
             b.0 += 1;
@@ -180,7 +182,7 @@ impl Tally {
             long_steps,
             short_share,
             mean_fear,
-            start_time: self.start_time.unwrap_or(end_time - DT),
+            start_time: self.start_time.unwrap_or(end_time - self.step_length),
             end_time,
         }
     }

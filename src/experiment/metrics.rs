@@ -140,6 +140,8 @@ pub struct StepView {
     pub los_ttc: f64,
     /// The environment's predicted box-overlap TTC (infinite: no conflict).
     pub predicted_ttc: f64,
+    /// The step's length, s: 0.1 ([`DT`]) times the run's `action_repeat`.
+    pub dt: f64,
 }
 
 /// Eq (12)'s TTC of one step: the minimum of dist / closing speed over the sector neighbours
@@ -155,11 +157,11 @@ pub fn slc(steps: &[StepView]) -> Option<f64> {
     })
 }
 
-/// % of adjacent step pairs whose acceleration (v_t - v_{t-1}) / DT lies in the band.
+/// % of adjacent step pairs whose acceleration (v_t - v_{t-1}) / dt lies in the band.
 pub fn comfortable(steps: &[StepView]) -> Option<f64> {
     let pairs: Vec<bool> = steps
         .windows(2)
-        .map(|w| (w[1].speed - w[0].speed) / DT)
+        .map(|w| (w[1].speed - w[0].speed) / w[1].dt)
         .map(|a| (COMFORT_MIN..=COMFORT_MAX).contains(&a))
         .collect();
     (!pairs.is_empty()).then(|| 100.0 * pairs.iter().filter(|&&c| c).count() as f64 / pairs.len() as f64)
@@ -186,9 +188,9 @@ pub fn median_finite(ttc: impl Iterator<Item = f64>) -> (Option<f64>, Option<f64
 /// The TTC spells of one episode: maximal runs of consecutive steps with TTC < tau.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Spells {
-    /// Recovered spells (a later step of the episode has TTC >= tau) and their total steps.
+    /// Recovered spells (a later step of the episode has TTC >= tau) and their total time, s.
     pub recovered: u32,
-    pub recovered_steps: u32,
+    pub recovered_time: f64,
     /// Spells still open at the episode's last step.
     pub open: u32,
     /// Open spells of episodes that ended in a collision.
@@ -196,7 +198,8 @@ pub struct Spells {
 }
 
 impl Spells {
-    pub fn of_episode(ttc: &[f64], collided: bool) -> Spells {
+    /// `ttc` per step of `dt` seconds.
+    pub fn of_episode(ttc: &[f64], collided: bool, dt: f64) -> Spells {
         let mut s = Spells::default();
         let mut run = 0u32;
         for &t in ttc {
@@ -204,7 +207,7 @@ impl Spells {
                 run += 1;
             } else if run > 0 {
                 s.recovered += 1;
-                s.recovered_steps += run;
+                s.recovered_time += run as f64 * dt;
                 run = 0;
             }
         }
@@ -216,7 +219,7 @@ impl Spells {
     }
     pub fn add(&mut self, o: Spells) {
         self.recovered += o.recovered;
-        self.recovered_steps += o.recovered_steps;
+        self.recovered_time += o.recovered_time;
         self.open += o.open;
         self.crashed += o.crashed;
     }
@@ -225,7 +228,7 @@ impl Spells {
     }
     /// Mean recovered spell, s.
     pub fn rect(&self) -> Option<f64> {
-        (self.recovered > 0).then(|| self.recovered_steps as f64 * DT / self.recovered as f64)
+        (self.recovered > 0).then(|| self.recovered_time / self.recovered as f64)
     }
     pub fn unrecovered_share(&self) -> Option<f64> {
         (self.total() > 0).then(|| 100.0 * self.open as f64 / self.total() as f64)
@@ -253,8 +256,9 @@ pub fn step_metrics(episodes: &[(Vec<StepView>, bool)], m: &mut Metrics) {
     m.no_conflict = mean_of(pred.iter().map(|x| x.1));
     let (mut los_spells, mut pred_spells) = (Spells::default(), Spells::default());
     for (s, collided) in episodes {
-        los_spells.add(Spells::of_episode(&s.iter().map(|x| x.los_ttc).collect::<Vec<_>>(), *collided));
-        pred_spells.add(Spells::of_episode(&s.iter().map(|x| x.predicted_ttc).collect::<Vec<_>>(), *collided));
+        let dt = s.first().map_or(DT, |x| x.dt);
+        los_spells.add(Spells::of_episode(&s.iter().map(|x| x.los_ttc).collect::<Vec<_>>(), *collided, dt));
+        pred_spells.add(Spells::of_episode(&s.iter().map(|x| x.predicted_ttc).collect::<Vec<_>>(), *collided, dt));
     }
     m.rect = los_spells.rect();
     m.rect_spells = los_spells.total();
@@ -275,6 +279,8 @@ fn episode_steps(steps: &DataFrame, collided: &HashMap<u32, bool>) -> PolarsResu
     let speed = f64_column(&sorted, "speed")?;
     let limit = f64_column(&sorted, "speed_limit")?;
     let predicted = f64_column(&sorted, "min_ttc")?;
+    // Optional (tables of tests and hand-made runs may lack it): without it, 0.1 s steps.
+    let time = f64_column(&sorted, "time").ok();
     let mut sectors = Vec::new();
     for s in SECTORS {
         sectors.push((f64_column(&sorted, &format!("{s}_dist"))?, f64_column(&sorted, &format!("{s}_closing"))?));
@@ -294,7 +300,25 @@ fn episode_steps(steps: &DataFrame, collided: &HashMap<u32, bool>) -> PolarsResu
             speed_limit: limit[i],
             los_ttc: step_los_ttc(&neighbours),
             predicted_ttc,
+            dt: DT,
         });
+    }
+    // Each episode's step length from its first and last step's time (the steps of an
+    // episode are evenly spaced; the last may be cut short by the episode's end, so the mean
+    // over all but it).
+    if let Some(time) = time {
+        let mut i = 0;
+        for (steps, _) in &mut out {
+            let n = steps.len();
+            if n >= 3 {
+                // A whole number of 0.1 s simulation steps, exactly.
+                let dt = ((time[i + n - 2] - time[i]) / (n - 2) as f64 / DT).round() * DT;
+                if dt.is_finite() && dt > 0.0 {
+                    steps.iter_mut().for_each(|s| s.dt = dt);
+                }
+            }
+            i += n;
+        }
     }
     Ok(out)
 }
@@ -470,9 +494,11 @@ mod tests {
     #[test]
     fn a_spell_open_at_the_goal_is_unrecovered_but_not_crashed() {
         // 3 steps below tau, recovered; then 2 below at the end of a successful episode.
-        let s = Spells::of_episode(&[1.0, 2.0, 2.9, 3.0, 1.0, 1.0], false);
-        assert_eq!(s, Spells { recovered: 1, recovered_steps: 3, open: 1, crashed: 0 });
-        assert!((s.rect().unwrap() - 0.3).abs() < 1e-12);
+        let s = Spells::of_episode(&[1.0, 2.0, 2.9, 3.0, 1.0, 1.0], false, 0.1);
+        assert_eq!((s.recovered, s.open, s.crashed), (1, 1, 0));
+        assert!((s.recovered_time - 0.3).abs() < 1e-12 && (s.rect().unwrap() - 0.3).abs() < 1e-12);
+        // The same spells at 0.3 s steps (action_repeat 3): 0.9 s.
+        assert!((Spells::of_episode(&[1.0, 2.0, 2.9, 3.0, 1.0, 1.0], false, 0.3).rect().unwrap() - 0.9).abs() < 1e-12);
         assert_eq!((s.unrecovered_share(), s.crashed_share()), (Some(50.0), Some(0.0)));
     }
 

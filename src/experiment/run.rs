@@ -233,8 +233,12 @@ fn open_env(run: &RunSpec, sumo: &Sumo, dir: &Path, live: bool) -> Result<SumoEn
     };
     let scene = prepare(&run.scene_arg, sumo, &custom)?;
     // The traces draw the neighbours, so the environment reports every vehicle's pose.
-    let opts =
-        EnvOptions { record_poses: run.trace.enabled || live, max_steps: run.max_steps, log_dir: dir.join("sumo") };
+    let opts = EnvOptions {
+        record_poses: run.trace.enabled || live,
+        max_steps: run.max_steps,
+        action_repeat: run.action_repeat,
+        log_dir: dir.join("sumo"),
+    };
     SumoEnv::new(sumo, scene, opts)
 }
 

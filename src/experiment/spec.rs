@@ -44,9 +44,15 @@ pub struct Spec {
     /// Episodes per round. Default 150 (the paper).
     #[serde(default = "default_episodes")]
     pub episodes: u32,
-    /// Step cap per episode; default: the scene's (600, stress 3000).
+    /// Step cap per episode; default: the scene's (600, stress 3000). In 0.1 s simulation
+    /// steps, whatever `action_repeat`.
     #[serde(default)]
     pub max_steps: Option<u32>,
+    /// Simulation steps of 0.1 s each action is held for: every policy then decides every
+    /// `action_repeat` x 0.1 s, and one step's reward and cost are the sums over them (the
+    /// agent's gamma is per decision). Default 1 (the paper's 0.1 s steps).
+    #[serde(default = "one")]
+    pub action_repeat: u32,
     /// Evaluation episodes after training: the frozen policy (mean action, no learning) on
     /// seeds disjoint from the training seeds, recorded in their own tables (`eval/`).
     /// Default 20; 0 = none.
@@ -74,6 +80,9 @@ pub struct Spec {
     pub trace: crate::experiment::trace::TraceConfig,
 }
 
+fn is_one(v: &u32) -> bool {
+    *v == 1
+}
 fn one() -> u32 {
     1
 }
@@ -196,6 +205,10 @@ pub struct RunSpec {
     pub episodes: u32,
     pub eval_episodes: u32,
     pub max_steps: Option<u32>,
+    /// The spec's `action_repeat` (absent from the config and id at 1, so runs of the 0.1 s
+    /// steps keep their ids).
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub action_repeat: u32,
     pub agent: AgentConfig,
     pub trace: crate::experiment::trace::TraceConfig,
     /// The baseline's config, on its own method's runs only (absent from other runs' config
@@ -449,6 +462,12 @@ fn expand(spec: &Spec, path: &Path, text: &str, chain: &mut Vec<PathBuf>) -> Res
     if spec.episodes == 0 {
         return bad("episodes".into(), "0; expected at least 1 training episode per round".into());
     }
+    if spec.action_repeat == 0 {
+        return bad(
+            "action_repeat".into(),
+            "0; expected at least 1 (simulation steps of 0.1 s per action; 1 = the paper)".into(),
+        );
+    }
     let builtin: Vec<&str> = crate::scene::BUILTIN.iter().map(|(n, _)| *n).collect();
     let mut scenes = Vec::new();
     for (i, s) in spec.scenes.iter().enumerate() {
@@ -571,6 +590,7 @@ fn expand(spec: &Spec, path: &Path, text: &str, chain: &mut Vec<PathBuf>) -> Res
                 episodes: spec.episodes,
                 eval_episodes: spec.eval_episodes,
                 max_steps: spec.max_steps,
+                action_repeat: spec.action_repeat,
                 agent: agent.clone(),
                 trace: spec.trace.clone(),
                 sac_lag: (method == Method::SacLag).then(|| sac_lag.clone()),

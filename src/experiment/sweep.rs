@@ -178,8 +178,11 @@ pub fn plan_runs(spec_path: &Path, select: &Selection) -> Result<(PathBuf, Vec<P
         if !seen.insert(dir.clone()) {
             continue; // the same run listed twice (e.g. through includes)
         }
-        let cap = r.max_steps.unwrap_or_else(|| crate::scene::builtin(&r.scene_arg).map(|s| s.max_steps).unwrap_or(600))
-            as u64;
+        // Environment steps: the cap counts 0.1 s simulation steps, a step holds `action_repeat`.
+        let cap = r
+            .max_steps
+            .unwrap_or_else(|| crate::scene::builtin(&r.scene_arg).map(|s| s.max_steps).unwrap_or(600))
+            .div_ceil(r.action_repeat.max(1)) as u64;
         let notes = if run::status(&dir) == Status::Done {
             crate::experiment::provenance::Origin::of(&dir).notes()
         } else {

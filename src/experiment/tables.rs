@@ -225,10 +225,7 @@ pub fn episodes_frame(eps: &[EpisodeStats]) -> PolarsResult<DataFrame> {
             Column::new("long_steps".into(), eps.iter().map(|e| e.long_steps).collect::<Vec<_>>()),
             Column::new("short_share".into(), eps.iter().map(|e| e.short_share).collect::<Vec<_>>()),
             Column::new("mean_fear".into(), eps.iter().map(|e| e.mean_fear).collect::<Vec<_>>()),
-            Column::new(
-                "duration".into(),
-                eps.iter().map(|e| e.steps as f64 * crate::env::sumo_env::DT).collect::<Vec<_>>(),
-            ),
+            Column::new("duration".into(), eps.iter().map(|e| e.end_time - e.start_time).collect::<Vec<_>>()),
         ],
     )
 }

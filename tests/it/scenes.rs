@@ -261,3 +261,39 @@ fn released_sudden_vehicles_meet_a_full_throttle_ego_and_let_a_yielding_one_pass
     let (s, _) = run(&mut env, &mut p, 1, 3);
     assert!(count(&s, Ending::Success) >= 2, "{s:?}");
 }
+
+#[test]
+fn an_action_repeated_three_times_is_three_steps_of_it() {
+    // Scene A, seed 3: one environment of 0.1 s steps, one holding each action for 3 of them
+    // (the spec's `action_repeat: 3`). Ten held actions (accelerate, then brake, with a small
+    // steer) are thirty single steps: the same pose, speed and time, the sums of the rewards
+    // and costs, and a 0.3 s step; the cap counts simulation steps (600 -> 200 steps).
+    let s = sumo();
+    let scene = || brainsad::scene::prepare::prepare("A", s, &brainsad::scene::prepare::CustomEgo::default()).unwrap();
+    let opts = |k| brainsad::env::sumo_env::EnvOptions { action_repeat: k, ..Default::default() };
+    let mut one = brainsad::env::sumo_env::SumoEnv::new(s, scene(), opts(1)).unwrap();
+    let mut three = brainsad::env::sumo_env::SumoEnv::new(s, scene(), opts(3)).unwrap();
+    assert!(one.step_length() == 0.1 && (three.step_length() - 0.3).abs() < 1e-12);
+    assert_eq!((one.max_steps(), three.max_steps()), (600, 200));
+    one.reset(3).unwrap();
+    three.reset(3).unwrap();
+    for i in 0..10 {
+        let a = if i < 6 { [0.1, 1.0] } else { [-0.1, -0.5] };
+        let (mut reward, mut cost, mut progress) = (0.0, 0.0, 0.0);
+        let mut last = None;
+        for _ in 0..3 {
+            let t = one.step(a).unwrap();
+            (reward, cost, progress) = (reward + t.reward, cost + t.cost, progress + t.info.progress);
+            last = Some(t);
+        }
+        let (a1, a3) = (last.unwrap(), three.step(a).unwrap());
+        assert!(a1.ending.is_none() && a3.ending.is_none(), "step {i}");
+        assert!((a1.info.time - a3.info.time).abs() < 1e-9, "step {i}: {} vs {}", a1.info.time, a3.info.time);
+        let (p1, p3) = (&a1.info.ego, &a3.info.ego);
+        assert!((p1.x - p3.x).abs() < 1e-6 && (p1.y - p3.y).abs() < 1e-6, "step {i}: {p1:?} vs {p3:?}");
+        assert!((p1.speed - p3.speed).abs() < 1e-9, "step {i}");
+        assert!((reward - a3.reward).abs() < 1e-9 && (cost - a3.cost).abs() < 1e-9, "step {i}");
+        assert!((progress - a3.info.progress).abs() < 1e-9, "step {i}");
+        assert_eq!(a1.obs.state, a3.obs.state, "step {i}");
+    }
+}

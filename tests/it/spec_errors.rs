@@ -35,6 +35,7 @@ fn cases() -> Vec<(&'static str, String)> {
         ("an include cycle", "name: x\ninclude: [a.yaml]\n".into()),
         ("a spec that includes itself", "name: x\ninclude: [spec.yaml]\n".into()),
         ("no rounds", format!("name: x\n{ok}rounds: 0\n")),
+        ("an action held for no step", format!("name: x\n{ok}action_repeat: 0\n")),
         ("an unknown key", "name: x\nscenez: [A]\nmethods: [combo-01]\n".into()),
         ("an unknown method", "name: x\nscenes: [A]\nmethods: [combo-1-full]\n".into()),
         ("an unknown scene", "name: x\nscenes: [Q]\nmethods: [combo-01]\n".into()),
