@@ -60,6 +60,10 @@ impl Default for Ablation {
     }
 }
 
+fn is_false(v: &bool) -> bool {
+    !*v
+}
+
 /// Every hyper-parameter of Brain-SAD. Field docs give the default and its source.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -135,7 +139,9 @@ pub struct AgentConfig {
     /// finding 2) gets nearly uniform weights. true: each state's own dual, so every state's
     /// weights sit at KL eps_KL from its prior, however narrow its spread
     /// (`posterior::tests::a_per_state_eta_gives_every_state_the_trust_regions_kl`); the
-    /// recorded eta is the current state's. Read in `LongTermPolicy::fit_etas`. Default false.
+    /// recorded eta is the current state's. Read in `LongTermPolicy::fit_etas`. Default false
+    /// (left out of a run's config and id when false, so runs from before the key keep theirs).
+    #[serde(skip_serializing_if = "is_false")]
     pub eta_per_state: bool,
     /// dist_r (eq 12): risk-neighbour distance, m. Default 30.
     pub dist_risk: f64,

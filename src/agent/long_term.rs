@@ -19,8 +19,8 @@ use super::{adamw, Online, PolicyStep, Switches, ACTION_DIM};
 use crate::agent::buffer::{Batch, ReplayBuffer, Rows};
 use crate::agent::losses::{ensemble_mse, td_targets};
 use crate::agent::posterior::{
-    advantages, e_step_signal, fear_cost, fit_eta, fit_eta_batch, posterior_weights, solve_lambda, update_lambda,
-    weight_entropy,
+    advantages, e_step_signal, eta_start, fear_cost, fit_eta, fit_eta_batch, posterior_weights, solve_lambda,
+    update_lambda, weight_entropy,
 };
 use crate::env::observation::OBS_DIM;
 use crate::env::Action;
@@ -161,14 +161,15 @@ impl LongTermPolicy {
 
     /// eta for each of the E-step's states (`adv`, one slice per state): eq (7)'s KL dual over
     /// the batch, one eta shared by the states; or with `AgentConfig::eta_per_state` each
-    /// state's own dual, warm-started from the last current state's eta. Refitted only while
-    /// learning with the trust region on; else the current eta for every state. The first
-    /// (the current state's) becomes `self.eta`.
+    /// state's own dual, started at its small-KL solution (`posterior::eta_start`: the states'
+    /// spreads differ by orders of magnitude, so no one warm start serves them all). Refitted
+    /// only while learning with the trust region on; else the current eta for every state. The
+    /// first (the current state's) becomes `self.eta`.
     fn fit_etas(&mut self, adv: &[&[f64]], fit: bool, cfg: &LongTermConfig) -> Vec<f64> {
         let etas = if !fit {
             vec![self.eta; adv.len()]
         } else if cfg.eta_per_state {
-            adv.iter().map(|a| fit_eta(a, self.eta, cfg.eps_kl, cfg.eta_steps)).collect()
+            adv.iter().map(|a| fit_eta(a, eta_start(a, cfg.eps_kl, self.eta), cfg.eps_kl, cfg.eta_steps)).collect()
         } else {
             vec![fit_eta_batch(adv, self.eta, cfg.eps_kl, cfg.eta_steps); adv.len()]
         };

@@ -45,6 +45,20 @@ pub fn fit_eta(adv: &[f64], eta0: f64, eps_kl: f64, steps: usize) -> f64 {
     fit_eta_batch(&[adv], eta0, eps_kl, steps)
 }
 
+/// Where to start one state's eta fit: the small-KL solution std(A) / sqrt(2 eps_KL) (the
+/// weights' KL to uniform is about Var(A) / (2 eta^2) for eta well above the spread), or
+/// `fallback` when the advantages do not spread.
+pub fn eta_start(adv: &[f64], eps_kl: f64, fallback: f64) -> f64 {
+    let n = adv.len().max(1) as f64;
+    let mean = adv.iter().sum::<f64>() / n;
+    let sd = (adv.iter().map(|a| (a - mean).powi(2)).sum::<f64>() / n).sqrt();
+    if sd > 1e-12 {
+        sd / (2.0 * eps_kl).sqrt()
+    } else {
+        fallback
+    }
+}
+
 /// The dual over a batch of states sharing one temperature (MPO's E-step over a batch):
 /// g(eta) = eta * eps_KL + mean_s eta * log mean_i exp(A_si / eta). Tests only, as [`eta_dual`].
 #[cfg(test)]
@@ -130,7 +144,8 @@ pub fn weight_entropy(w: &[f64]) -> f64 {
 /// step (the steps table's `q_spread`, `q_disagreement`, `q_accel_slope`, `accel_shift`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EStepSignal {
-    /// The std over the candidates of the critics' mean Q_R: the signal eq (9) exponentiates.
+    /// The std over the candidates of the critics' mean Q_R (what eq (9) exponentiates while
+    /// lambda is 0; Q_R - lambda Psi otherwise).
     pub q_spread: f64,
     /// The mean over the candidates of the std over the reward critics of Q_R (the noise the
     /// signal must beat).
@@ -200,6 +215,22 @@ mod tests {
         assert!((k1 - k2).abs() < 1e-9 && (k1 - 0.1).abs() < 0.02, "{k1} {k2}");
         let shared = fit_eta_batch(&[&wide, &narrow], 1.0, 0.1, 30);
         assert!(kl(&posterior_weights(&narrow, shared)) < 0.01 * k2, "{shared}");
+        // At the agent's 5 Newton steps, started at the small-KL solution: std [1, 0, 0, 0] =
+        // sqrt(3/16) = 0.433, / sqrt(0.2) = 0.968 (the solution is 1.08); 0.0484 for the narrow
+        // one. Both reach their solutions, also with 40x and 1000x between the spreads, where a
+        // shared warm start (the narrow state's eta for the wide one) stops far short.
+        assert!((eta_start(&wide, 0.1, 9.0) - (3.0f64 / 16.0 / 0.2).sqrt()).abs() < 1e-12);
+        assert_eq!(eta_start(&[0.3; 4], 0.1, 9.0), 9.0);
+        for ratio in [20.0, 40.0, 1000.0] {
+            let narrow: Vec<f64> = wide.iter().map(|a| a / ratio).collect();
+            for a in [&wide[..], &narrow[..]] {
+                let best = fit_eta(a, 1.0, 0.1, 60);
+                let fit = fit_eta(a, eta_start(a, 0.1, 1.0), 0.1, 5);
+                assert!((fit / best - 1.0).abs() < 1e-6, "ratio {ratio}: {fit} vs {best}");
+            }
+            let from_narrow = fit_eta(&wide, fit_eta(&narrow, 1.0, 0.1, 60), 0.1, 5);
+            assert!((from_narrow / e1 - 1.0).abs() > 0.05 || ratio == 20.0, "ratio {ratio}: {from_narrow}");
+        }
     }
 
     #[test]

@@ -34,7 +34,8 @@ pub struct EpisodeStats {
     pub mean_fear: f64,
     /// Sim time when the first action was applied (the first step's time minus one step) and
     /// at the last step, s: `end_time - start_time = steps * step length` (0.1 s times the
-    /// spec's `action_repeat`; the last step may be cut short by the episode's end).
+    /// spec's `action_repeat`; the last step may be cut short by the episode's end, and an
+    /// episode ending within its first step counts that step whole).
     pub start_time: f64,
     pub end_time: f64,
 }

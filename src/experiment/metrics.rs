@@ -140,7 +140,8 @@ pub struct StepView {
     pub los_ttc: f64,
     /// The environment's predicted box-overlap TTC (infinite: no conflict).
     pub predicted_ttc: f64,
-    /// The step's length, s: 0.1 ([`DT`]) times the run's `action_repeat`.
+    /// The step's length, s: 0.1 ([`DT`]) times the run's `action_repeat` (less for a last
+    /// step the episode's end cut short); from the step's time and the one before it.
     pub dt: f64,
 }
 
@@ -198,17 +199,18 @@ pub struct Spells {
 }
 
 impl Spells {
-    /// `ttc` per step of `dt` seconds.
-    pub fn of_episode(ttc: &[f64], collided: bool, dt: f64) -> Spells {
+    /// `ttc` per step, the steps `dt[i]` seconds long.
+    pub fn of_episode(ttc: &[f64], collided: bool, dt: &[f64]) -> Spells {
         let mut s = Spells::default();
-        let mut run = 0u32;
-        for &t in ttc {
+        let (mut run, mut run_time) = (0u32, 0.0);
+        for (&t, &d) in ttc.iter().zip(dt) {
             if t < TTC_TAU {
                 run += 1;
+                run_time += d;
             } else if run > 0 {
                 s.recovered += 1;
-                s.recovered_time += run as f64 * dt;
-                run = 0;
+                s.recovered_time += run_time;
+                (run, run_time) = (0, 0.0);
             }
         }
         if run > 0 {
@@ -256,9 +258,9 @@ pub fn step_metrics(episodes: &[(Vec<StepView>, bool)], m: &mut Metrics) {
     m.no_conflict = mean_of(pred.iter().map(|x| x.1));
     let (mut los_spells, mut pred_spells) = (Spells::default(), Spells::default());
     for (s, collided) in episodes {
-        let dt = s.first().map_or(DT, |x| x.dt);
-        los_spells.add(Spells::of_episode(&s.iter().map(|x| x.los_ttc).collect::<Vec<_>>(), *collided, dt));
-        pred_spells.add(Spells::of_episode(&s.iter().map(|x| x.predicted_ttc).collect::<Vec<_>>(), *collided, dt));
+        let dt: Vec<f64> = s.iter().map(|x| x.dt).collect();
+        los_spells.add(Spells::of_episode(&s.iter().map(|x| x.los_ttc).collect::<Vec<_>>(), *collided, &dt));
+        pred_spells.add(Spells::of_episode(&s.iter().map(|x| x.predicted_ttc).collect::<Vec<_>>(), *collided, &dt));
     }
     m.rect = los_spells.rect();
     m.rect_spells = los_spells.total();
@@ -303,19 +305,21 @@ fn episode_steps(steps: &DataFrame, collided: &HashMap<u32, bool>) -> PolarsResu
             dt: DT,
         });
     }
-    // Each episode's step length from its first and last step's time (the steps of an
-    // episode are evenly spaced; the last may be cut short by the episode's end, so the mean
-    // over all but it).
+    // Each step's length from its time and the one before it, a whole number of 0.1 s
+    // simulation steps (exactly DT at action_repeat 1); an episode's first step takes its
+    // second's (the table holds no time before it).
     if let Some(time) = time {
         let mut i = 0;
         for (steps, _) in &mut out {
             let n = steps.len();
-            if n >= 3 {
-                // A whole number of 0.1 s simulation steps, exactly.
-                let dt = ((time[i + n - 2] - time[i]) / (n - 2) as f64 / DT).round() * DT;
+            for k in 1..n {
+                let dt = ((time[i + k] - time[i + k - 1]) / DT).round() * DT;
                 if dt.is_finite() && dt > 0.0 {
-                    steps.iter_mut().for_each(|s| s.dt = dt);
+                    steps[k].dt = dt;
                 }
+            }
+            if n >= 2 {
+                steps[0].dt = steps[1].dt;
             }
             i += n;
         }
@@ -482,6 +486,27 @@ mod tests {
     }
 
     #[test]
+    fn held_actions_time_the_steps_from_the_recorded_times() {
+        // The same two episodes at action_repeat 3: 0.3 s steps (times 0.3, 0.6, ...), except
+        // episode 1's last, cut short by its collision after 0.1 s. Comfortable: ep 0's pairs
+        // dv/dt = 0.1/0.3, 0.3/0.3, -0.1/0.3, 3.7/0.3 = +0.33, +1, -0.33, +12.3: 3 of 4 in the band;
+        // ep 1's 0.1/0.3 = +0.33 and -0.1/0.1 = -1: 2 of 2. Mean 87.5.
+        // RECT: ep 0's spell (steps 2-3) lasts 0.6 s.
+        let (mut s, e) = two_episodes();
+        let time = Column::new("time".into(), [0.3, 0.6, 0.9, 1.2, 1.5, 0.3, 0.6, 0.7]);
+        s.with_column(time).unwrap();
+        let m = compute(&s, &e).unwrap();
+        assert!((m.comfortable.unwrap() - 87.5).abs() < 1e-9, "{:?}", m.comfortable);
+        assert!((m.rect.unwrap() - 0.6).abs() < 1e-9, "{:?}", m.rect);
+        // At 0.1 s steps the times give what their absence does (the test above).
+        let (mut s, e) = two_episodes();
+        let time = Column::new("time".into(), [0.1, 0.2, 0.3, 0.4, 0.5, 0.1, 0.2, 0.3]);
+        s.with_column(time).unwrap();
+        let m = compute(&s, &e).unwrap();
+        assert_eq!((m.comfortable, m.rect), (compute(&two_episodes().0, &e).unwrap().comfortable, Some(0.2)));
+    }
+
+    #[test]
     fn no_success_no_tct_and_no_approach_no_median() {
         let steps = frames(&[(0, 1, 1.0, 30.0, 0.0, INF), (0, 2, 1.0, 30.0, -1.0, INF)]);
         let eps =
@@ -494,11 +519,12 @@ mod tests {
     #[test]
     fn a_spell_open_at_the_goal_is_unrecovered_but_not_crashed() {
         // 3 steps below tau, recovered; then 2 below at the end of a successful episode.
-        let s = Spells::of_episode(&[1.0, 2.0, 2.9, 3.0, 1.0, 1.0], false, 0.1);
+        let s = Spells::of_episode(&[1.0, 2.0, 2.9, 3.0, 1.0, 1.0], false, &[0.1; 6]);
         assert_eq!((s.recovered, s.open, s.crashed), (1, 1, 0));
         assert!((s.recovered_time - 0.3).abs() < 1e-12 && (s.rect().unwrap() - 0.3).abs() < 1e-12);
         // The same spells at 0.3 s steps (action_repeat 3): 0.9 s.
-        assert!((Spells::of_episode(&[1.0, 2.0, 2.9, 3.0, 1.0, 1.0], false, 0.3).rect().unwrap() - 0.9).abs() < 1e-12);
+        let s = Spells::of_episode(&[1.0, 2.0, 2.9, 3.0, 1.0, 1.0], false, &[0.3; 6]);
+        assert!((s.rect().unwrap() - 0.9).abs() < 1e-12);
         assert_eq!((s.unrecovered_share(), s.crashed_share()), (Some(50.0), Some(0.0)));
     }
 
