@@ -48,6 +48,10 @@ pub struct LongTermPolicy {
     pub eta: f64,
 }
 
+/// Q_R and Psi of every E-step candidate (state-major), and each reward critic's Q_R of the
+/// first state's candidates (`posterior::EStepSignal`).
+type CandidateValues = (Vec<f64>, Vec<f64>, Vec<Vec<f64>>);
+
 /// Eq (18)'s two critic losses.
 pub struct CriticLoss {
     pub reward: Tensor,
@@ -144,7 +148,7 @@ impl LongTermPolicy {
         fears: &[f64],
         cfg: &LongTermConfig,
         sw: &Switches,
-    ) -> Result<(Vec<f64>, Vec<f64>, Vec<Vec<f64>>)> {
+    ) -> Result<CandidateValues> {
         let n = candidates.dim(0)?;
         let m = states.len() / OBS_DIM;
         let s_rep = repeat_rows(&state_rows(states)?, n / m)?;
