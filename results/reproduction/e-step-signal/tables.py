@@ -25,7 +25,7 @@ if __name__ == '__main__':
     if which == 'signal':
         signal_table([('A', sorted(glob.glob(sys.argv[2] + '/A-*[0-9a-f]'))), ('B', sorted(glob.glob(sys.argv[2] + '/B-*[0-9a-f]')))])
     else:
-        print("| scene | variant | train SR last 50 (seeds 1, 2, 3) | eval SR | short-term share, episodes 100-149 (% of steps) |")
+        print("| scene | variant | train SR last 50 (seeds 1, 2, 3) | eval SR | short-term share, episodes 100-149 (%, mean of the episodes') |")
         print("|---|---|---|---|---|")
         for label, d in zip(sys.argv[2::2], sys.argv[3::2]):
             for scene in 'AB':
