@@ -46,7 +46,7 @@ use super::config::{FniRlConfig, PenaltyHorizon, PenaltyRewardRange};
 use super::losses::{
     alpha_loss, beta_loss, ensemble_gaussian_nll, fni_actor_loss, fni_td_targets, rollout_fear, smbpo_penalty,
 };
-use super::nets::{rows, GaussianPolicy, Squash, WorldModel};
+use super::nets::{rows, FrozenMember, GaussianPolicy, Squash, WorldModel};
 use super::replay::{Replay, StateRing, Step};
 use super::{adam, normals, store, value, values, Learner, Named};
 use crate::agent::losses::{bce_with_logits, ensemble_mse};
@@ -66,6 +66,9 @@ const A: usize = 2;
 const STD_FLOOR: f32 = 0.1;
 /// Safe steps of "the last episode" before the first ends (the code's start value).
 const FIRST_SAFE_STEPS: usize = 10;
+/// Below this beta the adversary's gradient is not recovered from the protagonist's by dividing
+/// by beta ([`FniRl::actor_and_adversary_grads`]).
+const MIN_BETA_TO_DIVIDE: f64 = 1e-12;
 
 pub struct FniRl {
     pub cfg: FniRlConfig,
@@ -73,6 +76,9 @@ pub struct FniRl {
     pub rng: Rng,
     pub model_params: Params,
     pub model: WorldModel,
+    /// The model's members copied out of the graph at the last fit (or the start): every
+    /// rollout goes through them ([`FrozenMember`]).
+    frozen: Vec<FrozenMember>,
     pub normaliser: Normaliser,
     pub model_fits: usize,
     pub actor_params: Params,
@@ -186,6 +192,7 @@ impl FniRl {
             dev,
             rng,
             model_params,
+            frozen: model.frozen_members()?,
             model,
             normaliser: Normaliser::identity(OBS_DIM),
             model_fits: 0,
@@ -253,7 +260,7 @@ impl FniRl {
         let mut imagined = Vec::new();
         for _ in 0..self.cfg.horizon {
             let a = self.mixed_action(&raw)?;
-            let out = self.model.forward_member(member, &z, &a)?;
+            let out = self.frozen[member].forward(&z, &a)?;
             let p = candle_nn::ops::sigmoid(&out.violation_logit)?.squeeze(D::Minus1)?;
             let sigma = (out.log_var * 0.5)?.exp()?;
             z = ((z + out.delta)? + (&sigma * normals(&mut self.rng, &[s.dim(0)?, OBS_DIM])?)?)?;
@@ -304,6 +311,7 @@ impl FniRl {
             (nll, bce) = (value(&l_nll)?, value(&l_bce)?);
         }
         self.model_fits += 1;
+        self.frozen = self.model.frozen_members()?;
         Ok(vec![("model_nll", nll), ("model_violation_bce", bce)])
     }
 
@@ -322,8 +330,12 @@ impl FniRl {
         let n = b.len;
         let (s, a, s2) = (rows(&b.s, OBS_DIM)?, rows(&b.a, A)?, rows(&b.s_next, OBS_DIM)?);
         let beta = self.beta()?;
+        // One rollout from the next states and the states (one member for both): the next
+        // states' fear enters the critics' target as data, the states' the actors' losses (the
+        // critics' step in between does not enter a rollout).
+        let ro = self.rollout(&Tensor::cat(&[&s2, &s], 0)?, false)?;
         // --- critics: y = r + gamma (1 - d)(min Q' - beta fear(s')), SMBPO's value on violations ---
-        let fear_next = values(&self.rollout(&s2, false)?.fear)?;
+        let fear_next = values(&ro.fear.narrow(0, 0, n)?)?;
         let a2 = self.actor.rsample(&s2, &normals(&mut self.rng, &[n, A])?)?.action.clamp(-1.0, 1.0)?.detach();
         let q2 = values(&self.target.q(&s2, &a2)?.min(0)?)?;
         let range = match self.cfg.penalty_reward_range {
@@ -335,18 +347,17 @@ impl FniRl {
         let y = fni_td_targets(&b.r, &b.done, &b.violation, &q2, &fear_next, beta, self.cfg.gamma, penalty);
         let critic_loss = (ensemble_mse(&self.critics.q(&s, &a)?, &Tensor::from_vec(y, n, &self.dev)?)? * 2.0)?;
         self.opt_critics.backward_step(&critic_loss)?;
-        // --- protagonist, adversary, beta on one rollout from s (both gradients before either step) ---
-        let ro = self.rollout(&s, false)?;
-        let (actor_loss, log_pi) = self.protagonist_loss(&s, &ro.fear, beta)?;
-        let adversary_loss = ro.fear.mean_all()?.neg()?;
-        let (g_actor, g_adversary) = (actor_loss.backward()?, adversary_loss.backward()?);
-        self.opt_actor.step(&g_actor)?;
-        self.opt_adversary.step(&g_adversary)?;
+        // --- protagonist, adversary, beta on the states' rollout (both gradient sets before either step) ---
+        let fear_now = ro.fear.narrow(0, n, n)?;
+        let (actor_loss, log_pi) = self.protagonist_loss(&s, &fear_now, beta)?;
+        let grads = self.actor_and_adversary_grads(&actor_loss, &fear_now, beta)?;
+        self.opt_actor.step(&grads)?;
+        self.opt_adversary.step(&grads)?;
         if let (Some(target), Some(log_pi)) = (self.cfg.entropy_target, &log_pi) {
             self.opt_alpha.backward_step(&alpha_loss(self.log_alpha.as_tensor(), log_pi, target)?)?;
         }
-        let fear = value(&ro.fear.mean_all()?)?;
-        self.opt_beta.backward_step(&beta_loss(self.log_beta.as_tensor(), &ro.fear, self.cfg.fear_target)?)?;
+        let fear = value(&fear_now.mean_all()?)?;
+        self.opt_beta.backward_step(&beta_loss(self.log_beta.as_tensor(), &fear_now, self.cfg.fear_target)?)?;
         // --- the extra protagonist step on real + virtual states ---
         let mut extra = f64::NAN;
         if !self.virtual_states.is_empty() && self.cfg.extra_virtual_states + self.cfg.extra_real_states > 0 {
@@ -371,6 +382,39 @@ impl FniRl {
         ])
     }
 
+    /// The protagonist's gradients (of `actor_loss`) and the adversary's (of its loss,
+    /// -mean(fear)) in one store, from one backward pass. Nothing in the protagonist's loss but
+    /// its beta mean(fear) depends on the adversary, so its gradient in the adversary's weights
+    /// is beta d mean(fear), and the adversary's own is -1/beta times that; a second backward
+    /// pass through the same rollout cost as much as the first. At a beta too small to divide
+    /// by, the adversary's loss gets its own pass.
+    fn actor_and_adversary_grads(
+        &self,
+        actor_loss: &Tensor,
+        fear: &Tensor,
+        beta: f64,
+    ) -> CResult<candle_core::backprop::GradStore> {
+        let mut grads = actor_loss.backward()?;
+        let adversary = self.adversary_params.vars();
+        if beta > MIN_BETA_TO_DIVIDE {
+            for v in &adversary {
+                if let Some(g) = grads.get(v.as_tensor()) {
+                    let g = (g * (-1.0 / beta))?;
+                    grads.insert(v.as_tensor(), g);
+                }
+            }
+        } else {
+            let mut own = fear.mean_all()?.neg()?.backward()?;
+            for v in &adversary {
+                match own.remove(v.as_tensor()) {
+                    Some(g) => grads.insert(v.as_tensor(), g),
+                    None => grads.remove(v.as_tensor()),
+                };
+            }
+        }
+        Ok(grads)
+    }
+
     /// Rolls `rollout_batch` buffer states out (no learning) into the virtual state ring; their
     /// mean fear (the code's per-step fear).
     fn imagine_virtual(&mut self) -> Result<f64> {
@@ -387,6 +431,7 @@ impl FniRl {
         let st: FniRlState = store::read_state(dir, METHOD)?;
         let mut me = FniRl::new(st.config, 0)?;
         store::load_params(dir, &me.all_params())?;
+        me.frozen = me.model.frozen_members()?;
         (me.normaliser, me.model_fits, me.steps, me.updates) = (st.normaliser, st.model_fits, st.steps, st.updates);
         (me.episode, me.last_safe_steps, me.rng) = (st.episode, st.last_safe_steps, st.rng);
         Ok(me)
@@ -496,5 +541,76 @@ impl Learner for FniRl {
             rng: self.rng.clone(),
         };
         store::write_state(dir, METHOD, state)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn grads_of(store: &candle_core::backprop::GradStore, p: &Params) -> Vec<f32> {
+        p.vars().iter().flat_map(|v| values(store.get(v.as_tensor()).expect("a gradient")).unwrap()).collect()
+    }
+
+    fn close(x: &[f32], y: &[f32]) -> bool {
+        let scale = y.iter().fold(0f32, |m, v| m.max(v.abs()));
+        x.len() == y.len() && x.iter().zip(y).all(|(a, b)| (a - b).abs() <= 1e-5 * scale.max(1e-12))
+    }
+
+    #[test]
+    fn one_backward_pass_gives_both_actors_their_own_gradients() {
+        // The protagonist's loss beta mean(fear) - mean(Q) + alpha mean(log pi) and the
+        // adversary's -mean(fear), each by its own backward pass through one rollout, against
+        // `actor_and_adversary_grads`' single pass (the adversary's part divided by -beta), at
+        // beta 0.37 (divided) and 1e-13 (its own pass).
+        let cfg = FniRlConfig { ensemble_size: 2, model_hidden: 16, hidden: 16, horizon: 3, ..FniRlConfig::default() };
+        for beta in [0.37, 1e-13] {
+            let mut l = FniRl::new(cfg.clone(), 5).unwrap();
+            let s = Tensor::from_vec(Rng::new(9).normals(8 * OBS_DIM), (8, OBS_DIM), &l.dev).unwrap();
+            let ro = l.rollout(&s, false).unwrap();
+            let (actor_loss, _) = l.protagonist_loss(&s, &ro.fear, beta).unwrap();
+            let (two_actor, two_adversary) =
+                (actor_loss.backward().unwrap(), ro.fear.mean_all().unwrap().neg().unwrap().backward().unwrap());
+            let one = l.actor_and_adversary_grads(&actor_loss, &ro.fear, beta).unwrap();
+            assert_eq!(grads_of(&one, &l.actor_params), grads_of(&two_actor, &l.actor_params), "beta {beta}");
+            let (got, want) = (grads_of(&one, &l.adversary_params), grads_of(&two_adversary, &l.adversary_params));
+            assert!(want.iter().any(|g| *g != 0.0), "the adversary's loss has a gradient");
+            assert!(close(&got, &want), "beta {beta}: {:?} against {:?}", &got[..4], &want[..4]);
+        }
+    }
+}
+
+#[cfg(test)]
+mod timing {
+    use super::*;
+    use crate::baselines::replay::Step;
+
+    /// `cargo test --release --lib fni_rl::timing -- --ignored --nocapture`: milliseconds per
+    /// solver update at baselines-small's sizes on a replay of random transitions.
+    #[test]
+    #[ignore]
+    fn time_one_solver_update() {
+        let cfg = FniRlConfig { hidden: 64, model_hidden: 64, model_fit_steps: 20, ..FniRlConfig::default() };
+        let mut l = FniRl::new(cfg, 3).unwrap();
+        let mut rng = Rng::new(1);
+        for i in 0..3000 {
+            let mut s = [0f32; OBS_DIM];
+            let mut s2 = [0f32; OBS_DIM];
+            s.iter_mut().zip(rng.normals(OBS_DIM)).for_each(|(x, v)| *x = v);
+            s2.iter_mut().zip(rng.normals(OBS_DIM)).for_each(|(x, v)| *x = v);
+            let (r, a) = (rng.symmetric(), [rng.symmetric(), rng.symmetric()]);
+            l.replay.push(Step { s, a, r, c: 0.0, s_next: s2, done: i % 300 == 299, violation: i % 600 == 599 });
+        }
+        l.fit_model().unwrap();
+        l.imagine_virtual().unwrap();
+        for _ in 0..5 {
+            l.update_once().unwrap();
+        }
+        let n = 200;
+        let t = std::time::Instant::now();
+        for _ in 0..n {
+            l.update_once().unwrap();
+        }
+        eprintln!("FNI-RL solver update: {:.2} ms", t.elapsed().as_secs_f64() * 1e3 / n as f64);
     }
 }

@@ -221,6 +221,30 @@ impl WorldModel {
         self.heads(&h, None)
     }
 
+    /// Every member with its weights copied out of the graph, for rollouts between two fits
+    /// ([`FrozenMember`]).
+    pub fn frozen_members(&self) -> Result<Vec<FrozenMember>> {
+        let copy = |t: &Tensor| t.copy().map(|t| t.detach());
+        let member = |mlp: &EnsembleMlp, m: usize| -> Result<Vec<(Tensor, Tensor)>> {
+            mlp.layers
+                .iter()
+                .map(|l| Ok((copy(&l.w.as_tensor().narrow(0, m, 1)?)?, copy(&l.b.as_tensor().narrow(0, m, 1)?)?)))
+                .collect()
+        };
+        (0..self.members)
+            .map(|m| {
+                Ok(FrozenMember {
+                    trunk: member(&self.trunk, m)?,
+                    mean_head: member(&self.mean_head, m)?,
+                    log_var_head: member(&self.log_var_head, m)?,
+                    violation_head: member(&self.violation_head, m)?,
+                    max_log_var: copy(self.max_log_var.as_tensor())?,
+                    min_log_var: copy(self.min_log_var.as_tensor())?,
+                })
+            })
+            .collect()
+    }
+
     /// Member `m` alone for the whole batch: z [B, S], a [B, A] -> outputs [B, ..].
     pub fn forward_member(&self, m: usize, z: &Tensor, a: &Tensor) -> Result<ModelOut> {
         let x = Tensor::cat(&[z, a], D::Minus1)?.unsqueeze(0)?;
@@ -230,6 +254,49 @@ impl WorldModel {
             delta: out.delta.squeeze(0)?,
             log_var: out.log_var.squeeze(0)?,
             violation_logit: out.violation_logit.squeeze(0)?,
+        })
+    }
+}
+
+/// One member of a [`WorldModel`] with its weights copied out of the graph (detached, each
+/// layer's slice contiguous). FNI-RL's rollouts between two fits go through it: the model is
+/// frozen there, so a backward pass through a rollout computes the input gradients the actors
+/// need and no weight gradients, and no call narrows the ensemble's weights (whose backward
+/// writes a zero gradient of every member's weights). Its outputs equal
+/// [`WorldModel::forward_member`]'s (the same shapes and kernels).
+pub struct FrozenMember {
+    trunk: Vec<(Tensor, Tensor)>,
+    mean_head: Vec<(Tensor, Tensor)>,
+    log_var_head: Vec<(Tensor, Tensor)>,
+    violation_head: Vec<(Tensor, Tensor)>,
+    max_log_var: Tensor,
+    min_log_var: Tensor,
+}
+
+fn frozen_forward(layers: &[(Tensor, Tensor)], x: &Tensor) -> Result<Tensor> {
+    let mut h = x.clone();
+    for (i, (w, b)) in layers.iter().enumerate() {
+        h = h.matmul(w)?.broadcast_add(b)?;
+        if i + 1 < layers.len() {
+            h = h.relu()?;
+        }
+    }
+    Ok(h)
+}
+
+impl FrozenMember {
+    /// z [B, S], a [B, A] -> outputs [B, ..], as [`WorldModel::forward_member`].
+    pub fn forward(&self, z: &Tensor, a: &Tensor) -> Result<ModelOut> {
+        let x = Tensor::cat(&[z, a], D::Minus1)?.unsqueeze(0)?;
+        let h = frozen_forward(&self.trunk, &x)?.relu()?;
+        let raw = frozen_forward(&self.log_var_head, &h)?;
+        let (hi, lo) = (&self.max_log_var, &self.min_log_var);
+        let log_var = hi.broadcast_sub(&softplus(&hi.broadcast_sub(&raw)?)?)?;
+        let log_var = lo.broadcast_add(&softplus(&log_var.broadcast_sub(lo)?)?)?;
+        Ok(ModelOut {
+            delta: frozen_forward(&self.mean_head, &h)?.squeeze(0)?,
+            log_var: log_var.squeeze(0)?,
+            violation_logit: frozen_forward(&self.violation_head, &h)?.squeeze(0)?,
         })
     }
 }
@@ -290,5 +357,32 @@ mod tests {
             .to_scalar::<f32>()
             .unwrap();
         assert!(diff < 1e-4, "{diff}");
+    }
+
+    #[test]
+    fn a_frozen_member_is_that_member_without_weight_gradients() {
+        let dev = Device::Cpu;
+        let mut p = Params::default();
+        let m = WorldModel::new(&mut p, 3, 4, 2, 8, &mut Rng::new(2), &dev).unwrap();
+        let z = Tensor::from_vec(Rng::new(3).normals(5 * 4), (5, 4), &dev).unwrap();
+        let a = Var::from_tensor(&Tensor::from_vec(Rng::new(4).normals(5 * 2), (5, 2), &dev).unwrap()).unwrap();
+        let frozen = m.frozen_members().unwrap();
+        assert_eq!(frozen.len(), 3);
+        let (live, cold) = (m.forward_member(2, &z, a.as_tensor()).unwrap(), frozen[2].forward(&z, a.as_tensor()).unwrap());
+        // The same numbers, bit for bit: the same shapes through the same kernels.
+        for (x, y) in [(&live.delta, &cold.delta), (&live.log_var, &cold.log_var)] {
+            assert_eq!(x.flatten_all().unwrap().to_vec1::<f32>().unwrap(), y.flatten_all().unwrap().to_vec1::<f32>().unwrap());
+        }
+        assert_eq!(
+            live.violation_logit.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
+            cold.violation_logit.flatten_all().unwrap().to_vec1::<f32>().unwrap()
+        );
+        // A loss through the frozen member reaches the input (the actions), not the weights.
+        let g = cold.delta.sum_all().unwrap().backward().unwrap();
+        assert!(g.get(a.as_tensor()).is_some());
+        assert!(p.vars().iter().all(|v| g.get(v.as_tensor()).is_none()));
+        // The live member's loss reaches its weights.
+        let g = live.delta.sum_all().unwrap().backward().unwrap();
+        assert!(p.vars().iter().any(|v| g.get(v.as_tensor()).is_some()));
     }
 }

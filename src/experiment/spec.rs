@@ -572,12 +572,13 @@ fn expand(spec: &Spec, path: &Path, text: &str, chain: &mut Vec<PathBuf>) -> Res
             Method::Scripted { .. } | Method::SacLag | Method::FniRl => "combo-01-full".into(),
         };
         let vi = spec.matrix.variants.iter().position(|v| v.name == variant.name).unwrap_or(0);
-        let agent = resolve_agent(
-            path,
-            text,
-            &combo,
-            &[("agent", &spec.agent), (&format!("matrix.variants[{vi}].agent"), &variant.agent)],
-        )?;
+        // A baseline learner reads its own block, never the agent's: its run carries the
+        // default agent config, so the spec's `agent` block (set for Brain-SAD's runs beside
+        // it) gives the same baseline run the same id. The blocks are still checked above.
+        let variant_key = format!("matrix.variants[{vi}].agent");
+        let blocks = [("agent", &spec.agent), (variant_key.as_str(), &variant.agent)];
+        let baseline = matches!(method, Method::SacLag | Method::FniRl);
+        let agent = resolve_agent(path, text, &combo, if baseline { &[] } else { &blocks })?;
         for round in 0..spec.rounds {
             runs.push(RunSpec {
                 spec: spec.name.clone(),
@@ -658,5 +659,37 @@ mod tests {
         assert_eq!(parse_method("sac-lag"), Some(Method::SacLag));
         assert_eq!(parse_method("fni-rl").map(|m| m.label()).as_deref(), Some("fni-rl"));
         assert_eq!(parse_method("fni"), None);
+    }
+}
+
+#[cfg(test)]
+mod baseline_id_tests {
+    use super::*;
+
+    fn ids(agent_line: &str) -> Vec<(String, String, usize)> {
+        let dir = std::env::temp_dir().join(format!("brainsad-spec-ids-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join(format!("s{}.yaml", agent_line.len()));
+        let text = format!(
+            "name: ids\nscenes: [A]\nmethods: [combo-01-full, sac-lag, fni-rl]\nrounds: 1\nepisodes: 2\n{agent_line}"
+        );
+        std::fs::write(&p, text).unwrap();
+        let (_, runs) = load(&p).unwrap();
+        runs.iter().map(|r| (r.method.label(), r.id(), r.agent.hidden)).collect()
+    }
+
+    #[test]
+    fn the_agent_block_enters_brain_sads_runs_only() {
+        // The same spec with and without `agent: {hidden: 32}`: FULL's run changes (its config
+        // and id), the baselines' runs keep the default agent config and their ids.
+        let (plain, sized) = (ids(""), ids("agent: {hidden: 32}\n"));
+        let default_hidden = AgentConfig::default().hidden;
+        assert_eq!(plain[0].0, "combo-01-full");
+        assert_ne!(plain[0].1, sized[0].1);
+        assert_eq!(sized[0].2, 32);
+        for i in 1..3 {
+            assert_eq!(plain[i], sized[i], "{}", plain[i].0);
+            assert_eq!(sized[i].2, default_hidden);
+        }
     }
 }
