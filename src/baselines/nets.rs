@@ -224,7 +224,8 @@ impl WorldModel {
     /// Every member with its weights copied out of the graph, for rollouts between two fits
     /// ([`FrozenMember`]).
     pub fn frozen_members(&self) -> Result<Vec<FrozenMember>> {
-        let copy = |t: &Tensor| t.copy().map(|t| t.detach());
+        // `force_contiguous` copies the view alone (`copy` would clone every member's storage).
+        let copy = |t: &Tensor| t.force_contiguous().map(|t| t.detach());
         let member = |mlp: &EnsembleMlp, m: usize| -> Result<Vec<(Tensor, Tensor)>> {
             mlp.layers
                 .iter()
@@ -384,5 +385,14 @@ mod tests {
         // The live member's loss reaches its weights.
         let g = live.delta.sum_all().unwrap().backward().unwrap();
         assert!(p.vars().iter().any(|v| g.get(v.as_tensor()).is_some()));
+        // The copy holds its own values: zeroing the live weights leaves it as it was.
+        for v in p.vars() {
+            v.set(&v.as_tensor().zeros_like().unwrap()).unwrap();
+        }
+        let after = frozen[2].forward(&z, a.as_tensor()).unwrap();
+        assert_eq!(
+            after.delta.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
+            cold.delta.flatten_all().unwrap().to_vec1::<f32>().unwrap()
+        );
     }
 }

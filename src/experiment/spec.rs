@@ -572,13 +572,17 @@ fn expand(spec: &Spec, path: &Path, text: &str, chain: &mut Vec<PathBuf>) -> Res
             Method::Scripted { .. } | Method::SacLag | Method::FniRl => "combo-01-full".into(),
         };
         let vi = spec.matrix.variants.iter().position(|v| v.name == variant.name).unwrap_or(0);
-        // A baseline learner reads its own block, never the agent's: its run carries the
-        // default agent config, so the spec's `agent` block (set for Brain-SAD's runs beside
-        // it) gives the same baseline run the same id. The blocks are still checked above.
         let variant_key = format!("matrix.variants[{vi}].agent");
         let blocks = [("agent", &spec.agent), (variant_key.as_str(), &variant.agent)];
-        let baseline = matches!(method, Method::SacLag | Method::FniRl);
-        let agent = resolve_agent(path, text, &combo, if baseline { &[] } else { &blocks })?;
+        let mut agent = resolve_agent(path, text, &combo, &blocks)?;
+        if matches!(method, Method::SacLag | Method::FniRl) {
+            // A baseline learner reads its own block, never the agent's; of the agent's keys
+            // its run uses only the recording's risk thresholds (`run::execute`). So it
+            // carries the default agent config with those two, and a spec's `agent` block
+            // sized for Brain-SAD's runs beside it leaves the baseline run's id as it is.
+            let (dist_risk, ttc_risk) = (agent.dist_risk, agent.ttc_risk);
+            agent = AgentConfig { dist_risk, ttc_risk, ..resolve_agent(path, text, &combo, &[])? };
+        }
         for round in 0..spec.rounds {
             runs.push(RunSpec {
                 spec: spec.name.clone(),
@@ -684,6 +688,13 @@ mod baseline_id_tests {
         // and id), the baselines' runs keep the default agent config and their ids.
         let (plain, sized) = (ids(""), ids("agent: {hidden: 32}\n"));
         let default_hidden = AgentConfig::default().hidden;
+        // A variant's agent block does not enter them either (its name does, as every run's).
+        let variant = ids("matrix: {variants: [{name: wide, agent: {hidden: 48}}]}\n");
+        assert_eq!(variant.iter().map(|r| r.2).collect::<Vec<_>>(), [48, default_hidden, default_hidden]);
+        // The recording's risk thresholds do enter a baseline's run (its trace marks the
+        // neighbours by them).
+        let risk = ids("agent: {hidden: 32, dist_risk: 20.0}\n");
+        assert_ne!(risk[1].1, plain[1].1);
         assert_eq!(plain[0].0, "combo-01-full");
         assert_ne!(plain[0].1, sized[0].1);
         assert_eq!(sized[0].2, 32);
