@@ -369,10 +369,14 @@ mod tests {
         let a = Var::from_tensor(&Tensor::from_vec(Rng::new(4).normals(5 * 2), (5, 2), &dev).unwrap()).unwrap();
         let frozen = m.frozen_members().unwrap();
         assert_eq!(frozen.len(), 3);
-        let (live, cold) = (m.forward_member(2, &z, a.as_tensor()).unwrap(), frozen[2].forward(&z, a.as_tensor()).unwrap());
+        let (live, cold) =
+            (m.forward_member(2, &z, a.as_tensor()).unwrap(), frozen[2].forward(&z, a.as_tensor()).unwrap());
         // The same numbers, bit for bit: the same shapes through the same kernels.
         for (x, y) in [(&live.delta, &cold.delta), (&live.log_var, &cold.log_var)] {
-            assert_eq!(x.flatten_all().unwrap().to_vec1::<f32>().unwrap(), y.flatten_all().unwrap().to_vec1::<f32>().unwrap());
+            assert_eq!(
+                x.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
+                y.flatten_all().unwrap().to_vec1::<f32>().unwrap()
+            );
         }
         assert_eq!(
             live.violation_logit.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
