@@ -63,8 +63,11 @@ pub fn run(args: &BenchAgentOptions) -> Result<()> {
     let cfg = AgentConfig::default();
     let (k, n, l, h) = (cfg.ensemble_size, cfg.candidates, cfg.horizon, cfg.hidden);
     println!(
-        "bench agent: K = {k}, hidden = {h}, L = {l}, N_c = {n}, N_q = {}, batch = {}, threads = {}",
-        cfg.critics, cfg.batch_size, args.threads
+        "bench agent: K = {k}, hidden = {h}, L = {l}, N_c = {n}, N_q = {}, batch = {}, threads = {}, matmuls: {}",
+        cfg.critics,
+        cfg.batch_size,
+        args.threads,
+        crate::experiment::provenance::MATMUL
     );
 
     // The plain matmul, for the machine's attainable GFLOP/s.

@@ -151,12 +151,13 @@ pub fn run(args: &BenchTrainOptions, sumo_flag: Option<&Path>) -> Result<()> {
     let sizes =
         if args.small { "the learning benchmark's sizes (K 3, L 3, N_c 16, hidden 64)" } else { "the default sizes" };
     println!(
-        "# bench train: scene {}, {} episodes, combo-01-full at {sizes}, trace {}, {} matmul thread{}\n",
+        "# bench train: scene {}, {} episodes, combo-01-full at {sizes}, trace {}, {} matmul thread{} ({})\n",
         args.scene,
         args.episodes,
         if args.trace { "on" } else { "off" },
         args.threads,
-        if args.threads == 1 { "" } else { "s" }
+        if args.threads == 1 { "" } else { "s" },
+        crate::experiment::provenance::MATMUL
     );
     println!("{}", breakdown(&prof, process.elapsed().as_secs_f64()));
     let spe = prof.steps as f64 / prof.episodes.max(1) as f64;

@@ -177,10 +177,12 @@ fn install_stop(message: Option<&'static str>) -> crate::experiment::Stop {
     stop
 }
 
-/// Sets how many threads candle's CPU matmuls use (rayon's global pool and candle read
-/// RAYON_NUM_THREADS): once, here, before any pool starts.
+/// Sets how many threads candle's CPU matmuls use: once, here, before any pool starts. Rayon's
+/// global pool and candle's gemm read RAYON_NUM_THREADS; MKL's OpenMP threads (the `mkl` cargo
+/// feature, docs/performance.md) read MKL_NUM_THREADS at its first call.
 fn set_matmul_threads(n: usize) {
     std::env::set_var("RAYON_NUM_THREADS", n.to_string());
+    std::env::set_var("MKL_NUM_THREADS", n.to_string());
 }
 
 pub fn run(cli: Cli) -> Result<()> {

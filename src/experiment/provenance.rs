@@ -18,6 +18,10 @@ pub const BUILD_COMMIT: &str = env!("BRAINSAD_GIT_COMMIT");
 pub const BUILD_DIRTY: &str = env!("BRAINSAD_GIT_DIRTY");
 pub const CARGO_LOCK_SHA256: &str = env!("BRAINSAD_CARGO_LOCK_SHA256");
 pub const RUSTC: &str = env!("BRAINSAD_RUSTC");
+/// The library behind candle's CPU matmuls in this binary: the gemm crate, or Intel MKL with the
+/// optional `mkl` cargo feature (docs/performance.md). Their sums round differently, so runs of
+/// the two are not bit-identical.
+pub const MATMUL: &str = if cfg!(feature = "mkl") { "mkl" } else { "gemm" };
 
 pub fn build_dirty() -> bool {
     BUILD_DIRTY == "true"
@@ -41,6 +45,9 @@ pub struct Provenance {
     pub cargo_lock_sha256: String,
     #[serde(default)]
     pub rustc: String,
+    /// [`MATMUL`]: "gemm" or "mkl" ("" in files written before it was recorded).
+    #[serde(default)]
+    pub matmul: String,
     /// The metrics definition the run's metrics.json was first written with.
     #[serde(default)]
     pub metrics_version: u32,
@@ -79,6 +86,7 @@ impl Provenance {
             git_dirty: build_dirty(),
             cargo_lock_sha256: CARGO_LOCK_SHA256.into(),
             rustc: RUSTC.into(),
+            matmul: MATMUL.into(),
             metrics_version: METRICS_VERSION,
             sumo_version: sumo_version.into(),
             threads: threads(),
@@ -111,6 +119,9 @@ pub struct Origin {
     pub dirty: bool,
     /// The version of its metrics.json (None: unreadable).
     pub metrics_version: Option<u32>,
+    /// The library behind its matmuls, [`MATMUL`] (None: no readable provenance.json; files
+    /// from before it was recorded were all "gemm").
+    pub matmul: Option<String>,
 }
 
 impl Origin {
@@ -127,6 +138,7 @@ impl Origin {
             commit: prov.map(|p| p.git_commit.clone()),
             dirty: prov.is_some_and(|p| p.git_dirty),
             metrics_version: metrics.map(|m| m.version),
+            matmul: prov.map(|p| if p.matmul.is_empty() { "gemm".to_string() } else { p.matmul.clone() }),
         }
     }
 
@@ -136,7 +148,7 @@ impl Origin {
     }
 
     /// Notes for `plan` and `report`, against this binary: another commit, a dirty tree, older
-    /// metrics. Empty when the run is this binary's own.
+    /// metrics, another matmul library. Empty when the run is this binary's own.
     pub fn notes(&self) -> Vec<String> {
         let mut out = Vec::new();
         match &self.commit {
@@ -152,6 +164,9 @@ impl Origin {
             None => out.push("no metrics".into()),
             _ => {}
         }
+        if let Some(m) = self.matmul.as_deref().filter(|m| *m != MATMUL) {
+            out.push(format!("{m} matmuls"));
+        }
         out
     }
 }
@@ -162,11 +177,28 @@ mod tests {
 
     #[test]
     fn notes_name_another_commit_a_dirty_tree_and_old_metrics() {
-        let own = Origin { commit: Some(BUILD_COMMIT.into()), dirty: false, metrics_version: Some(METRICS_VERSION) };
+        let own = Origin {
+            commit: Some(BUILD_COMMIT.into()),
+            dirty: false,
+            metrics_version: Some(METRICS_VERSION),
+            matmul: Some(MATMUL.into()),
+        };
         assert!(own.notes().is_empty() && own.metrics_current());
-        let old = Origin { commit: Some("0123456789abcdef".into()), dirty: true, metrics_version: Some(1) };
+        let other = if MATMUL == "gemm" { "mkl" } else { "gemm" };
+        let old = Origin {
+            commit: Some("0123456789abcdef".into()),
+            dirty: true,
+            metrics_version: Some(1),
+            matmul: Some(other.into()),
+        };
         let n = old.notes();
-        assert_eq!(n, vec!["commit 0123456789", "dirty tree", "metrics v1 (report --recompute)"]);
+        let want = [
+            "commit 0123456789".to_string(),
+            "dirty tree".into(),
+            "metrics v1 (report --recompute)".into(),
+            format!("{other} matmuls"),
+        ];
+        assert_eq!(n, want);
         assert!(!old.metrics_current());
     }
 
@@ -174,6 +206,8 @@ mod tests {
     fn an_old_provenance_file_still_reads() {
         let text = r#"{"brainsad_version":"0.1.0","git_commit":"abc","git_dirty":false,"sumo_version":"1.2","agent_seed":1,"episode_seeds":"0..2","host":"h","start":"1","end":"2"}"#;
         let p: Provenance = serde_json::from_str(text).unwrap();
-        assert_eq!((p.metrics_version, p.threads, p.cargo_lock_sha256.as_str()), (0, 0, ""));
+        assert_eq!((p.metrics_version, p.threads, p.cargo_lock_sha256.as_str(), p.matmul.as_str()), (0, 0, "", ""));
+        // A file from before the matmul library was recorded: the gemm crate made it.
+        assert_eq!(Origin::from_files(Some(&p), None).matmul.as_deref(), Some("gemm"));
     }
 }
