@@ -1,6 +1,8 @@
 //! Embeds where the binary comes from (read by src/experiment/provenance.rs): the git commit and whether the
 //! tree was dirty when it was built, Cargo.lock's sha256 and the rustc version. Outside a git
-//! checkout (a crates.io tarball) the commit reads "unknown".
+//! checkout (a crates.io tarball) the commit reads "unknown". With the `mkl` feature it also
+//! records MKL's library folder as the binaries' run path, so they find libiomp5.so (which
+//! intel-mkl-src links dynamically when it lies beside libiomp5.a, as in PyPI's intel-openmp).
 
 use std::process::Command;
 
@@ -23,6 +25,15 @@ fn main() {
     // Rebuilt when the sources change (the dirty flag) or a commit moves HEAD or the index.
     for p in ["src", "crates", "ablations", "baselines", "experiments", "Cargo.toml", "Cargo.lock", "build.rs"] {
         println!("cargo:rerun-if-changed={p}");
+    }
+    if std::env::var_os("CARGO_FEATURE_MKL").is_some() {
+        println!("cargo:rerun-if-env-changed=MKLROOT");
+        match std::env::var("MKLROOT") {
+            Ok(root) => println!("cargo:rustc-link-arg=-Wl,-rpath,{root}/lib"),
+            Err(_) => println!(
+                "cargo:warning=the mkl feature without MKLROOT: set MKLROOT=\"$(bash scripts/mkl-setup.sh)\" (docs/performance.md)"
+            ),
+        }
     }
     // (A missing path would rerun the script on every build, so only existing ones.)
     let head_ref = output("git", &["symbolic-ref", "-q", "HEAD"]);

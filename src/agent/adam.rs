@@ -184,7 +184,17 @@ mod tests {
                 .map(|f| f.to_bits())
                 .collect::<Vec<_>>()
         };
-        assert_eq!(bits(&a), bits(&b));
+        if cfg!(feature = "mkl") {
+            // With the `mkl` feature candle's element-wise ops inside AdamW run through MKL's
+            // vector maths, which differ from plain f32 arithmetic in the last bits (seen: up
+            // to 8 ulp after 30 steps), so there the two agree to 1e-6 instead.
+            let close = |v: &Var| v.as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+            for (x, y) in close(&a).iter().zip(close(&b)) {
+                assert!((x - y).abs() <= 1e-6 * (1.0 + x.abs()), "{x} vs {y}");
+            }
+        } else {
+            assert_eq!(bits(&a), bits(&b));
+        }
         // And the parameters did move (the test cannot pass by doing nothing).
         assert_ne!(bits(&a), init.iter().map(|f| f.to_bits()).collect::<Vec<_>>());
     }

@@ -468,6 +468,38 @@ mod tests {
         assert!((kl[0] - 0.635_335).abs() < 1e-5, "{kl:?}");
     }
 
+    #[test]
+    fn batched_matmuls_agree_with_a_plain_sum_whichever_library_runs_them() {
+        // The layer's (K, rows, in) x (K, in, out) product, and the transposed operands the
+        // backward pass multiplies, against sums in f64: what the gemm crate and the `mkl`
+        // feature's sgemm must both give (docs/performance.md).
+        let dev = Device::Cpu;
+        let mut rng = Rng::new(7);
+        let (k, r, i, o) = (3, 5, 7, 4);
+        let mut draw = |n: usize| (0..n).map(|_| rng.symmetric()).collect::<Vec<f32>>();
+        let (x, w) = (draw(k * r * i), draw(k * i * o));
+        let xt = Tensor::from_vec(x.clone(), (k, r, i), &dev).unwrap();
+        let wt = Tensor::from_vec(w.clone(), (k, i, o), &dev).unwrap();
+        let want = |m: usize, a: usize, c: usize| {
+            (0..i).map(|j| x[(m * r + a) * i + j] as f64 * w[(m * i + j) * o + c] as f64).sum::<f64>()
+        };
+        let check = |got: &Tensor, rows: usize, cols: usize, at: &dyn Fn(usize, usize, usize) -> f64| {
+            let v = got.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+            for m in 0..k {
+                for a in 0..rows {
+                    for c in 0..cols {
+                        let (g, e) = (v[(m * rows + a) * cols + c] as f64, at(m, a, c));
+                        assert!((g - e).abs() < 1e-5 * (1.0 + e.abs()), "member {m} [{a},{c}]: {g} vs {e}");
+                    }
+                }
+            }
+        };
+        check(&xt.matmul(&wt).unwrap(), r, o, &want);
+        // (x W)^T = W^T x^T from transposed, non-contiguous views of both.
+        let t = wt.transpose(1, 2).unwrap().matmul(&xt.transpose(1, 2).unwrap()).unwrap();
+        check(&t, o, r, &|m, c, a| want(m, a, c));
+    }
+
     fn bits(t: &Tensor) -> Vec<u32> {
         t.flatten_all().unwrap().to_vec1::<f32>().unwrap().iter().map(|f| f.to_bits()).collect()
     }
