@@ -208,10 +208,8 @@ impl WorldModel {
             Some(m) => member_forward(mlp, m, h),
             None => mlp.forward(h),
         };
-        let raw = run(&self.log_var_head)?;
-        let (hi, lo) = (self.max_log_var.as_tensor(), self.min_log_var.as_tensor());
-        let log_var = hi.broadcast_sub(&softplus(&hi.broadcast_sub(&raw)?)?)?;
-        let log_var = lo.broadcast_add(&softplus(&log_var.broadcast_sub(lo)?)?)?;
+        let log_var =
+            bound_log_var(&run(&self.log_var_head)?, self.max_log_var.as_tensor(), self.min_log_var.as_tensor())?;
         Ok(ModelOut { delta: run(&self.mean_head)?, log_var, violation_logit: run(&self.violation_head)? })
     }
 
@@ -274,6 +272,13 @@ pub struct FrozenMember {
     min_log_var: Tensor,
 }
 
+/// The log-variance head's raw output softly bounded between the learned `lo` and `hi`:
+/// hi - softplus(hi - raw), then lo + softplus(that - lo).
+fn bound_log_var(raw: &Tensor, hi: &Tensor, lo: &Tensor) -> Result<Tensor> {
+    let log_var = hi.broadcast_sub(&softplus(&hi.broadcast_sub(raw)?)?)?;
+    lo.broadcast_add(&softplus(&log_var.broadcast_sub(lo)?)?)
+}
+
 fn frozen_forward(layers: &[(Tensor, Tensor)], x: &Tensor) -> Result<Tensor> {
     let mut h = x.clone();
     for (i, (w, b)) in layers.iter().enumerate() {
@@ -290,10 +295,7 @@ impl FrozenMember {
     pub fn forward(&self, z: &Tensor, a: &Tensor) -> Result<ModelOut> {
         let x = Tensor::cat(&[z, a], D::Minus1)?.unsqueeze(0)?;
         let h = frozen_forward(&self.trunk, &x)?.relu()?;
-        let raw = frozen_forward(&self.log_var_head, &h)?;
-        let (hi, lo) = (&self.max_log_var, &self.min_log_var);
-        let log_var = hi.broadcast_sub(&softplus(&hi.broadcast_sub(&raw)?)?)?;
-        let log_var = lo.broadcast_add(&softplus(&log_var.broadcast_sub(lo)?)?)?;
+        let log_var = bound_log_var(&frozen_forward(&self.log_var_head, &h)?, &self.max_log_var, &self.min_log_var)?;
         Ok(ModelOut {
             delta: frozen_forward(&self.mean_head, &h)?.squeeze(0)?,
             log_var: log_var.squeeze(0)?,
