@@ -1,6 +1,8 @@
 # The comparison's FNI-RL runs on C alone (comparison/spec.yaml with its other methods and
-# scene left out: the same run ids). Seeds 2-3 were run with it on 2026-12-22, and
-# report-fni-rl-C/ is its report (seed 1's run, made on 2026-12-21, was not on that machine).
+# scene left out: the same run ids). Seeds 2-3 were run on 2026-12-22 by spec.yaml with
+# `--only method=fni-rl,scene=C,round=1` (and round=2); this spec tabulated them
+# (`brainsad bench learning --spec fni-C.yaml --no-run`: report-fni-rl-C/). Seed 1's run, made
+# on 2026-12-21, was not on that machine.
 # Issue 15: the paper's comparison (Tables 3-4, scenes B and C, the sudden vehicles released by
 # the ego's approach) at the learning benchmark's sizes: Brain-SAD FULL as in
 # experiments/learning.yaml (K 3, L 3, N_c 16, width 256), the scripted drivers, SAC-Lag at its
