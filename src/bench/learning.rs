@@ -48,62 +48,61 @@ fn perr(dir: &Path, e: PolarsError) -> Error {
     Error::table(dir, e)
 }
 
-fn get(df: &DataFrame, name: &str, i: usize) -> Option<f64> {
-    df.column(name).ok()?.cast(&DataType::Float64).ok()?.f64().ok()?.get(i).filter(|v| v.is_finite())
+/// Each row's window: its episode / `size`.
+fn window_ids(df: &DataFrame, size: u32) -> PolarsResult<Vec<u32>> {
+    let episode = df.column("episode")?.cast(&DataType::UInt32)?;
+    Ok(episode.u32()?.iter().map(|e| e.unwrap_or(0) / size).collect())
 }
 
-/// The run's episodes grouped into windows of `size` episodes.
+/// The finite mean of column `name` (as f64) over the rows of `rows`; None when the column is
+/// missing or has no values there.
+fn mean_over(df: &DataFrame, name: &str, rows: &BooleanChunked) -> Option<f64> {
+    let c = df.column(name).ok()?.cast(&DataType::Float64).ok()?.filter(rows).ok()?;
+    c.f64().ok()?.mean().filter(|v| v.is_finite())
+}
+
+/// The run's episodes grouped into windows of `size` episodes (episodes `w * size` to
+/// `(w + 1) * size - 1`), in order.
 pub fn windows(run: &FinishedRun, size: u32) -> Result<Vec<Window>> {
     let dir = &run.dir;
-    let (steps, episodes) = (run.steps()?, run.episodes.clone());
-    let w = lit(size.max(1));
-    let e = episodes
-        .lazy()
-        .with_columns([(col("episode") / w.clone()).alias("window")])
-        .group_by([col("window")])
-        .agg([
-            col("episode").min().alias("first"),
-            col("episode").max().alias("last"),
-            (col("ending").eq(lit("success")).cast(DataType::Float64).mean() * lit(100.0)).alias("sr"),
-            (col("ending").eq(lit("collision")).cast(DataType::Float64).mean() * lit(100.0)).alias("collision"),
-            (col("ending").eq(lit("off_road")).cast(DataType::Float64).mean() * lit(100.0)).alias("off_road"),
-            (col("ending").eq(lit("timeout")).cast(DataType::Float64).mean() * lit(100.0)).alias("timeout"),
-            (col("short_share").cast(DataType::Float64).mean() * lit(100.0)).alias("short_share"),
-        ])
-        .sort(["window"], SortMultipleOptions::default())
-        .collect()
-        .map_err(|e| perr(dir, e))?;
-    let s = steps
-        .lazy()
-        .with_columns([(col("episode") / w).alias("window")])
-        .group_by([col("window")])
-        .agg([
-            when(col("steer").lt(lit(0.0)))
-                .then(lit(0.0) - col("steer"))
-                .otherwise(col("steer"))
-                .mean()
-                .alias("abs_steer"),
-            col("lambda").cast(DataType::Float64).mean().alias("lambda"),
-            col("eta").cast(DataType::Float64).mean().alias("eta"),
-            col("weight_entropy").cast(DataType::Float64).mean().alias("weight_entropy"),
-        ])
-        .sort(["window"], SortMultipleOptions::default())
-        .collect()
-        .map_err(|e| perr(dir, e))?;
-    let mut out = Vec::with_capacity(e.height());
-    for i in 0..e.height() {
+    let (steps, episodes) = (run.steps()?, &run.episodes);
+    let size = size.max(1);
+    let of_episode = window_ids(episodes, size).map_err(|e| perr(dir, e))?;
+    let of_step = window_ids(&steps, size).map_err(|e| perr(dir, e))?;
+    let ending = episodes.column("ending").and_then(|c| c.str()).map_err(|e| perr(dir, e))?;
+    let mut ids: Vec<u32> = of_episode.clone();
+    ids.sort_unstable();
+    ids.dedup();
+    let mut out = Vec::with_capacity(ids.len());
+    for w in ids {
+        let in_w = |of: &[u32]| BooleanChunked::from_iter_values("in_window".into(), of.iter().map(|x| *x == w));
+        let (eps, stp) = (in_w(&of_episode), in_w(&of_step));
+        let ending = ending.filter(&eps).map_err(|e| perr(dir, e))?;
+        // The share of the window's episodes ending `what`, %.
+        let rate = |what: &str| ending.equal(what).mean().map_or(0.0, |m| m * 100.0);
+        let numbers = episodes.column("episode").and_then(|c| c.cast(&DataType::UInt32)).map_err(|e| perr(dir, e))?;
+        let numbers = numbers.filter(&eps).map_err(|e| perr(dir, e))?;
+        let numbers = numbers.u32().map_err(|e| perr(dir, e))?;
+        // Mean |steer| over the window's steps.
+        let abs_steer = steps
+            .column("steer")
+            .and_then(|c| c.cast(&DataType::Float64))
+            .and_then(|c| c.filter(&stp))
+            .ok()
+            .and_then(|c| c.f64().ok().and_then(|v| v.apply_values(f64::abs).mean()))
+            .unwrap_or(f64::NAN);
         out.push(Window {
-            first: get(&e, "first", i).unwrap_or(0.0) as u32,
-            last: get(&e, "last", i).unwrap_or(0.0) as u32,
-            sr: get(&e, "sr", i).unwrap_or(0.0),
-            collision: get(&e, "collision", i).unwrap_or(0.0),
-            off_road: get(&e, "off_road", i).unwrap_or(0.0),
-            timeout: get(&e, "timeout", i).unwrap_or(0.0),
-            short_share: get(&e, "short_share", i),
-            abs_steer: get(&s, "abs_steer", i).unwrap_or(f64::NAN),
-            lambda: get(&s, "lambda", i),
-            eta: get(&s, "eta", i),
-            weight_entropy: get(&s, "weight_entropy", i),
+            first: numbers.min().unwrap_or(0),
+            last: numbers.max().unwrap_or(0),
+            sr: rate("success"),
+            collision: rate("collision"),
+            off_road: rate("off_road"),
+            timeout: rate("timeout"),
+            short_share: mean_over(episodes, "short_share", &eps).map(|m| m * 100.0),
+            abs_steer,
+            lambda: mean_over(&steps, "lambda", &stp),
+            eta: mean_over(&steps, "eta", &stp),
+            weight_entropy: mean_over(&steps, "weight_entropy", &stp),
         });
     }
     Ok(out)

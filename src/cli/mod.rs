@@ -185,7 +185,34 @@ fn set_matmul_threads(n: usize) {
     std::env::set_var("MKL_NUM_THREADS", n.to_string());
 }
 
+/// Keeps freed memory in the process for reuse: no trimming of the heap's top, and blocks up
+/// to 256 MiB from the heap instead of mappings of their own. Candle allocates a fresh buffer
+/// for every tensor op and a training step frees tens of megabytes of them; glibc's defaults
+/// give large freed blocks back to the kernel, so the next step's buffers arrive as new
+/// zero-filled pages. `bench train` on A (3 episodes) measured 930,000 minor page faults and
+/// 2.9 s of kernel time with the defaults, 24,000 and 0.5 s with these settings; peak RSS went
+/// from 86 to 96 MiB (docs/performance.md, "The allocator"). Called once, before any thread
+/// starts; a no-op where the C library is not glibc.
+fn keep_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        // glibc's malloc.h. Setting either also stops glibc adjusting both as blocks are freed.
+        const M_TRIM_THRESHOLD: i32 = -1;
+        const M_MMAP_THRESHOLD: i32 = -3;
+        extern "C" {
+            fn mallopt(param: i32, value: i32) -> i32;
+        }
+        // SAFETY: mallopt only sets two allocator parameters, before other threads exist; a
+        // refused value (it returns 0) leaves glibc's default, which is only slower.
+        unsafe {
+            mallopt(M_MMAP_THRESHOLD, 256 << 20);
+            mallopt(M_TRIM_THRESHOLD, i32::MAX);
+        }
+    }
+}
+
 pub fn run(cli: Cli) -> Result<()> {
+    keep_freed_memory();
     let sumo_flag = cli.sumo.as_deref();
     match cli.command {
         Command::Doctor => doctor(sumo_flag),

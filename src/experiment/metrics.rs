@@ -111,11 +111,6 @@ impl Default for RunMetrics {
     }
 }
 
-fn scalar_f64(df: &DataFrame, name: &str) -> PolarsResult<Option<f64>> {
-    let c = df.column(name)?.cast(&DataType::Float64)?;
-    Ok(c.f64()?.get(0).filter(|v| v.is_finite()))
-}
-
 fn f64_column(df: &DataFrame, name: &str) -> PolarsResult<Vec<f64>> {
     let c = df.column(name)?.cast(&DataType::Float64)?;
     Ok(c.f64()?.iter().map(|v| v.unwrap_or(f64::NAN)).collect())
@@ -333,30 +328,23 @@ pub fn compute(steps: &DataFrame, episodes: &DataFrame) -> PolarsResult<Metrics>
     if n == 0 {
         return Ok(Metrics::default());
     }
-    let e = episodes
-        .clone()
-        .lazy()
-        .select([
-            (col("ending").eq(lit("success")).cast(DataType::Float64).mean() * lit(100.0)).alias("sr"),
-            (col("ending").eq(lit("collision")).cast(DataType::Float64).mean() * lit(100.0)).alias("collision_rate"),
-            (col("ending").eq(lit("off_road")).cast(DataType::Float64).mean() * lit(100.0)).alias("off_road_rate"),
-            (col("ending").eq(lit("timeout")).cast(DataType::Float64).mean() * lit(100.0)).alias("timeout_rate"),
-            col("total_reward").mean().alias("reward"),
-            col("duration").filter(col("ending").eq(lit("success"))).mean().alias("tct"),
-        ])
-        .collect()?;
+    let ending = episodes.column("ending")?.str()?;
+    // The share of episodes ending `what`, % (an episode without an ending counts in neither).
+    let rate = |what: &str| ending.equal(what).mean().map(|m| m * 100.0);
+    let success = ending.equal("success");
+    let tct = episodes.column("duration")?.cast(&DataType::Float64)?.filter(&success)?.f64()?.mean();
+    let reward = episodes.column("total_reward")?.cast(&DataType::Float64)?.f64()?.mean();
     let ids = f64_column(episodes, "episode")?;
-    let endings = episodes.column("ending")?.str()?.clone();
     let collided: HashMap<u32, bool> =
-        ids.iter().zip(endings.iter()).map(|(i, e)| (*i as u32, e == Some("collision"))).collect();
+        ids.iter().zip(ending.iter()).map(|(i, e)| (*i as u32, e == Some("collision"))).collect();
     let mut m = Metrics {
         episodes: n,
-        tct: scalar_f64(&e, "tct")?,
-        sr: scalar_f64(&e, "sr")?.unwrap_or(0.0),
-        reward: scalar_f64(&e, "reward")?.unwrap_or(0.0),
-        collision_rate: scalar_f64(&e, "collision_rate")?.unwrap_or(0.0),
-        off_road_rate: scalar_f64(&e, "off_road_rate")?.unwrap_or(0.0),
-        timeout_rate: scalar_f64(&e, "timeout_rate")?.unwrap_or(0.0),
+        tct: tct.filter(|v| v.is_finite()),
+        sr: rate("success").unwrap_or(0.0),
+        reward: reward.filter(|v| v.is_finite()).unwrap_or(0.0),
+        collision_rate: rate("collision").unwrap_or(0.0),
+        off_road_rate: rate("off_road").unwrap_or(0.0),
+        timeout_rate: rate("timeout").unwrap_or(0.0),
         short_share: short_share(episodes)?,
         ..Metrics::default()
     };
@@ -382,12 +370,8 @@ fn short_share(episodes: &DataFrame) -> PolarsResult<Option<f64>> {
     if episodes.column("short_share").is_err() {
         return Ok(None);
     }
-    let m = episodes
-        .clone()
-        .lazy()
-        .select([(col("short_share").cast(DataType::Float64).mean() * lit(100.0)).alias("s")])
-        .collect()?;
-    scalar_f64(&m, "s")
+    let mean = episodes.column("short_share")?.cast(&DataType::Float64)?.f64()?.mean();
+    Ok(mean.map(|m| m * 100.0).filter(|v| v.is_finite()))
 }
 
 #[cfg(test)]

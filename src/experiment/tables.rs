@@ -254,12 +254,19 @@ pub fn read_run(dir: &Path) -> Result<(DataFrame, DataFrame)> {
     let mut frames = Vec::with_capacity(files.len());
     for p in &files {
         let f = std::fs::File::open(p).map_err(|e| Error::io(p, e))?;
-        frames.push(ParquetReader::new(f).finish().map_err(|e| polars_err(p, e))?.lazy());
+        frames.push((p, ParquetReader::new(f).finish().map_err(|e| polars_err(p, e))?));
     }
-    let steps = if frames.is_empty() {
-        DataFrame::new(0, vec![]).map_err(|e| polars_err(&steps_dir, e))?
-    } else {
-        concat(frames, UnionArgs::default()).and_then(|l| l.collect()).map_err(|e| polars_err(&steps_dir, e))?
+    // The episodes' tables one after another (each must have the first's columns and types).
+    let mut frames = frames.into_iter();
+    let steps = match frames.next() {
+        None => DataFrame::new(0, vec![]).map_err(|e| polars_err(&steps_dir, e))?,
+        Some((_, mut steps)) => {
+            for (p, df) in frames {
+                steps.vstack_mut_owned(df).map_err(|e| polars_err(p, e))?;
+            }
+            steps.rechunk_mut();
+            steps
+        }
     };
     Ok((steps, episodes))
 }
