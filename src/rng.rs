@@ -33,12 +33,13 @@ impl Rng {
     fn uniform53(&mut self) -> f64 {
         (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
     }
-    /// Standard normal, by the ziggurat method (Marsaglia and Tsang, 2000) over [`ZIGGURAT`]'s
+    /// Standard normal, by the ziggurat method (Marsaglia and Tsang, 2000) over the [`Ziggurat`]'s
     /// 256 layers: one draw picks a layer (the low 8 bits) and a signed position in it (the top
-    /// 53), and 99% of draws land inside the layer's rectangle, under the curve, and are
+    /// 53), and 98.5% of draws land inside the layer's rectangle, under the curve, and are
     /// returned at once; the rest test the wedge above the curve's next edge, or sample the
-    /// tail beyond R. About 10x faster than Box-Muller's log, root and cosine per draw, which
-    /// was 8% of a training step (the imagination's noise is 23,000 normals a step).
+    /// tail beyond R. Box-Muller's log, root and cosine per draw were 7.7% of a training
+    /// step's samples under perf (the imagination's noise is 23,000 normals a step at the
+    /// default sizes); this is 1.4-2.1% (docs/performance.md, "Page faults and the normals").
     pub fn normal(&mut self) -> f32 {
         let z = ziggurat();
         loop {
@@ -74,14 +75,16 @@ impl Rng {
 }
 
 /// Where the ziggurat's rectangles end and its tail starts, for 256 layers (Marsaglia and
-/// Tsang's value), and each layer's area, [`ZIGGURAT_V`].
-const ZIGGURAT_R: f64 = 3.654_152_885_361_008_8;
+/// Tsang's value).
+const ZIGGURAT_R: f64 = 3.654_152_885_361_009;
+/// The area of each of the 256 layers (Marsaglia and Tsang's value for that R).
 const ZIGGURAT_V: f64 = 4.928_673_233_99e-3;
 
-/// The 256 layers under f(x) = exp(-x^2 / 2), x >= 0, each of area V: layer i spans heights
-/// f(x[i]) to f(x[i + 1]) and widths 0 to x[i]. x[1] = R; x[0] = V / f(R) is the base layer's
-/// width, its rectangle [0, R] x [0, f(R)] plus the tail's area beyond R drawn as a rectangle;
-/// x[i + 1] solves x[i] (f(x[i + 1]) - f(x[i])) = V; x[256] = 0.
+/// The 256 layers under f(x) = exp(-x^2 / 2), x >= 0, each of area V: layer i >= 1 spans
+/// heights f(x[i]) to f(x[i + 1]) and widths 0 to x[i]. The base layer, 0, spans heights 0 to
+/// f(x[1]) = f(R) and widths 0 to x[0] = V / f(R): its rectangle [0, R] x [0, f(R)] plus the
+/// tail's area beyond R drawn as a rectangle. x[i + 1] solves x[i] (f(x[i + 1]) - f(x[i])) = V;
+/// x[256] = 0. (f[0] = f(x[0]) is never read: the base layer's draws beyond R go to the tail.)
 struct Ziggurat {
     x: [f64; 257],
     f: [f64; 257],

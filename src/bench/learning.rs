@@ -48,17 +48,30 @@ fn perr(dir: &Path, e: PolarsError) -> Error {
     Error::table(dir, e)
 }
 
-/// Each row's window: its episode / `size`.
-fn window_ids(df: &DataFrame, size: u32) -> PolarsResult<Vec<u32>> {
-    let episode = df.column("episode")?.cast(&DataType::UInt32)?;
-    Ok(episode.u32()?.iter().map(|e| e.unwrap_or(0) / size).collect())
+/// A polars result as the run directory's table error.
+fn table<T>(dir: &Path, r: PolarsResult<T>) -> Result<T> {
+    r.map_err(|e| perr(dir, e))
 }
 
-/// The finite mean of column `name` (as f64) over the rows of `rows`; None when the column is
-/// missing or has no values there.
-fn mean_over(df: &DataFrame, name: &str, rows: &BooleanChunked) -> Option<f64> {
-    let c = df.column(name).ok()?.cast(&DataType::Float64).ok()?.filter(rows).ok()?;
-    c.f64().ok()?.mean().filter(|v| v.is_finite())
+/// Each row's window: its episode / `size` (a row without an episode number is an error).
+fn window_ids(df: &DataFrame, size: u32) -> PolarsResult<Vec<u32>> {
+    let episode = df.column("episode")?.cast(&DataType::UInt32)?;
+    episode
+        .u32()?
+        .iter()
+        .map(|e| e.map(|e| e / size).ok_or_else(|| polars_err!(ComputeError: "a row without an episode number")))
+        .collect()
+}
+
+/// Column `name` as f64 (an error names a missing column).
+fn f64_col(df: &DataFrame, name: &str) -> PolarsResult<Float64Chunked> {
+    Ok(df.column(name)?.cast(&DataType::Float64)?.f64()?.clone())
+}
+
+/// The finite mean of `values` over the rows of `rows`; None when they have no values there
+/// (a scripted driver's lambda, say).
+fn mean_over(values: &Float64Chunked, rows: &BooleanChunked) -> PolarsResult<Option<f64>> {
+    Ok(values.filter(rows)?.mean().filter(|v| v.is_finite()))
 }
 
 /// The run's episodes grouped into windows of `size` episodes (episodes `w * size` to
@@ -67,9 +80,15 @@ pub fn windows(run: &FinishedRun, size: u32) -> Result<Vec<Window>> {
     let dir = &run.dir;
     let (steps, episodes) = (run.steps()?, &run.episodes);
     let size = size.max(1);
-    let of_episode = window_ids(episodes, size).map_err(|e| perr(dir, e))?;
-    let of_step = window_ids(&steps, size).map_err(|e| perr(dir, e))?;
-    let ending = episodes.column("ending").and_then(|c| c.str()).map_err(|e| perr(dir, e))?;
+    let of_episode = table(dir, window_ids(episodes, size))?;
+    let of_step = table(dir, window_ids(&steps, size))?;
+    let ending = table(dir, episodes.column("ending").and_then(|c| c.str()))?;
+    let numbers = table(dir, episodes.column("episode").and_then(|c| c.cast(&DataType::UInt32)))?;
+    let numbers = table(dir, numbers.u32())?;
+    let short_share = table(dir, f64_col(episodes, "short_share"))?;
+    let abs_steer = table(dir, f64_col(&steps, "steer"))?.apply_values(f64::abs);
+    let [lambda, eta, entropy] = ["lambda", "eta", "weight_entropy"].map(|c| f64_col(&steps, c));
+    let (lambda, eta, entropy) = (table(dir, lambda)?, table(dir, eta)?, table(dir, entropy)?);
     let mut ids: Vec<u32> = of_episode.clone();
     ids.sort_unstable();
     ids.dedup();
@@ -77,20 +96,10 @@ pub fn windows(run: &FinishedRun, size: u32) -> Result<Vec<Window>> {
     for w in ids {
         let in_w = |of: &[u32]| BooleanChunked::from_iter_values("in_window".into(), of.iter().map(|x| *x == w));
         let (eps, stp) = (in_w(&of_episode), in_w(&of_step));
-        let ending = ending.filter(&eps).map_err(|e| perr(dir, e))?;
+        let ending = table(dir, ending.filter(&eps))?;
         // The share of the window's episodes ending `what`, %.
         let rate = |what: &str| ending.equal(what).mean().map_or(0.0, |m| m * 100.0);
-        let numbers = episodes.column("episode").and_then(|c| c.cast(&DataType::UInt32)).map_err(|e| perr(dir, e))?;
-        let numbers = numbers.filter(&eps).map_err(|e| perr(dir, e))?;
-        let numbers = numbers.u32().map_err(|e| perr(dir, e))?;
-        // Mean |steer| over the window's steps.
-        let abs_steer = steps
-            .column("steer")
-            .and_then(|c| c.cast(&DataType::Float64))
-            .and_then(|c| c.filter(&stp))
-            .ok()
-            .and_then(|c| c.f64().ok().and_then(|v| v.apply_values(f64::abs).mean()))
-            .unwrap_or(f64::NAN);
+        let numbers = table(dir, numbers.filter(&eps))?;
         out.push(Window {
             first: numbers.min().unwrap_or(0),
             last: numbers.max().unwrap_or(0),
@@ -98,11 +107,11 @@ pub fn windows(run: &FinishedRun, size: u32) -> Result<Vec<Window>> {
             collision: rate("collision"),
             off_road: rate("off_road"),
             timeout: rate("timeout"),
-            short_share: mean_over(episodes, "short_share", &eps).map(|m| m * 100.0),
-            abs_steer,
-            lambda: mean_over(&steps, "lambda", &stp),
-            eta: mean_over(&steps, "eta", &stp),
-            weight_entropy: mean_over(&steps, "weight_entropy", &stp),
+            short_share: table(dir, mean_over(&short_share, &eps))?.map(|m| m * 100.0),
+            abs_steer: table(dir, mean_over(&abs_steer, &stp))?.unwrap_or(f64::NAN),
+            lambda: table(dir, mean_over(&lambda, &stp))?,
+            eta: table(dir, mean_over(&eta, &stp))?,
+            weight_entropy: table(dir, mean_over(&entropy, &stp))?,
         });
     }
     Ok(out)

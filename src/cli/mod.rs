@@ -186,27 +186,31 @@ fn set_matmul_threads(n: usize) {
 }
 
 /// Keeps freed memory in the process for reuse: no trimming of the heap's top, and blocks up
-/// to 256 MiB from the heap instead of mappings of their own. Candle allocates a fresh buffer
-/// for every tensor op and a training step frees tens of megabytes of them; glibc's defaults
-/// give large freed blocks back to the kernel, so the next step's buffers arrive as new
-/// zero-filled pages. `bench train` on A (3 episodes) measured 930,000 minor page faults and
-/// 2.9 s of kernel time with the defaults, 24,000 and 0.5 s with these settings; peak RSS went
-/// from 86 to 96 MiB (docs/performance.md, "The allocator"). Called once, before any thread
-/// starts; a no-op where the C library is not glibc.
+/// to 32 MiB from the heap instead of mappings of their own (32 MiB is the most glibc accepts
+/// before 2.35; a training step's largest tensors are well under 1 MiB). Candle allocates a
+/// fresh buffer for every tensor op and a training step frees tens of megabytes of them;
+/// glibc's defaults give large freed blocks back to the kernel, so the next step's buffers
+/// arrive as new zero-filled pages. `bench train` on A (3 episodes) measured 930,000 minor page
+/// faults and 2.9 s of kernel time with the defaults, 24,000 and 0.5 s with these settings;
+/// peak RSS went from 86 to 96-107 MiB (docs/performance.md, "Page faults and the normals").
+/// Called once, from [`run`], before any thread starts; a no-op where the C library is not glibc.
 fn keep_freed_memory() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     {
-        // glibc's malloc.h. Setting either also stops glibc adjusting both as blocks are freed.
+        // glibc's malloc.h. Setting either also stops glibc adjusting both as blocks are freed,
+        // so the trim threshold is set only once the mmap threshold was accepted (a refused
+        // one would stay at its 128 KiB start).
         const M_TRIM_THRESHOLD: i32 = -1;
         const M_MMAP_THRESHOLD: i32 = -3;
         extern "C" {
             fn mallopt(param: i32, value: i32) -> i32;
         }
-        // SAFETY: mallopt only sets two allocator parameters, before other threads exist; a
-        // refused value (it returns 0) leaves glibc's default, which is only slower.
+        // SAFETY: mallopt only sets allocator parameters, before other threads exist; a refused
+        // value (it returns 0) changes nothing.
         unsafe {
-            mallopt(M_MMAP_THRESHOLD, 256 << 20);
-            mallopt(M_TRIM_THRESHOLD, i32::MAX);
+            if mallopt(M_MMAP_THRESHOLD, 32 << 20) == 1 {
+                mallopt(M_TRIM_THRESHOLD, i32::MAX);
+            }
         }
     }
 }

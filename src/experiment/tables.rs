@@ -260,9 +260,12 @@ pub fn read_run(dir: &Path) -> Result<(DataFrame, DataFrame)> {
     let mut frames = frames.into_iter();
     let steps = match frames.next() {
         None => DataFrame::new(0, vec![]).map_err(|e| polars_err(&steps_dir, e))?,
-        Some((_, mut steps)) => {
+        Some((first, mut steps)) => {
             for (p, df) in frames {
-                steps.vstack_mut_owned(df).map_err(|e| polars_err(p, e))?;
+                steps.vstack_mut_owned(df).map_err(|e| {
+                    let against = first.file_name().unwrap_or_default().to_string_lossy();
+                    polars_err(p, PolarsError::SchemaMismatch(format!("{e} (against {against}'s columns)").into()))
+                })?;
             }
             steps.rechunk_mut();
             steps
