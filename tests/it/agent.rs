@@ -178,10 +178,12 @@ fn the_batched_e_and_m_steps_keep_each_states_candidates_together() {
 /// 300 M-steps with uniform weights on fresh candidates at one state; returns the policy's
 /// (tanh(mean), log std) per action dimension before and after. `attached` builds the
 /// candidates with the graph attached (the pre-fix sampling), else as the online step does.
-fn uniform_m_steps(attached: bool) -> ([f32; 4], [f32; 4]) {
+/// 300 M-steps with uniform weights at one toy state from an agent of seed `seed`: (tanh(mean),
+/// log std) of both action dimensions before and after.
+fn uniform_m_steps(attached: bool, seed: u64) -> ([f32; 4], [f32; 4]) {
     let mut cfg = small(AgentConfig::default());
     cfg.lr_actor = 1e-3;
-    let mut agent = Agent::new(cfg, 22).unwrap();
+    let mut agent = Agent::new(cfg, seed).unwrap();
     let s = ToyEnv::new().reset(5).unwrap().state;
     let dev = candle_core::Device::Cpu;
     let st = candle_core::Tensor::from_slice(&s, (1, s.len()), &dev).unwrap();
@@ -217,24 +219,31 @@ fn uniform_m_steps(attached: bool) -> ([f32; 4], [f32; 4]) {
 fn uniform_weights_leave_the_policy_where_it_is() {
     // With uniform posterior weights the M-step fits the policy to its own samples: no
     // systematic drift. Differentiating through the candidates (the pre-fix sampling) pushes
-    // |a| towards 1 and shrinks the std; the online step's candidates must not.
-    // Measured: attached, tanh(mean) 0.09 -> 0.995 on both dimensions and log std -0.2 -> -1.50
-    // (the floor); detached, tanh(mean) within 0.4 of its start and log std above -0.5.
-    let (before, after) = uniform_m_steps(false);
-    let (_, collapsed) = uniform_m_steps(true);
-    assert!(
-        collapsed[..2].iter().all(|m| m.abs() > 0.95) && collapsed[2..].iter().all(|l| *l < -1.4),
-        "the check can see the collapse: {collapsed:?}"
-    );
-    for d in 0..2 {
+    // |a| towards 1 and shrinks the std to its floor; the online step's candidates must not.
+    // At one state and lr 1e-3 the mean still walks at random (Adam moves every last-layer
+    // weight by about lr in the same direction, so the mean moves about 0.03 a step on the
+    // gradient's noise): over agents of seeds 20-35, measured 2026-12-22, detached tanh(mean)
+    // ended 0.003-1.05 away from its start, in either direction, its log std at -0.77 to 0.48;
+    // attached, every seed ended at |tanh(mean)| 0.995 on both dimensions and log std -1.50
+    // (the floor). So the test reads the collapse's signature per seed and the drift's sign
+    // over 8 seeds: their signed mean drifts were 0.04 and -0.11; a random walk of about 0.5 a
+    // seed gives a mean of 8 with standard deviation 0.18, and the bound 0.5 is 2.8 of those.
+    let seeds = 20..28u64;
+    let mut drift = [0f32; 2];
+    for seed in seeds.clone() {
+        let (_, collapsed) = uniform_m_steps(true, seed);
         assert!(
-            after[d].abs() < 0.6 && (after[d] - before[d]).abs() < 0.5,
-            "tanh(mean) {d}: {} -> {}",
-            before[d],
-            after[d]
+            collapsed[..2].iter().all(|m| m.abs() > 0.95) && collapsed[2..].iter().all(|l| *l < -1.4),
+            "the check can see the collapse (seed {seed}): {collapsed:?}"
         );
-        assert!(after[2 + d] > -1.0, "log std {d}: {} -> {}", before[2 + d], after[2 + d]);
+        let (before, after) = uniform_m_steps(false, seed);
+        assert!(!after[..2].iter().all(|m| m.abs() > 0.95), "seed {seed}: tanh(mean) {before:?} -> {after:?}");
+        for d in 0..2 {
+            assert!(after[2 + d] > -1.0, "seed {seed}: log std {d}: {} -> {}", before[2 + d], after[2 + d]);
+            drift[d] += (after[d] - before[d]) / seeds.clone().count() as f32;
+        }
     }
+    assert!(drift.iter().all(|d| d.abs() < 0.5), "a systematic drift of tanh(mean): {drift:?}");
 }
 
 #[test]
