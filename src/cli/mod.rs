@@ -190,9 +190,9 @@ fn set_matmul_threads(n: usize) {
 /// before 2.35; a training step's largest tensors are well under 1 MiB). Candle allocates a
 /// fresh buffer for every tensor op and a training step frees tens of megabytes of them;
 /// glibc's defaults give large freed blocks back to the kernel, so the next step's buffers
-/// arrive as new zero-filled pages. `bench train` on A (3 episodes) measured 930,000 minor page
-/// faults and 2.9 s of kernel time with the defaults, 24,000 and 0.5 s with these settings;
-/// peak RSS went from 86 to 96-107 MiB (docs/performance.md, "Page faults and the normals").
+/// arrive as new zero-filled pages. `bench train` on A (3 episodes) measured 865,000-930,000
+/// minor page faults and 2.1-2.9 s of kernel time with the defaults, 23,400 and 0.3 s with these
+/// settings, peak RSS 85 MiB against 88 (docs/performance.md, "Page faults and the normals").
 /// Called once, from [`run`], before any thread starts; a no-op where the C library is not glibc.
 fn keep_freed_memory() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
