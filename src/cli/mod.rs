@@ -192,7 +192,7 @@ fn set_matmul_threads(n: usize) {
 /// glibc's defaults give large freed blocks back to the kernel, so the next step's buffers
 /// arrive as new zero-filled pages. `bench train` on A (3 episodes) measured 865,000-930,000
 /// minor page faults and 2.1-2.9 s of kernel time with the defaults, 23,400 and 0.3 s with these
-/// settings, peak RSS 85 MiB against 88 (docs/performance.md, "Page faults and the normals").
+/// settings, peak RSS 83 MiB against 86 (docs/performance.md, "Page faults and the normals").
 /// Called once, from [`run`], before any thread starts; a no-op where the C library is not glibc.
 fn keep_freed_memory() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
