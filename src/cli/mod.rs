@@ -187,10 +187,10 @@ fn set_matmul_threads(n: usize) {
 
 /// Keeps freed memory in the process for reuse: no trimming of the heap's top, and blocks up
 /// to 32 MiB from the heap instead of mappings of their own (32 MiB is the most glibc accepts
-/// before 2.35; a training step's largest tensors are well under 1 MiB). Candle allocates a
-/// fresh buffer for every tensor op and a training step frees tens of megabytes of them;
-/// glibc's defaults give large freed blocks back to the kernel, so the next step's buffers
-/// arrive as new zero-filled pages. `bench train` on A (3 episodes) measured 865,000-930,000
+/// before 2.35; a training step's largest tensors, the E-step critics' [2, 544, 256] hidden
+/// layers, are about 1 MiB). Candle allocates a fresh buffer for every tensor op, and a
+/// training step frees tens of megabytes of them; glibc's defaults give large freed blocks
+/// back to the kernel, so the next step's buffers arrive as new zero-filled pages. `bench train` on A (3 episodes) measured 865,000-930,000
 /// minor page faults and 2.1-2.9 s of kernel time with the defaults, 23,400 and 0.3 s with these
 /// settings, peak RSS 83 MiB against 86 (docs/performance.md, "Page faults and the normals").
 /// Called once, from [`run`], before any thread starts; a no-op where the C library is not glibc.
