@@ -53,14 +53,16 @@ fn table<T>(dir: &Path, r: PolarsResult<T>) -> Result<T> {
     r.map_err(|e| perr(dir, e))
 }
 
-/// Each row's window: its episode / `size` (a row without an episode number is an error).
-fn window_ids(df: &DataFrame, size: u32) -> PolarsResult<Vec<u32>> {
-    let episode = df.column("episode")?.cast(&DataType::UInt32)?;
-    episode
-        .u32()?
-        .iter()
-        .map(|e| e.map(|e| e / size).ok_or_else(|| polars_err!(ComputeError: "a row without an episode number")))
-        .collect()
+/// The `episode` column as u32 (a row without an episode number is an error).
+fn episode_numbers(df: &DataFrame) -> PolarsResult<UInt32Chunked> {
+    let numbers = df.column("episode")?.cast(&DataType::UInt32)?.u32()?.clone();
+    polars_ensure!(numbers.null_count() == 0, ComputeError: "a row without an episode number");
+    Ok(numbers)
+}
+
+/// Each row's window: its episode / `size`.
+fn window_ids(numbers: &UInt32Chunked, size: u32) -> Vec<u32> {
+    numbers.into_no_null_iter().map(|e| e / size).collect()
 }
 
 /// Column `name` as f64 (an error names a missing column).
@@ -80,11 +82,10 @@ pub fn windows(run: &FinishedRun, size: u32) -> Result<Vec<Window>> {
     let dir = &run.dir;
     let (steps, episodes) = (run.steps()?, &run.episodes);
     let size = size.max(1);
-    let of_episode = table(dir, window_ids(episodes, size))?;
-    let of_step = table(dir, window_ids(&steps, size))?;
+    let numbers = table(dir, episode_numbers(episodes))?;
+    let of_episode = window_ids(&numbers, size);
+    let of_step = window_ids(&table(dir, episode_numbers(&steps))?, size);
     let ending = table(dir, episodes.column("ending").and_then(|c| c.str()))?;
-    let numbers = table(dir, episodes.column("episode").and_then(|c| c.cast(&DataType::UInt32)))?;
-    let numbers = table(dir, numbers.u32())?;
     let short_share = table(dir, f64_col(episodes, "short_share"))?;
     let abs_steer = table(dir, f64_col(&steps, "steer"))?.apply_values(f64::abs);
     let [lambda, eta, entropy] = ["lambda", "eta", "weight_entropy"].map(|c| f64_col(&steps, c));
