@@ -4,7 +4,9 @@
 //! switched and where the ego collided) and the events (policy switches, the collision, the
 //! ending, and a note when the episode never switched policy).
 
-use rerun::{BarChart, Color, LineStrips2D, Points2D, RecordingStream, Scalars, TextLog};
+use re_sdk::RecordingStream;
+use re_sdk_types::archetypes::{BarChart, LineStrips2D, Points2D, Scalars, TextLog};
+use re_sdk_types::components::Color;
 
 use crate::agent::offline::LossTrace;
 use crate::agent::{PolicyStep, StepTrace};
@@ -93,8 +95,8 @@ impl Columns {
 }
 
 /// The timelines of `steps[i]` for each i of `rows`.
-fn time_columns(steps: &[StepRecord], rows: &[usize], episode: Option<u32>) -> Vec<rerun::log::TimeColumn> {
-    use rerun::log::TimeColumn;
+fn time_columns(steps: &[StepRecord], rows: &[usize], episode: Option<u32>) -> Vec<re_sdk::log::TimeColumn> {
+    use re_sdk::log::TimeColumn;
     let mut times = vec![
         TimeColumn::new_sequence("step", rows.iter().map(|i| steps[*i].step as i64)),
         TimeColumn::new_sequence("run_step", rows.iter().map(|i| steps[*i].run_step as i64)),
@@ -133,7 +135,7 @@ pub fn log_episode(rec: &RecordingStream, episode: u32, steps: &[StepRecord], li
         rec.set_duration_secs("sim_time", s.time);
         if i == 0 {
             // A live recording runs on into the next episode: its markers start afresh.
-            rec.log("scene/markers", &rerun::Clear::recursive()).map_err(rr)?;
+            rec.log("scene/markers", &re_sdk_types::archetypes::Clear::recursive()).map_err(rr)?;
         }
         cols.push("reward/step", i, s.reward);
         cols.push("reward/cumulative", i, s.cumulative);
@@ -178,8 +180,11 @@ pub fn log_episode(rec: &RecordingStream, episode: u32, steps: &[StepRecord], li
                     t.fear,
                     t.gate
                 );
-                rec.log("events/policy_switch", &TextLog::new(text).with_level(rerun::TextLogLevel::INFO))
-                    .map_err(rr)?;
+                rec.log(
+                    "events/policy_switch",
+                    &TextLog::new(text).with_level(re_sdk_types::components::TextLogLevel::INFO),
+                )
+                .map_err(rr)?;
                 switches.push(here);
                 switch_labels.push(format!("→ {}", policy_name(long)));
                 let marks = Points2D::new(switches.clone())
@@ -230,7 +235,11 @@ pub fn log_episode(rec: &RecordingStream, episode: u32, steps: &[StepRecord], li
             if e == Ending::Collision {
                 let text =
                     format!("collision at step {} ({:.1}, {:.1}) at {:.1} m/s", s.step, s.ego.x, s.ego.y, s.speed);
-                rec.log("events/collision", &TextLog::new(text).with_level(rerun::TextLogLevel::ERROR)).map_err(rr)?;
+                rec.log(
+                    "events/collision",
+                    &TextLog::new(text).with_level(re_sdk_types::components::TextLogLevel::ERROR),
+                )
+                .map_err(rr)?;
                 let mark = Points2D::new([here])
                     .with_radii([4.0])
                     .with_colors([Color::from_rgb(255, 0, 0)])
@@ -243,7 +252,8 @@ pub fn log_episode(rec: &RecordingStream, episode: u32, steps: &[StepRecord], li
                     policy_name(long),
                     s.step
                 );
-                rec.log("events/note", &TextLog::new(text).with_level(rerun::TextLogLevel::WARN)).map_err(rr)?;
+                rec.log("events/note", &TextLog::new(text).with_level(re_sdk_types::components::TextLogLevel::WARN))
+                    .map_err(rr)?;
             }
             rec.log("events/ending", &TextLog::new(format!("episode {episode}: {}", e.as_str()))).map_err(rr)?;
         }

@@ -7,13 +7,13 @@
 use std::sync::Arc;
 use std::time::Duration;
 
-use rerun::blueprint::components::{PanelState, PlayState};
-use rerun::blueprint::{
+use re_sdk::blueprint::components::{PanelState, PlayState};
+use re_sdk::blueprint::{
     BarChartView, Blueprint, BlueprintPanel, ContainerLike, Horizontal, SelectionPanel, Spatial2DView, TextLogView,
     TimePanel, TimeSeriesView, Vertical,
 };
-use rerun::log::LogMsg;
-use rerun::sink::{LogSink, SinkFlushError};
+use re_sdk::log::LogMsg;
+use re_sdk::sink::{LogSink, SinkFlushError};
 
 use crate::env::network::Network;
 
@@ -128,12 +128,12 @@ impl SceneSink {
     /// For the blueprint message of the view named `SCENE_VIEW` (entity `view/<id>`), the
     /// message setting that view's `VisualBounds2D` to the window.
     fn bounds_msg(&self, msg: &LogMsg) -> Option<LogMsg> {
-        use rerun::blueprint::components::VisualBounds2D as Bounds;
+        use re_sdk::blueprint::components::VisualBounds2D as Bounds;
         let LogMsg::ArrowMsg(store, arrow) = msg else { return None };
         if store.is_recording() {
             return None;
         }
-        let chunk = rerun::log::Chunk::from_arrow_msg(arrow).ok()?;
+        let chunk = re_sdk::log::Chunk::from_arrow_msg(arrow).ok()?;
         let view = chunk.entity_path().to_string();
         let parts: Vec<&str> = view.trim_start_matches('/').split('/').collect();
         let named = parts.len() == 2
@@ -147,12 +147,14 @@ impl SceneSink {
             return None;
         }
         let [x0, x1, y0, y1] = self.window;
-        let bounds = rerun::external::re_sdk_types::blueprint::archetypes::VisualBounds2D::new(Bounds(
-            rerun::datatypes::Range2D { x_range: [x0, x1].into(), y_range: [y0, y1].into() },
-        ));
-        let time = rerun::TimePoint::default().with(rerun::Timeline::new_sequence("blueprint"), 0);
-        let chunk = rerun::log::Chunk::builder(format!("{view}/VisualBounds2D"))
-            .with_archetype(rerun::log::RowId::new(), time, &bounds)
+        let bounds =
+            re_sdk_types::blueprint::archetypes::VisualBounds2D::new(Bounds(re_sdk_types::datatypes::Range2D {
+                x_range: [x0, x1].into(),
+                y_range: [y0, y1].into(),
+            }));
+        let time = re_sdk::TimePoint::default().with(re_sdk::Timeline::new_sequence("blueprint"), 0);
+        let chunk = re_sdk::log::Chunk::builder(format!("{view}/VisualBounds2D"))
+            .with_archetype(re_sdk::log::RowId::new(), time, &bounds)
             .build()
             .ok()?;
         Some(LogMsg::ArrowMsg(store.clone(), chunk.to_arrow_msg().ok()?))

@@ -16,8 +16,10 @@ pub(crate) mod layout;
 use std::path::Path;
 use std::sync::Arc;
 
-use rerun::blueprint::BlueprintActivation;
-use rerun::{Color, LineStrips2D, RecordingStream, SeriesLines};
+use re_sdk::blueprint::BlueprintActivation;
+use re_sdk::RecordingStream;
+use re_sdk_types::archetypes::{LineStrips2D, SeriesLines};
+use re_sdk_types::components::Color;
 use serde::{Deserialize, Serialize};
 
 use crate::agent::offline::LossTrace;
@@ -74,14 +76,14 @@ pub struct TraceTargets {
 /// The live recording, opened at the end of the run's first episode (so its scene window
 /// includes the ego's path).
 struct Live {
-    uri: rerun::external::re_uri::ProxyUri,
+    uri: re_sdk::external::re_uri::ProxyUri,
     rec: Option<RecordingStream>,
 }
 
 /// Keeps the recordings out of the training loop: an `Observer` feeds it steps, losses and
 /// episode endings.
 pub struct TraceWriter {
-    file: Option<Arc<rerun::sink::FileSink>>,
+    file: Option<Arc<re_sdk::sink::FileSink>>,
     live: Option<Live>,
     cfg: TraceConfig,
     meta: RecordingMeta,
@@ -114,8 +116,8 @@ fn open_recording(
     timeline: &str,
     make_active: bool,
 ) -> Result<RecordingStream> {
-    let app = rerun::external::re_log_types::ApplicationId::new_or_unknown(meta.app.clone());
-    let builder = rerun::RecordingStreamBuilder::new(app).recording_name(name);
+    let app = re_sdk::external::re_log_types::ApplicationId::new_or_unknown(meta.app.clone());
+    let builder = re_sdk::RecordingStreamBuilder::new(app).recording_name(name);
     let (_, store_info, recording_info, batcher, hooks, _) = builder.into_args();
     let rec = RecordingStream::new(store_info, recording_info, batcher, hooks, Box::new(sink)).map_err(rr)?;
     layout::blueprint(timeline).send(&rec, BlueprintActivation { make_active, make_default: true }).map_err(rr)?;
@@ -125,9 +127,10 @@ fn open_recording(
         rec.log_static(*path, &SeriesLines::new().with_names([*name]).with_colors([Color::from_rgb(*r, *g, *b)]))
             .map_err(rr)?;
     }
-    let mut props = rerun::AnyValues::default();
+    let mut props = re_sdk_types::AnyValues::default();
     for (k, v) in &meta.properties {
-        props = props.with_component::<rerun::components::Text>(*k, [rerun::components::Text::from(v.as_str())]);
+        props = props
+            .with_component::<re_sdk_types::components::Text>(*k, [re_sdk_types::components::Text::from(v.as_str())]);
     }
     rec.send_property("brainsad", &props).map_err(rr)?;
     Ok(rec)
@@ -152,12 +155,12 @@ impl TraceWriter {
             .collect();
         let window = layout::focus_window(net);
         let file = match &targets.file {
-            Some(p) => Some(Arc::new(rerun::sink::FileSink::new(p).map_err(|e| Error::trace(Some(p), e))?)),
+            Some(p) => Some(Arc::new(re_sdk::sink::FileSink::new(p).map_err(|e| Error::trace(Some(p), e))?)),
             None => None,
         };
         let live = match &targets.live {
             Some(url) => {
-                let rerun::external::re_uri::RedapUri::Proxy(uri) = url
+                let re_sdk::external::re_uri::RedapUri::Proxy(uri) = url
                     .parse()
                     .map_err(|e| Error::Usage(format!("--live {url}: {e} (expected e.g. {DEFAULT_LIVE_URL})")))?
                 else {
@@ -271,7 +274,7 @@ impl TraceWriter {
             let started = std::time::Instant::now();
             if live.rec.is_none() {
                 let sink = SceneSink {
-                    inner: Arc::new(rerun::sink::GrpcSink::new(live.uri.clone())),
+                    inner: Arc::new(re_sdk::sink::GrpcSink::new(live.uri.clone())),
                     window: layout::include(self.window, &path),
                 };
                 live.rec = Some(open_recording(
@@ -297,16 +300,22 @@ impl TraceWriter {
         let sink = SceneSink { inner: Arc::new(Shared(file)), window: layout::include(self.window, &path) };
         let rec = open_recording(name, sink, &self.lanes, &self.meta, "step", false)?;
         let switches = log_episode(&rec, episode, &steps, false)?;
-        let facts = rerun::AnyValues::default()
-            .with_component::<rerun::components::Text>("episode", [rerun::components::Text::from(episode.to_string())])
-            .with_component::<rerun::components::Text>("ending", [rerun::components::Text::from(ending.as_str())])
-            .with_component::<rerun::components::Text>(
-                "steps",
-                [rerun::components::Text::from(steps.len().to_string())],
+        let facts = re_sdk_types::AnyValues::default()
+            .with_component::<re_sdk_types::components::Text>(
+                "episode",
+                [re_sdk_types::components::Text::from(episode.to_string())],
             )
-            .with_component::<rerun::components::Text>(
+            .with_component::<re_sdk_types::components::Text>(
+                "ending",
+                [re_sdk_types::components::Text::from(ending.as_str())],
+            )
+            .with_component::<re_sdk_types::components::Text>(
+                "steps",
+                [re_sdk_types::components::Text::from(steps.len().to_string())],
+            )
+            .with_component::<re_sdk_types::components::Text>(
                 "policy_switches",
-                [rerun::components::Text::from(switches.to_string())],
+                [re_sdk_types::components::Text::from(switches.to_string())],
             );
         rec.send_property("episode", &facts).map_err(rr)?;
         rec.flush_blocking().map_err(rr)
@@ -344,8 +353,8 @@ pub struct RecordingSummary {
 }
 
 /// The strings of a (list of) string array(s).
-pub(crate) fn strings(a: &dyn rerun::external::arrow::array::Array) -> Vec<String> {
-    use rerun::external::arrow::array::{ListArray, StringArray};
+pub(crate) fn strings(a: &dyn re_sdk::external::arrow::array::Array) -> Vec<String> {
+    use re_sdk::external::arrow::array::{ListArray, StringArray};
     if let Some(s) = a.as_any().downcast_ref::<StringArray>() {
         return s.iter().flatten().map(str::to_string).collect();
     }
@@ -357,13 +366,13 @@ pub(crate) fn strings(a: &dyn rerun::external::arrow::array::Array) -> Vec<Strin
 
 /// Reads a .rrd back with the rerun crates: its recordings in file order (blueprints left out).
 pub fn recordings(path: &Path) -> Result<Vec<RecordingSummary>> {
-    use rerun::external::re_log_encoding::DecoderApp;
+    use re_sdk::external::re_log_encoding::DecoderApp;
     let f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
     let mut order: Vec<String> = Vec::new();
     let mut out: std::collections::HashMap<String, RecordingSummary> = Default::default();
     for msg in DecoderApp::decode_lazy(std::io::BufReader::new(f)) {
         let msg = msg.map_err(|e| Error::trace(Some(path), e))?;
-        let rerun::log::LogMsg::ArrowMsg(store, arrow) = msg else { continue };
+        let re_sdk::log::LogMsg::ArrowMsg(store, arrow) = msg else { continue };
         if !store.is_recording() {
             continue;
         }
@@ -372,7 +381,7 @@ pub fn recordings(path: &Path) -> Result<Vec<RecordingSummary>> {
             order.push(key.clone());
         }
         let r = out.entry(key).or_default();
-        let chunk = rerun::log::Chunk::from_arrow_msg(&arrow).map_err(|e| Error::trace(Some(path), e))?;
+        let chunk = re_sdk::log::Chunk::from_arrow_msg(&arrow).map_err(|e| Error::trace(Some(path), e))?;
         let entity = chunk.entity_path().to_string();
         if let Some(group) = entity.strip_prefix("/__properties") {
             for d in chunk.component_descriptors() {
@@ -402,14 +411,14 @@ pub fn recordings(path: &Path) -> Result<Vec<RecordingSummary>> {
 /// The entity paths of a .rrd's blueprints (the layout sent with each recording), e.g.
 /// `/viewport`, `/view/<id>/VisualBounds2D`.
 pub fn blueprint_paths(path: &Path) -> Result<std::collections::BTreeSet<String>> {
-    use rerun::external::re_log_encoding::DecoderApp;
+    use re_sdk::external::re_log_encoding::DecoderApp;
     let f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
     let mut out = std::collections::BTreeSet::new();
     for msg in DecoderApp::decode_lazy(std::io::BufReader::new(f)) {
         let msg = msg.map_err(|e| Error::trace(Some(path), e))?;
-        if let rerun::log::LogMsg::ArrowMsg(store, arrow) = msg {
+        if let re_sdk::log::LogMsg::ArrowMsg(store, arrow) = msg {
             if !store.is_recording() {
-                let chunk = rerun::log::Chunk::from_arrow_msg(&arrow).map_err(|e| Error::trace(Some(path), e))?;
+                let chunk = re_sdk::log::Chunk::from_arrow_msg(&arrow).map_err(|e| Error::trace(Some(path), e))?;
                 out.insert(chunk.entity_path().to_string());
             }
         }
