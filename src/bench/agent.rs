@@ -38,11 +38,6 @@ fn time<F: FnMut() -> Result<()>>(reps: usize, mut f: F) -> Result<f64> {
     Ok(t[t.len() / 2])
 }
 
-/// FLOPs of an MLP forward on `rows` inputs: 2 * rows * sum(in * out).
-fn mlp_flops(rows: usize, sizes: &[usize]) -> f64 {
-    2.0 * rows as f64 * sizes.windows(2).map(|w| (w[0] * w[1]) as f64).sum::<f64>()
-}
-
 fn random_observation(rng: &mut Rng) -> Observation {
     let mut state = [0f32; OBS_DIM];
     for v in state.iter_mut() {
@@ -71,13 +66,7 @@ pub fn run(args: &BenchAgentOptions) -> Result<()> {
     );
 
     // The plain matmul, for the machine's attainable GFLOP/s.
-    let a = Tensor::randn(0f32, 1.0, (1024, 1024), &dev)?;
-    let b = Tensor::randn(0f32, 1.0, (1024, 1024), &dev)?;
-    let mm = time(args.reps.min(10), || {
-        a.matmul(&b)?.sum_all()?.to_scalar::<f32>()?;
-        Ok(())
-    })?;
-    let peak = 2.0 * 1024f64.powi(3) / mm / 1e9;
+    let (mm, peak) = super::flops::plain_matmul(args.reps.min(10))?;
     println!("  plain 1024^3 matmul:           {:8.2} ms   {:6.1} GFLOP/s", mm * 1e3, peak);
 
     let mut agent = Agent::new(cfg.clone(), 1)?;
@@ -120,8 +109,7 @@ pub fn run(args: &BenchAgentOptions) -> Result<()> {
     })?;
     let cands = Tensor::rand(-0.9f32, 0.9, (n, ACTION_DIM), &dev)?;
     let imagine = time(args.reps, || Ok(agent.imagine(&s, &cands).map(|_| ())?))?;
-    let im_flops = l as f64 * mlp_flops(k * n, &[OBS_DIM + ACTION_DIM, h, h, 2 * OBS_DIM + 1])
-        + (l - 1) as f64 * mlp_flops(k * n, &[OBS_DIM, h, h, 2 * ACTION_DIM]);
+    let im_flops = super::flops::StepFlops::of(&cfg).imagination;
     let s_rep = st.broadcast_as((n, OBS_DIM))?.contiguous()?;
     let critics = time(args.reps, || {
         agent.long.reward_critics.mean_q(&s_rep, &cands)?.sum_all()?.to_scalar::<f32>()?;

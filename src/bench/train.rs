@@ -2,7 +2,8 @@
 //! recording, the same code a sweep runs) with the per-step time of each phase (src/profile.rs):
 //! the agent's parts, the environment, each writer; the remainder of the training round's wall
 //! time that no phase accounts for; the whole process's wall time; steps per second; and the
-//! projected wall time of a 150-episode run and of experiments/ablations.yaml at -j 1 and -j N.
+//! projected wall time of a 150-episode run and of experiments/ablations.yaml at -j 1 and -j N;
+//! and the step's compute floor at the machine's plain matmul rate ([`super::flops`]).
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -164,6 +165,12 @@ pub fn run(args: &BenchTrainOptions, sumo_flag: Option<&Path>) -> Result<()> {
     let name = args.project.display();
     println!("{} ({name})", projection(&prof, spe, planned, jobs));
     println!("(150-episode runs average fewer steps an episode than the first few: the learning benchmark's FULL runs on A averaged about 150; at that rate: {})", projection(&prof, 150.0, planned, jobs));
+    // The step's compute floor: its matmuls at the rate of a plain one, measured now (after the
+    // run, so the two do not share the cores), plus this run's SUMO and TraCI.
+    let (_, gflops) = super::flops::plain_matmul(10)?;
+    let env_ms = 1000.0 * (prof.profile.seconds(Phase::Environment) + prof.profile.seconds(Phase::Reset))
+        / prof.steps.max(1) as f64;
+    println!("\n{}", super::flops::floor_text(&super::flops::StepFlops::of(&run.agent), gflops, env_ms));
     if args.keep.is_none() {
         let _ = std::fs::remove_dir_all(&base);
     } else {
