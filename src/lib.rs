@@ -15,7 +15,7 @@
 //!   metrics, Rerun recording and provenance; a finished run read back once
 //!   (`experiment::finished::FinishedRun`) for the report and `bench learning`.
 //! - [`report`]: the paper's Tables 1-5 and the training curves from a spec's finished runs.
-//! - `bench`: `brainsad bench env | agent | learning | train`.
+//! - `bench`: `brainsad bench env | agent | learning | train`, and a step's FLOP count.
 //! - [`cli`]: the command line: clap's raw flags resolved into the library's option structs
 //!   (the only module that knows clap), and the only place that sets process-wide state.
 //! - [`profile`] (time per phase), [`rng`] (the seeded generator), [`error`].

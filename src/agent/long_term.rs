@@ -151,13 +151,15 @@ impl LongTermPolicy {
     ) -> Result<CandidateValues> {
         let n = candidates.dim(0)?;
         let m = states.len() / OBS_DIM;
-        let s_rep = repeat_rows(&state_rows(states)?, n / m)?;
-        let members = self.reward_critics.q_infer(&s_rep, candidates)?;
+        let st = state_rows(states)?;
+        let members = self.reward_critics.q_infer_at_states(&st, candidates, n / m)?;
         let q_r: Vec<f64> = vec_of(&members.mean(0)?)?.into_iter().map(f64::from).collect();
         let first: Vec<Vec<f32>> = members.narrow(1, 0, n / m)?.to_vec2()?;
         let first = first.into_iter().map(|v| v.into_iter().map(f64::from).collect()).collect();
-        let q_c: Vec<f64> =
-            vec_of(&self.cost_critics.mean_q_infer(&s_rep, candidates)?)?.into_iter().map(f64::from).collect();
+        let q_c: Vec<f64> = vec_of(&self.cost_critics.q_infer_at_states(&st, candidates, n / m)?.mean(0)?)?
+            .into_iter()
+            .map(f64::from)
+            .collect();
         let psi: Vec<f64> =
             q_c.iter().zip(fears).map(|(c, f)| fear_cost(*c, *f, cfg.phi, cfg.gamma, sw.fear_in_cost)).collect();
         Ok((q_r, psi, first))

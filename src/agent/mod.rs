@@ -31,6 +31,7 @@ pub mod offline;
 pub(crate) mod params;
 pub(crate) mod posterior;
 pub(crate) mod projection;
+pub(crate) mod shared_state;
 pub(crate) mod short_term;
 pub mod train;
 pub(crate) mod world_model;

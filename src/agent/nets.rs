@@ -12,6 +12,7 @@ use candle_core::{CpuStorage, DType, Device, InplaceOp2, Layout, Result, Tensor,
 
 pub use super::params::Params;
 use super::params::{NetSpec, Vb};
+use super::shared_state;
 use crate::rng::Rng;
 
 /// One layer of M independent linear maps: x [M, B, in] -> x W + b, W [M, in, out], b [M, 1, out].
@@ -68,9 +69,12 @@ impl EnsembleMlp {
     /// each output's bias and ReLU added in place in one pass instead of two new tensors, and
     /// no backprop graph recorded. The values are forward's, bit for bit.
     pub fn infer(&self, x: &Tensor) -> Result<Tensor> {
-        let mut h = x.detach();
+        self.infer_from(0, x.detach())
+    }
+    /// [`EnsembleMlp::infer`] from layer `first` on, `h` being the output of the layer before.
+    fn infer_from(&self, first: usize, mut h: Tensor) -> Result<Tensor> {
         let last = self.layers.len() - 1;
-        for (i, l) in self.layers.iter().enumerate() {
+        for (i, l) in self.layers.iter().enumerate().skip(first) {
             h = h.matmul(&l.w.as_tensor().detach())?;
             h.inplace_op2(&l.b.as_tensor().detach(), &BiasRelu { relu: i < last })?;
         }
@@ -376,6 +380,34 @@ impl Critics {
     pub fn q_infer(&self, s: &Tensor, a: &Tensor) -> Result<Tensor> {
         let x = self.net.spread(&Tensor::cat(&[s, a], D::Minus1)?)?;
         self.net.infer(&x)?.squeeze(D::Minus1)
+    }
+    /// [`Critics::q_infer`] at `states` [M, S], each with `per` candidates of `a` [M * per, A]
+    /// (state-major, the E-step's layout): the same values bit for bit, the first layer's
+    /// states' part computed once per state instead of once per candidate
+    /// ([`super::shared_state`]). [N_q, M * per].
+    pub fn q_infer_at_states(&self, states: &Tensor, a: &Tensor, per: usize) -> Result<Tensor> {
+        let l0 = &self.net.layers[0];
+        let (members, width, hidden) = l0.w.dims3()?;
+        let ((m, s_dim), (_, a_dim)) = (states.dims2()?, a.dims2()?);
+        if width != s_dim + a_dim {
+            candle_core::bail!("critics take {width} inputs, not {s_dim} + {a_dim}");
+        }
+        let d = shared_state::Dims { members, states: m, per, s_dim, a_dim, hidden };
+        let first = shared_state::layer(
+            &vec_of(states)?,
+            &vec_of(a)?,
+            &vec_of(l0.w.as_tensor())?,
+            &vec_of(l0.b.as_tensor())?,
+            d,
+            self.net.layers.len() > 1,
+        );
+        match first {
+            Some(h) => {
+                let h = Tensor::from_vec(h, (members, m * per, hidden), states.device())?;
+                self.net.infer_from(1, h)?.squeeze(D::Minus1)
+            }
+            None => self.q_infer(&repeat_rows(states, per)?, a),
+        }
     }
 }
 

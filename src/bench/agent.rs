@@ -110,10 +110,26 @@ pub fn run(args: &BenchAgentOptions) -> Result<()> {
     let cands = Tensor::rand(-0.9f32, 0.9, (n, ACTION_DIM), &dev)?;
     let imagine = time(args.reps, || Ok(agent.imagine(&s, &cands).map(|_| ())?))?;
     let im_flops = super::flops::StepFlops::of(&cfg).imagination;
-    let s_rep = st.broadcast_as((n, OBS_DIM))?.contiguous()?;
+    // The E-step's critics as a learning step runs them: the current state and `online_batch`
+    // buffer states, N_c candidates each, through the reward and cost ensembles. Timed both ways
+    // in this run: the first layer at shared states (what runs, `agent::shared_state`) and on
+    // every candidate's repeated row (the plain layer, the same values).
+    let states = 1 + cfg.online_batch;
+    let e_states: Vec<f32> = (0..states).flat_map(|_| random_observation(&mut rng).state).collect();
+    let e_states = Tensor::from_vec(e_states, (states, OBS_DIM), &dev)?;
+    let e_cands = Tensor::rand(-0.9f32, 0.9, (states * n, ACTION_DIM), &dev)?;
+    let e_rep = crate::agent::nets::repeat_rows(&e_states, n)?;
+    let pair = [&agent.long.reward_critics, &agent.long.cost_critics];
     let critics = time(args.reps, || {
-        agent.long.reward_critics.mean_q(&s_rep, &cands)?.sum_all()?.to_scalar::<f32>()?;
-        agent.long.cost_critics.mean_q(&s_rep, &cands)?.sum_all()?.to_scalar::<f32>()?;
+        for c in pair {
+            c.q_infer_at_states(&e_states, &e_cands, n)?.sum_all()?.to_scalar::<f32>()?;
+        }
+        Ok(())
+    })?;
+    let critics_plain = time(args.reps, || {
+        for c in pair {
+            c.q_infer(&e_rep, &e_cands)?.sum_all()?.to_scalar::<f32>()?;
+        }
         Ok(())
     })?;
     let q: Vec<f64> = (0..n).map(|i| (i as f64 * 0.37).sin()).collect();
@@ -152,7 +168,18 @@ pub fn run(args: &BenchAgentOptions) -> Result<()> {
         gflops,
         100.0 * gflops / peak
     );
-    println!("    reward + cost critics:       {:8.2} ms", critics * 1e3);
+    println!(
+        "    {:<29}{:8.2} ms   (each state's row repeated per candidate: {:.2} ms, {:.2}x; {})",
+        format!("E-step critics ({states} x {n}):"),
+        critics * 1e3,
+        critics_plain * 1e3,
+        critics_plain / critics,
+        if crate::agent::shared_state::available() {
+            "first layer at shared states"
+        } else {
+            "no FMA: the plain layer both times"
+        }
+    );
     println!("    posterior (psi, eta, w):     {:8.2} ms", posterior * 1e3);
     println!("    M-step (eq 11, one step):    {:8.2} ms", mstep * 1e3);
 

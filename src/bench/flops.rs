@@ -27,6 +27,18 @@ fn trained(rows: usize, sizes: &[usize]) -> f64 {
     3.0 * mlp(rows, sizes)
 }
 
+/// One critic on `states` x `per` candidates, the first layer at shared states when `shared`:
+/// 2 * (states * S + states * per * A) * hidden for it, the other layers on every row.
+fn critic_at_states(states: usize, per: usize, sizes: &[usize; 4], shared: bool) -> f64 {
+    let rows = states * per;
+    if !shared {
+        return mlp(rows, sizes);
+    }
+    let s = OBS_DIM;
+    let a = sizes[0] - s;
+    2.0 * (states * s + rows * a) as f64 * sizes[1] as f64 + mlp(rows, &sizes[1..])
+}
+
 /// The networks' layer widths (src/agent/nets.rs's specs).
 struct Shapes {
     model: [usize; 4],
@@ -68,7 +80,16 @@ pub struct StepFlops {
 }
 
 impl StepFlops {
+    /// The count for the computation this machine runs: the E-step's critics with their first
+    /// layer at shared states where `agent::shared_state` runs (x86-64 with FMA).
     pub fn of(cfg: &AgentConfig) -> Self {
+        Self::with_shared_states(cfg, crate::agent::shared_state::available())
+    }
+
+    /// The count with the E-step critics' first layer at shared states (`shared`: the states'
+    /// part once per state, each candidate's action terms after it) or on every candidate's
+    /// repeated row.
+    pub fn with_shared_states(cfg: &AgentConfig, shared: bool) -> Self {
         let sh = Shapes::of(cfg);
         let (k, n, l, q, b) = (cfg.ensemble_size, cfg.candidates, cfg.horizon, cfg.critics, cfg.batch_size);
         let states = 1 + cfg.online_batch;
@@ -82,7 +103,7 @@ impl StepFlops {
         StepFlops {
             imagination,
             candidates: mlp(states, &sh.actor),
-            critics: 2.0 * q as f64 * mlp(states * n, &sh.critic),
+            critics: 2.0 * q as f64 * critic_at_states(states, n, &sh.critic, shared),
             m_step: trained(states, &sh.actor) + mlp(states, &sh.actor),
             offline_update: model + long + short,
             offline_every: cfg.offline_every.max(1),
@@ -160,7 +181,7 @@ mod tests {
         // A row's forward: model 2*(31*256 + 256*256 + 256*59) = 2*88,576 = 177,152; actor
         // 2*(29*256 + 65,536 + 256*4) = 147,968; critic 2*(31*256 + 65,536 + 256) = 147,456;
         // short actor 2*(29*256 + 65,536 + 256*2) = 146,944.
-        let f = StepFlops::of(&AgentConfig::default());
+        let f = StepFlops::with_shared_states(&AgentConfig::default(), false);
         // Imagination: 5 model steps on 160 rows + 4 actor calls on 160 rows
         // = 5*160*177,152 + 4*160*147,968 = 141,721,600 + 94,699,520 = 236,421,120.
         assert_eq!(f.imagination, 236_421_120.0);
@@ -180,9 +201,20 @@ mod tests {
     }
 
     #[test]
+    fn shared_states_take_the_critics_first_layer_down_to_the_states_and_the_actions() {
+        // Per critic, the first layer on 544 repeated rows: 2*544*31*256 = 8,634,368; at
+        // shared states 2*(17*29 + 544*2)*256 = 2*1,581*256 = 809,472. Four critics:
+        // 4*(8,634,368 - 809,472) = 31,299,584 fewer, so 320,864,256 - 31,299,584 =
+        // 289,564,672, and the step 669.916 - 31.300 = 638.617 MFLOP.
+        let f = StepFlops::with_shared_states(&AgentConfig::default(), true);
+        assert_eq!(f.critics, 289_564_672.0);
+        assert!((f.per_step() / 1e6 - 638.617).abs() < 1e-3, "{}", f.per_step());
+    }
+
+    #[test]
     fn the_floor_adds_the_environment_to_the_matmuls_at_the_rate() {
         // 669.9 MFLOP at 83.0 GFLOP/s = 8.07 ms; with 0.88 ms of SUMO, 8.95 ms.
-        let f = StepFlops::of(&AgentConfig::default());
+        let f = StepFlops::with_shared_states(&AgentConfig::default(), false);
         let t = floor_text(&f, 83.0, 0.88);
         assert!(t.contains("669.9 MFLOP a step in all"), "{t}");
         assert!(t.contains("alone take 8.07 ms") && t.contains("faster than 8.95 ms"), "{t}");
