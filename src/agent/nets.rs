@@ -388,11 +388,14 @@ impl Critics {
     pub fn q_infer_at_states(&self, states: &Tensor, a: &Tensor, per: usize) -> Result<Tensor> {
         let l0 = &self.net.layers[0];
         let (members, width, hidden) = l0.w.dims3()?;
-        let ((m, s_dim), (_, a_dim)) = (states.dims2()?, a.dims2()?);
-        if width != s_dim + a_dim {
-            candle_core::bail!("critics take {width} inputs, not {s_dim} + {a_dim}");
+        let ((m, s_dim), (rows, a_dim)) = (states.dims2()?, a.dims2()?);
+        if width != s_dim + a_dim || rows != m * per {
+            candle_core::bail!("critics at states: {m} states x {per} candidates, {s_dim} + {a_dim} inputs, against {rows} candidate rows and {width} inputs");
         }
         let d = shared_state::Dims { members, states: m, per, s_dim, a_dim, hidden };
+        if !states.device().is_cpu() || !shared_state::applies(d) {
+            return self.q_infer(&repeat_rows(states, per)?, a);
+        }
         let first = shared_state::layer(
             &vec_of(states)?,
             &vec_of(a)?,

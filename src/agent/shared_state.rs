@@ -11,9 +11,11 @@
 //! per output, start it at zero, add the products one input at a time in input order with a
 //! fused multiply-add, and write it out times 1; this module adds the same products in the
 //! same order with the same instruction, and then the bias and ReLU as `EnsembleMlp::infer`
-//! does. Test: `the_shared_state_layer_is_the_plain_layer_bit_for_bit`. Where gemm would run
-//! another kernel (no FMA, or another architecture) [`available`] is false and the caller
-//! runs the plain layer on repeated rows.
+//! does. Test: `the_shared_state_layer_is_the_plain_layer_bit_for_bit`. Where the plain layer
+//! would add in another order, [`layer`] returns `None` and the caller runs the plain layer on
+//! repeated rows: without FMA or off x86-64 (gemm's other kernels), under the `mkl` feature
+//! (MKL's sgemm), and for a width-1 layer or a single row (gemm's horizontal and gemv kernels
+//! split a sum across SIMD lanes).
 
 /// The shapes: `members` maps, `states` states of width `s_dim`, `per` candidates each of width
 /// `a_dim`, `hidden` outputs.
@@ -27,11 +29,13 @@ pub struct Dims {
     pub hidden: usize,
 }
 
-/// Whether this machine runs gemm's FMA kernels, whose order [`layer`] reproduces.
+/// Whether candle's CPU matmuls here are gemm's FMA kernels, whose order [`layer`] reproduces.
 pub fn available() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
-        std::arch::is_x86_feature_detected!("fma") && std::arch::is_x86_feature_detected!("avx2")
+        !cfg!(feature = "mkl")
+            && std::arch::is_x86_feature_detected!("fma")
+            && std::arch::is_x86_feature_detected!("avx2")
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
@@ -42,27 +46,42 @@ pub fn available() -> bool {
 /// The first layer of `d.members` maps at `states` [states, s_dim] and `actions`
 /// [states * per, a_dim] (state-major): weights `w` [members, s_dim + a_dim, hidden] (the
 /// states' rows first, as `Tensor::cat(&[s, a])` orders the input), biases `b` [members,
-/// hidden]; the output [members, states * per, hidden], with ReLU when `relu`. `None` when
-/// [`available`] is false.
+/// hidden]; the output [members, states * per, hidden], with ReLU when `relu`. `None` where
+/// the plain layer adds in another order ([`applies`]).
 pub fn layer(states: &[f32], actions: &[f32], w: &[f32], b: &[f32], d: Dims, relu: bool) -> Option<Vec<f32>> {
     assert_eq!(states.len(), d.states * d.s_dim, "states");
     assert_eq!(actions.len(), d.states * d.per * d.a_dim, "actions");
     assert_eq!(w.len(), d.members * (d.s_dim + d.a_dim) * d.hidden, "weights");
     assert_eq!(b.len(), d.members * d.hidden, "biases");
-    if !available() {
+    if !applies(d) {
         return None;
     }
-    let mut out = vec![0f32; d.members * d.states * d.per * d.hidden];
     #[cfg(target_arch = "x86_64")]
-    // SAFETY: `available` checked that the CPU has the features the function is compiled for.
-    unsafe {
-        layer_fma(states, actions, w, b, d, relu, &mut out)
-    };
-    Some(out)
+    {
+        let mut out = vec![0f32; d.members * d.states * d.per * d.hidden];
+        // SAFETY: `applies` checked (`available`) that the CPU has the features the function
+        // is compiled for.
+        unsafe { layer_fma(states, actions, w, b, d, relu, &mut out) };
+        Some(out)
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = relu;
+        None
+    }
 }
 
-/// [`layer`]'s loops, compiled with FMA so that `mul_add` is the fused instruction gemm uses
-/// (and the loops over `hidden` vectorise).
+/// Whether [`layer`] reproduces the plain layer at these shapes: gemm's FMA kernels
+/// ([`available`]), and shapes that take its main kernel, one accumulator per output (at
+/// least 2 outputs and 2 rows: width-1 outputs and single rows go to its horizontal and gemv
+/// kernels; at least 3 inputs: up to 2 go to gevv).
+pub fn applies(d: Dims) -> bool {
+    available() && d.hidden >= 2 && d.states * d.per >= 2 && d.s_dim + d.a_dim >= 3 && d.s_dim > 0
+}
+
+/// [`layer`]'s loops. `mul_add` is a correctly rounded fused multiply-add whatever the target
+/// features (libm's `fmaf` without them); compiled with FMA it is the one instruction, and the
+/// loops over `hidden` vectorise.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 fn layer_fma(states: &[f32], actions: &[f32], w: &[f32], b: &[f32], d: Dims, relu: bool, out: &mut [f32]) {
@@ -184,18 +203,31 @@ mod tests {
 
     #[test]
     fn a_state_s_candidates_differ_only_by_their_actions() {
-        // One member, one state s = (1, 2), two candidates a = 0.5 and -1, hidden 1:
-        // w = (0.1, 0.2 | 0.4), b = 0.05. Shared part 1*0.1 + 2*0.2 = 0.5; candidate 1:
-        // 0.5 + 0.5*0.4 + 0.05 = 0.75; candidate 2: 0.5 - 0.4 + 0.05 = 0.15; without ReLU
-        // a third candidate a = -2 gives 0.5 - 0.8 + 0.05 = -0.25 (with ReLU 0).
+        // One member, one state s = (1, 2), three candidates a = 0.5, -1, -2, two outputs:
+        // w = (0.1, 0.2 | 0.4) for the first, its negation for the second, b = (0.05, 0.05).
+        // First output: shared part 1*0.1 + 2*0.2 = 0.5, then 0.5 + 0.4a + 0.05 = 0.75, 0.15,
+        // -0.25; second: -0.5 - 0.4a + 0.05 = -0.65, -0.05, 0.35. ReLU keeps the positives.
         if !available() {
             return;
         }
-        let d = Dims { members: 1, states: 1, per: 3, s_dim: 2, a_dim: 1, hidden: 1 };
-        let (s, a, w, b) = ([1f32, 2.0], [0.5f32, -1.0, -2.0], [0.1f32, 0.2, 0.4], [0.05f32]);
+        let d = Dims { members: 1, states: 1, per: 3, s_dim: 2, a_dim: 1, hidden: 2 };
+        let (s, a) = ([1f32, 2.0], [0.5f32, -1.0, -2.0]);
+        let (w, b) = ([0.1f32, -0.1, 0.2, -0.2, 0.4, -0.4], [0.05f32, 0.05]);
+        let close = |got: &[f32], want: [f32; 6]| got.iter().zip(want).all(|(x, y)| (x - y).abs() < 1e-6);
         let lin = layer(&s, &a, &w, &b, d, false).unwrap();
-        let want = [0.75f32, 0.15, -0.25];
-        assert!(lin.iter().zip(want).all(|(x, y)| (x - y).abs() < 1e-6), "{lin:?}");
-        assert_eq!(layer(&s, &a, &w, &b, d, true).unwrap()[2], 0.0);
+        assert!(close(&lin, [0.75, -0.65, 0.15, -0.05, -0.25, 0.35]), "{lin:?}");
+        let relu = layer(&s, &a, &w, &b, d, true).unwrap();
+        assert!(close(&relu, [0.75, 0.0, 0.15, 0.0, 0.0, 0.35]), "{relu:?}");
+    }
+
+    #[test]
+    fn shapes_gemm_sums_another_way_are_left_to_the_plain_layer() {
+        // A width-1 layer (gemm's horizontal or gemv kernel) and a single row (gemv) split a
+        // sum across SIMD lanes: no shared-state layer for them.
+        let one_output = Dims { members: 1, states: 4, per: 8, s_dim: 29, a_dim: 2, hidden: 1 };
+        let one_row = Dims { members: 1, states: 1, per: 1, s_dim: 29, a_dim: 2, hidden: 256 };
+        assert!(!applies(one_output) && !applies(one_row));
+        let wide = Dims { members: 1, states: 1, per: 2, s_dim: 29, a_dim: 2, hidden: 256 };
+        assert_eq!(applies(wide), available());
     }
 }

@@ -205,7 +205,7 @@ mod tests {
         // Per critic, the first layer on 544 repeated rows: 2*544*31*256 = 8,634,368; at
         // shared states 2*(17*29 + 544*2)*256 = 2*1,581*256 = 809,472. Four critics:
         // 4*(8,634,368 - 809,472) = 31,299,584 fewer, so 320,864,256 - 31,299,584 =
-        // 289,564,672, and the step 669.916 - 31.300 = 638.617 MFLOP.
+        // 289,564,672, and the step 669.9165 - 31.2996 = 638.6169 MFLOP.
         let f = StepFlops::with_shared_states(&AgentConfig::default(), true);
         assert_eq!(f.critics, 289_564_672.0);
         assert!((f.per_step() / 1e6 - 638.617).abs() < 1e-3, "{}", f.per_step());
