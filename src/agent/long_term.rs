@@ -151,6 +151,9 @@ impl LongTermPolicy {
     ) -> Result<CandidateValues> {
         let n = candidates.dim(0)?;
         let m = states.len() / OBS_DIM;
+        if m == 0 || n % m != 0 {
+            candle_core::bail!("E-step: {n} candidate rows for {m} states (states of {} values)", states.len());
+        }
         let st = state_rows(states)?;
         let members = self.reward_critics.q_infer_at_states(&st, candidates, n / m)?;
         let q_r: Vec<f64> = vec_of(&members.mean(0)?)?.into_iter().map(f64::from).collect();

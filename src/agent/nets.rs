@@ -393,7 +393,7 @@ impl Critics {
             candle_core::bail!("critics at states: {m} states x {per} candidates, {s_dim} + {a_dim} inputs, against {rows} candidate rows and {width} inputs");
         }
         let d = shared_state::Dims { members, states: m, per, s_dim, a_dim, hidden };
-        if !states.device().is_cpu() || !shared_state::applies(d) {
+        if !states.device().is_cpu() || !l0.w.device().is_cpu() || !shared_state::applies(d) {
             return self.q_infer(&repeat_rows(states, per)?, a);
         }
         let first = shared_state::layer(

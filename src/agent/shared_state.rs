@@ -14,8 +14,9 @@
 //! does. Test: `the_shared_state_layer_is_the_plain_layer_bit_for_bit`. Where the plain layer
 //! would add in another order, [`layer`] returns `None` and the caller runs the plain layer on
 //! repeated rows: without FMA or off x86-64 (gemm's other kernels), under the `mkl` feature
-//! (MKL's sgemm), and for a width-1 layer or a single row (gemm's horizontal and gemv kernels
-//! split a sum across SIMD lanes).
+//! (MKL's sgemm), for a width-1 layer or a single row (gemm's horizontal and gemv kernels,
+//! which split a sum across SIMD lanes or start and end it another way), and past 512 inputs
+//! (gemm sums each block of 512 inputs from zero and adds the blocks).
 
 /// The shapes: `members` maps, `states` states of width `s_dim`, `per` candidates each of width
 /// `a_dim`, `hidden` outputs.
@@ -72,12 +73,18 @@ pub fn layer(states: &[f32], actions: &[f32], w: &[f32], b: &[f32], d: Dims, rel
 }
 
 /// Whether [`layer`] reproduces the plain layer at these shapes: gemm's FMA kernels
-/// ([`available`]), and shapes that take its main kernel, one accumulator per output (at
-/// least 2 outputs and 2 rows: width-1 outputs and single rows go to its horizontal and gemv
-/// kernels; at least 3 inputs: up to 2 go to gevv).
+/// ([`available`]), and shapes that take its main kernel, one accumulator per output over
+/// all the inputs (at least 2 outputs and 2 rows: width-1 outputs go to its horizontal kernel,
+/// single rows to gemv, whose first product is a plain multiply; 3 to 512 inputs: up to 2 go
+/// to gevv, and past 512 gemm starts a new sum from zero for each block of 512 inputs).
 pub fn applies(d: Dims) -> bool {
-    available() && d.hidden >= 2 && d.states * d.per >= 2 && d.s_dim + d.a_dim >= 3 && d.s_dim > 0
+    let inputs = d.s_dim + d.a_dim;
+    available() && d.hidden >= 2 && d.states * d.per >= 2 && (3..=MAX_INPUTS).contains(&inputs) && d.s_dim > 0
 }
+
+/// gemm's depth block: at most this many inputs are summed in one accumulator chain
+/// (gemm-common 0.19: its small-matrix path takes `k.min(512)`, its blocked path at least 512).
+const MAX_INPUTS: usize = 512;
 
 /// [`layer`]'s loops. `mul_add` is a correctly rounded fused multiply-add whatever the target
 /// features (libm's `fmaf` without them); compiled with FMA it is the one instruction, and the
@@ -149,12 +156,14 @@ mod tests {
             eprintln!("no FMA here: the plain layer runs instead, nothing to compare");
             return;
         }
-        // The E-step's default shapes (4 critics, 17 states x 32 candidates, S 29, A 2, 256
-        // outputs) and odd ones (a single state, widths off the kernels' 8 and 16 lanes).
+        // The E-step's default shapes (one ensemble of 2 critics, 17 states x 32 candidates,
+        // S 29, A 2, 256 outputs), odd ones (a single state, widths off the kernels' 8 and 16
+        // lanes) and the widest input that is one sum in gemm (512).
         let shapes = [
             Dims { members: 2, states: 17, per: 32, s_dim: 29, a_dim: 2, hidden: 256 },
             Dims { members: 1, states: 1, per: 32, s_dim: 29, a_dim: 2, hidden: 256 },
             Dims { members: 3, states: 5, per: 7, s_dim: 13, a_dim: 3, hidden: 37 },
+            Dims { members: 1, states: 3, per: 4, s_dim: 510, a_dim: 2, hidden: 24 },
         ];
         let mut rng = Rng::new(7);
         for d in shapes {
@@ -213,7 +222,8 @@ mod tests {
         let d = Dims { members: 1, states: 1, per: 3, s_dim: 2, a_dim: 1, hidden: 2 };
         let (s, a) = ([1f32, 2.0], [0.5f32, -1.0, -2.0]);
         let (w, b) = ([0.1f32, -0.1, 0.2, -0.2, 0.4, -0.4], [0.05f32, 0.05]);
-        let close = |got: &[f32], want: [f32; 6]| got.iter().zip(want).all(|(x, y)| (x - y).abs() < 1e-6);
+        let close =
+            |got: &[f32], want: [f32; 6]| got.len() == 6 && got.iter().zip(want).all(|(x, y)| (x - y).abs() < 1e-6);
         let lin = layer(&s, &a, &w, &b, d, false).unwrap();
         assert!(close(&lin, [0.75, -0.65, 0.15, -0.05, -0.25, 0.35]), "{lin:?}");
         let relu = layer(&s, &a, &w, &b, d, true).unwrap();
@@ -222,12 +232,24 @@ mod tests {
 
     #[test]
     fn shapes_gemm_sums_another_way_are_left_to_the_plain_layer() {
-        // A width-1 layer (gemm's horizontal or gemv kernel) and a single row (gemv) split a
-        // sum across SIMD lanes: no shared-state layer for them.
-        let one_output = Dims { members: 1, states: 4, per: 8, s_dim: 29, a_dim: 2, hidden: 1 };
-        let one_row = Dims { members: 1, states: 1, per: 1, s_dim: 29, a_dim: 2, hidden: 256 };
-        assert!(!applies(one_output) && !applies(one_row));
-        let wide = Dims { members: 1, states: 1, per: 2, s_dim: 29, a_dim: 2, hidden: 256 };
-        assert_eq!(applies(wide), available());
+        // A width-1 layer (gemm's horizontal kernel), a single row (gemv), 2 inputs (gevv),
+        // no state inputs and 513 inputs (two depth blocks) sum another way: no shared-state
+        // layer for them.
+        let d = Dims { members: 1, states: 4, per: 8, s_dim: 29, a_dim: 2, hidden: 256 };
+        let others = [
+            Dims { hidden: 1, ..d },
+            Dims { states: 1, per: 1, ..d },
+            Dims { s_dim: 1, a_dim: 1, ..d },
+            Dims { s_dim: 0, a_dim: 3, ..d },
+            Dims { s_dim: 511, a_dim: 2, ..d },
+        ];
+        for o in others {
+            assert!(!applies(o), "{o:?}");
+        }
+        // Two rows, 3 and 512 inputs: the main kernel, where FMA is.
+        for o in [Dims { states: 1, per: 2, ..d }, Dims { s_dim: 1, a_dim: 2, ..d }, Dims { s_dim: 510, a_dim: 2, ..d }]
+        {
+            assert_eq!(applies(o), available(), "{o:?}");
+        }
     }
 }

@@ -177,7 +177,7 @@ pub fn run(args: &BenchAgentOptions) -> Result<()> {
         if crate::agent::shared_state::available() {
             "first layer at shared states"
         } else {
-            "no FMA: the plain layer both times"
+            "the plain layer both times (no FMA here, or the mkl feature)"
         }
     );
     println!("    posterior (psi, eta, w):     {:8.2} ms", posterior * 1e3);
