@@ -19,6 +19,7 @@
 //! Storing the transition and the offline update (eq 16-20) are in [`offline`].
 
 pub(crate) mod adam;
+pub(crate) mod bias_relu;
 pub(crate) mod buffer;
 pub(crate) mod checkpoint;
 pub mod config;

@@ -10,6 +10,7 @@
 
 use candle_core::{CpuStorage, DType, Device, InplaceOp2, Layout, Result, Tensor, Var, D};
 
+use super::bias_relu::{bias_relu, BiasReluInPlace};
 pub use super::params::Params;
 use super::params::{NetSpec, Vb};
 use super::shared_state;
@@ -26,8 +27,10 @@ impl EnsembleLinear {
     pub fn new(vb: &Vb, p: &mut Params) -> Result<Self> {
         Ok(EnsembleLinear { w: vb.var("weight", p)?, b: vb.var("bias", p)? })
     }
-    pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        x.matmul(self.w.as_tensor())?.broadcast_add(self.b.as_tensor())
+    /// x W + b, then max(., 0) when `relu` (one graph node for the bias and the ReLU,
+    /// [`bias_relu`]: candle's `broadcast_add` and `relu`, bit for bit, with a cheaper backward).
+    pub fn forward(&self, x: &Tensor, relu: bool) -> Result<Tensor> {
+        bias_relu(&x.matmul(self.w.as_tensor())?, self.b.as_tensor(), relu)
     }
 }
 
@@ -57,10 +60,7 @@ impl EnsembleMlp {
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
         let mut h = x.clone();
         for (i, l) in self.layers.iter().enumerate() {
-            h = l.forward(&h)?;
-            if i + 1 < self.layers.len() {
-                h = h.relu()?;
-            }
+            h = l.forward(&h, i + 1 < self.layers.len())?;
         }
         Ok(h)
     }
@@ -76,7 +76,7 @@ impl EnsembleMlp {
         let last = self.layers.len() - 1;
         for (i, l) in self.layers.iter().enumerate().skip(first) {
             h = h.matmul(&l.w.as_tensor().detach())?;
-            h.inplace_op2(&l.b.as_tensor().detach(), &BiasRelu { relu: i < last })?;
+            h.inplace_op2(&l.b.as_tensor().detach(), &BiasReluInPlace { relu: i < last })?;
         }
         Ok(h)
     }
@@ -96,39 +96,6 @@ impl EnsembleMlp {
         for (t, s) in self.layers.iter().zip(&src.layers) {
             for (tv, sv) in [(&t.w, &s.w), (&t.b, &s.b)] {
                 tv.as_tensor().inplace_op2(&sv.as_tensor().detach(), &mix)?;
-            }
-        }
-        Ok(())
-    }
-}
-
-/// h [M, B, out] += b [M, 1, out] (h + b, as `broadcast_add`), then max(h, 0) when `relu`
-/// (as `relu`), in place.
-struct BiasRelu {
-    relu: bool,
-}
-
-impl InplaceOp2 for BiasRelu {
-    fn name(&self) -> &'static str {
-        "bias-relu"
-    }
-
-    fn cpu_fwd(&self, h: &mut CpuStorage, hl: &Layout, b: &CpuStorage, bl: &Layout) -> Result<()> {
-        let (CpuStorage::F32(h), CpuStorage::F32(b)) = (h, b) else { candle_core::bail!("bias-relu: f32 only") };
-        let (Some((h0, h1)), Some((b0, b1))) = (hl.contiguous_offsets(), bl.contiguous_offsets()) else {
-            candle_core::bail!("bias-relu: contiguous tensors only")
-        };
-        let (h, b) = (&mut h[h0..h1], &b[b0..b1]);
-        let (m, out) = match (hl.dims(), bl.dims()) {
-            ([m, _, out], [bm, 1, bout]) if m == bm && out == bout => (*m, *out),
-            (hd, bd) => candle_core::bail!("bias-relu: {hd:?} + {bd:?}"),
-        };
-        for (hm, bm) in h.chunks_exact_mut(h.len() / m.max(1)).zip(b.chunks_exact(out)) {
-            for row in hm.chunks_exact_mut(out) {
-                for (x, bias) in row.iter_mut().zip(bm) {
-                    let y = *x + *bias;
-                    *x = if self.relu { y.max(0f32) } else { y };
-                }
             }
         }
         Ok(())
@@ -460,7 +427,7 @@ mod tests {
             InitialWeights::draw(&[NetSpec { name: "l", members: 2, sizes: vec![3, 1] }], &mut rng, &dev).unwrap();
         let l = EnsembleLinear::new(&init.vb().pp("l").pp("l0"), &mut p).unwrap();
         let x = Tensor::from_vec(vec![1f32, 0., 0., 0., 1., 0.], (2, 1, 3), &dev).unwrap();
-        let y = l.forward(&x).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        let y = l.forward(&x, false).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
         let w = l.w.as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap();
         let b = l.b.as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap();
         // Member 0 sees e1: w[0,0,0] + b0; member 1 sees e2: w[1,1,0] + b1.
@@ -556,7 +523,7 @@ mod tests {
         assert_eq!(bits(&a), bits(&b));
         // Some hidden units are cut by the ReLU (negative pre-activations exist), so the test
         // exercises both branches.
-        let h = net.layers[0].forward(&x).unwrap();
+        let h = net.layers[0].forward(&x, false).unwrap();
         assert!(h.flatten_all().unwrap().to_vec1::<f32>().unwrap().iter().any(|v| *v < 0.0));
         assert!(b.sum_all().unwrap().backward().unwrap().get(net.layers[0].w.as_tensor()).is_none());
     }
