@@ -521,6 +521,15 @@ mod tests {
         let (a, b) = (net.forward(&x).unwrap(), net.infer(&x).unwrap());
         assert_eq!(a.dims(), b.dims());
         assert_eq!(bits(&a), bits(&b));
+        // Both are candle's own ops' values (matmul, broadcast_add, relu), not only each other's.
+        let mut plain = x.clone();
+        for (i, l) in net.layers.iter().enumerate() {
+            plain = plain.matmul(l.w.as_tensor()).unwrap().broadcast_add(l.b.as_tensor()).unwrap();
+            if i + 1 < net.layers.len() {
+                plain = plain.relu().unwrap();
+            }
+        }
+        assert_eq!(bits(&a), bits(&plain));
         // Some hidden units are cut by the ReLU (negative pre-activations exist), so the test
         // exercises both branches.
         let h = net.layers[0].forward(&x, false).unwrap();
