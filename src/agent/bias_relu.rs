@@ -57,9 +57,22 @@ fn dims(h: &[usize], b: &[usize]) -> Option<(usize, usize, usize)> {
 /// The contiguous f32 values of a CPU tensor, to read inside `f`.
 fn with_values<R>(t: &Tensor, f: impl FnOnce(&[f32]) -> Result<R>) -> Result<R> {
     let (storage, layout) = t.storage_and_layout();
-    let Storage::Cpu(CpuStorage::F32(v)) = &*storage else { candle_core::bail!("bias-relu: f32 on the CPU only") };
-    let Some((o1, o2)) = layout.contiguous_offsets() else { candle_core::bail!("bias-relu: contiguous tensors only") };
-    f(&v[o1..o2])
+    let Storage::Cpu(s) = &*storage else { candle_core::bail!("bias-relu: CPU tensors only") };
+    f(operand("bias-relu", s, layout)?)
+}
+
+/// The f32 values of a custom op's contiguous CPU operand (`op` names the op in the error).
+pub(crate) fn operand<'a>(op: &str, s: &'a CpuStorage, l: &Layout) -> Result<&'a [f32]> {
+    let CpuStorage::F32(v) = s else { candle_core::bail!("{op}: f32 only") };
+    let Some((o1, o2)) = l.contiguous_offsets() else { candle_core::bail!("{op}: contiguous tensors only") };
+    Ok(&v[o1..o2])
+}
+
+/// [`operand`] for the operand an in-place op writes.
+pub(crate) fn operand_mut<'a>(op: &str, s: &'a mut CpuStorage, l: &Layout) -> Result<&'a mut [f32]> {
+    let CpuStorage::F32(v) = s else { candle_core::bail!("{op}: f32 only") };
+    let Some((o1, o2)) = l.contiguous_offsets() else { candle_core::bail!("{op}: contiguous tensors only") };
+    Ok(&mut v[o1..o2])
 }
 
 struct BiasRelu {
@@ -72,14 +85,10 @@ impl CustomOp2 for BiasRelu {
     }
 
     fn cpu_fwd(&self, h: &CpuStorage, hl: &Layout, b: &CpuStorage, bl: &Layout) -> Result<(CpuStorage, Shape)> {
-        let (CpuStorage::F32(h), CpuStorage::F32(b)) = (h, b) else { candle_core::bail!("bias-relu: f32 only") };
-        let (Some((h0, h1)), Some((b0, b1))) = (hl.contiguous_offsets(), bl.contiguous_offsets()) else {
-            candle_core::bail!("bias-relu: contiguous tensors only")
-        };
+        let (h, b) = (operand(self.name(), h, hl)?, operand(self.name(), b, bl)?);
         let Some((_, rows, out)) = dims(hl.dims(), bl.dims()) else {
             candle_core::bail!("bias-relu: {:?} + {:?}", hl.dims(), bl.dims())
         };
-        let (h, b) = (&h[h0..h1], &b[b0..b1]);
         let mut y = Vec::with_capacity(h.len());
         if rows > 0 && out > 0 {
             for (hm, bm) in h.chunks_exact(rows * out).zip(b.chunks_exact(out)) {
@@ -160,11 +169,7 @@ impl InplaceOp2 for BiasReluInPlace {
     }
 
     fn cpu_fwd(&self, h: &mut CpuStorage, hl: &Layout, b: &CpuStorage, bl: &Layout) -> Result<()> {
-        let (CpuStorage::F32(h), CpuStorage::F32(b)) = (h, b) else { candle_core::bail!("bias-relu: f32 only") };
-        let (Some((h0, h1)), Some((b0, b1))) = (hl.contiguous_offsets(), bl.contiguous_offsets()) else {
-            candle_core::bail!("bias-relu: contiguous tensors only")
-        };
-        let (h, b) = (&mut h[h0..h1], &b[b0..b1]);
+        let (h, b) = (operand_mut(self.name(), h, hl)?, operand(self.name(), b, bl)?);
         let Some((_, rows, out)) = dims(hl.dims(), bl.dims()) else {
             candle_core::bail!("bias-relu: {:?} + {:?}", hl.dims(), bl.dims())
         };

@@ -10,7 +10,7 @@
 
 use candle_core::{CpuStorage, DType, Device, InplaceOp2, Layout, Result, Tensor, Var, D};
 
-use super::bias_relu::{bias_relu, BiasReluInPlace};
+use super::bias_relu::{bias_relu, operand, operand_mut, BiasReluInPlace};
 pub use super::params::Params;
 use super::params::{NetSpec, Vb};
 use super::shared_state;
@@ -114,14 +114,11 @@ impl InplaceOp2 for Polyak {
     }
 
     fn cpu_fwd(&self, t: &mut CpuStorage, tl: &Layout, s: &CpuStorage, sl: &Layout) -> Result<()> {
-        let (CpuStorage::F32(t), CpuStorage::F32(s)) = (t, s) else { candle_core::bail!("polyak: f32 only") };
-        let (Some((t0, t1)), Some((s0, s1))) = (tl.contiguous_offsets(), sl.contiguous_offsets()) else {
-            candle_core::bail!("polyak: contiguous tensors only")
-        };
-        if t1 - t0 != s1 - s0 {
+        let (t, s) = (operand_mut(self.name(), t, tl)?, operand(self.name(), s, sl)?);
+        if t.len() != s.len() {
             candle_core::bail!("polyak: {:?} towards {:?}", tl.dims(), sl.dims());
         }
-        for (t, s) in t[t0..t1].iter_mut().zip(&s[s0..s1]) {
+        for (t, s) in t.iter_mut().zip(s) {
             *t = (*t * self.keep + 0.0) + (*s * self.take + 0.0);
         }
         Ok(())
