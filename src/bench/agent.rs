@@ -10,7 +10,7 @@ use candle_core::{Device, Tensor};
 
 use crate::agent::buffer::{Row, NO_BOUND};
 use crate::agent::config::AgentConfig;
-use crate::agent::posterior::{advantages, fear_cost, fit_eta, posterior_weights};
+use crate::agent::posterior::{advantages, fear_cost, fit_eta_batch, posterior_weights};
 use crate::agent::{Agent, ACTION_DIM};
 use crate::env::observation::{Neighbour, OBS_DIM};
 use crate::env::Observation;
@@ -132,17 +132,21 @@ pub fn run(args: &BenchAgentOptions) -> Result<()> {
         }
         Ok(())
     })?;
-    let q: Vec<f64> = (0..n).map(|i| (i as f64 * 0.37).sin()).collect();
-    let fears: Vec<f64> = (0..n).map(|i| (i as f64 * 0.11).cos().abs()).collect();
+    // The posterior and the M-step at the same states, as the learning step runs them (one
+    // eta shared by the states, `fit_eta_batch`, the default; the M-step over all of them).
+    let q: Vec<f64> = (0..states * n).map(|i| (i as f64 * 0.37).sin()).collect();
+    let fears: Vec<f64> = (0..states * n).map(|i| (i as f64 * 0.11).cos().abs()).collect();
     let posterior = time(args.reps, || {
         let psi: Vec<f64> = q.iter().zip(&fears).map(|(c, f)| fear_cost(*c, *f, 0.5, 0.99, true)).collect();
         let adv = advantages(&q, &psi, 0.3);
-        let eta = fit_eta(&adv, 1.0, 0.1, cfg.eta_steps);
-        std::hint::black_box(posterior_weights(&adv, eta));
+        let per_state: Vec<&[f64]> = adv.chunks(n).collect();
+        let eta = fit_eta_batch(&per_state, 1.0, 0.1, cfg.eta_steps);
+        std::hint::black_box(per_state.iter().flat_map(|a| posterior_weights(a, eta)).collect::<Vec<_>>());
         Ok(())
     })?;
-    let w = posterior_weights(&q, 1.0);
-    let mstep = time(args.reps, || Ok(agent.m_step(&s, &cands, &w, cfg.kl_weight).map(|_| ())?))?;
+    let w: Vec<f64> = q.chunks(n).flat_map(|qs| posterior_weights(qs, 1.0)).collect();
+    let e_state_values = e_states.flatten_all()?.to_vec1::<f32>()?;
+    let mstep = time(args.reps, || Ok(agent.m_step(&e_state_values, &e_cands, &w, cfg.kl_weight).map(|_| ())?))?;
     // The online step timed is the long-term one (candidates, imagination, gate, E-step,
     // M-step, the executed action), the step scripts/bench/torch_agent.py mirrors: the gate's
     // bias is raised so eq (4) always selects it. (Before, the random state's Fear made the gate
@@ -180,8 +184,8 @@ pub fn run(args: &BenchAgentOptions) -> Result<()> {
             "the plain layer both times (no FMA here, or the mkl feature)"
         }
     );
-    println!("    posterior (psi, eta, w):     {:8.2} ms", posterior * 1e3);
-    println!("    M-step (eq 11, one step):    {:8.2} ms", mstep * 1e3);
+    println!("    posterior (psi, eta, w):     {:8.2} ms   ({states} states)", posterior * 1e3);
+    println!("    M-step (eq 11, one step):    {:8.2} ms   ({states} states)", mstep * 1e3);
 
     // The offline update on fixed batches.
     let batches = agent.sample_batches();
