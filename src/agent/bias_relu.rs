@@ -54,11 +54,22 @@ fn dims(h: &[usize], b: &[usize]) -> Option<(usize, usize, usize)> {
     }
 }
 
-/// The contiguous f32 values of a CPU tensor, to read inside `f`.
-fn with_values<R>(t: &Tensor, f: impl FnOnce(&[f32]) -> Result<R>) -> Result<R> {
-    let (storage, layout) = t.storage_and_layout();
-    let Storage::Cpu(s) = &*storage else { candle_core::bail!("bias-relu: CPU tensors only") };
-    f(operand("bias-relu", s, layout)?)
+/// The contiguous f32 values of a CPU tensor's storage.
+fn values<'a>(storage: &'a Storage, layout: &Layout) -> Result<&'a [f32]> {
+    let Storage::Cpu(s) = storage else { candle_core::bail!("bias-relu: CPU tensors only") };
+    operand("bias-relu", s, layout)
+}
+
+/// One output's layer end: x + bias, then max(., 0) when `relu` (candle's `broadcast_add` and
+/// `relu` on one value; also the shared-state layer's, `super::shared_state`).
+#[inline(always)]
+pub(crate) fn layer_end(x: f32, bias: f32, relu: bool) -> f32 {
+    let z = x + bias;
+    if relu {
+        z.max(0f32)
+    } else {
+        z
+    }
 }
 
 /// The f32 values of a custom op's contiguous CPU operand (`op` names the op in the error).
@@ -93,14 +104,7 @@ impl CustomOp2 for BiasRelu {
         if rows > 0 && out > 0 {
             for (hm, bm) in h.chunks_exact(rows * out).zip(b.chunks_exact(out)) {
                 for row in hm.chunks_exact(out) {
-                    y.extend(row.iter().zip(bm).map(|(x, bias)| {
-                        let z = *x + *bias;
-                        if self.relu {
-                            z.max(0f32)
-                        } else {
-                            z
-                        }
-                    }));
+                    y.extend(row.iter().zip(bm).map(|(x, bias)| layer_end(*x, *bias, self.relu)));
                 }
             }
         }
@@ -117,38 +121,31 @@ impl CustomOp2 for BiasRelu {
         let bias_tracked = b.track_op();
         let mut gh = Vec::with_capacity(m * rows * out);
         let mut gb = vec![0f32; m * out];
-        with_values(h, |hv| {
-            with_values(b, |bv| {
-                with_values(&grad, |gv| {
-                    if rows == 0 || out == 0 {
-                        return Ok(());
-                    }
-                    // Rows in storage order: member k's rows, each `out` wide.
-                    for ((hk, gk), (bias, sum)) in hv
-                        .chunks_exact(rows * out)
-                        .zip(gv.chunks_exact(rows * out))
-                        .zip(bv.chunks_exact(out).zip(gb.chunks_exact_mut(out)))
-                    {
-                        for (hr, gr) in hk.chunks_exact(out).zip(gk.chunks_exact(out)) {
-                            for j in 0..out {
-                                // 0 + g * mask (candle's ReLU backward; its add's `0 +` again
-                                // changes nothing), or 0 + g without the ReLU.
-                                let g = if self.relu {
-                                    let mask = if hr[j] + bias[j] >= 0f32 { 1f32 } else { 0f32 };
-                                    0f32 + gr[j] * mask
-                                } else {
-                                    0f32 + gr[j]
-                                };
-                                gh.push(g);
-                                sum[j] += g;
-                            }
-                        }
-                    }
-                    Ok(())
-                })
-            })
-        })?;
-        gh.resize(m * rows * out, 0f32);
+        let ((hs, hl), (bs, bl), (gs, gl)) =
+            (h.storage_and_layout(), b.storage_and_layout(), grad.storage_and_layout());
+        let (hv, bv, gv) = (values(&hs, hl)?, values(&bs, bl)?, values(&gs, gl)?);
+        // Rows in storage order: member k's rows, each `out` wide (none to walk when empty).
+        let member = (rows * out).max(1);
+        for ((hk, gk), (bias, sum)) in hv
+            .chunks_exact(member)
+            .zip(gv.chunks_exact(member))
+            .zip(bv.chunks_exact(out.max(1)).zip(gb.chunks_exact_mut(out.max(1))))
+        {
+            for (hr, gr) in hk.chunks_exact(out).zip(gk.chunks_exact(out)) {
+                for j in 0..out {
+                    // 0 + g * mask (candle's ReLU backward; its add's `0 +` again changes
+                    // nothing), or 0 + g without the ReLU.
+                    let g = if self.relu {
+                        let mask = if hr[j] + bias[j] >= 0f32 { 1f32 } else { 0f32 };
+                        0f32 + gr[j] * mask
+                    } else {
+                        0f32 + gr[j]
+                    };
+                    gh.push(g);
+                    sum[j] += g;
+                }
+            }
+        }
         // With one row candle adds no broadcast, so its bias gradient is the row's, not a sum:
         // the same values (0 + g is g once g is 0 + something).
         let gh = h.track_op().then(|| Tensor::from_vec(gh, h.shape(), h.device())).transpose()?;
@@ -179,8 +176,7 @@ impl InplaceOp2 for BiasReluInPlace {
         for (hm, bm) in h.chunks_exact_mut(rows * out).zip(b.chunks_exact(out)) {
             for row in hm.chunks_exact_mut(out) {
                 for (x, bias) in row.iter_mut().zip(bm) {
-                    let y = *x + *bias;
-                    *x = if self.relu { y.max(0f32) } else { y };
+                    *x = layer_end(*x, *bias, self.relu);
                 }
             }
         }

@@ -151,15 +151,16 @@ impl LongTermPolicy {
     ) -> Result<CandidateValues> {
         let n = candidates.dim(0)?;
         let m = states.len() / OBS_DIM;
-        if m == 0 || n % m != 0 {
-            candle_core::bail!("E-step: {n} candidate rows for {m} states (states of {} values)", states.len());
-        }
+        // Candidates per state; `q_infer_at_states` refuses rows that are not m x per.
+        let Some(per) = n.checked_div(m) else {
+            candle_core::bail!("E-step: {n} candidate rows and no state (states of {} values)", states.len());
+        };
         let st = state_rows(states)?;
-        let members = self.reward_critics.q_infer_at_states(&st, candidates, n / m)?;
+        let members = self.reward_critics.q_infer_at_states(&st, candidates, per)?;
         let q_r: Vec<f64> = vec_of(&members.mean(0)?)?.into_iter().map(f64::from).collect();
-        let first: Vec<Vec<f32>> = members.narrow(1, 0, n / m)?.to_vec2()?;
+        let first: Vec<Vec<f32>> = members.narrow(1, 0, per)?.to_vec2()?;
         let first = first.into_iter().map(|v| v.into_iter().map(f64::from).collect()).collect();
-        let q_c: Vec<f64> = vec_of(&self.cost_critics.q_infer_at_states(&st, candidates, n / m)?.mean(0)?)?
+        let q_c: Vec<f64> = vec_of(&self.cost_critics.q_infer_at_states(&st, candidates, per)?.mean(0)?)?
             .into_iter()
             .map(f64::from)
             .collect();

@@ -357,17 +357,15 @@ impl Critics {
             candle_core::bail!("critics at states: {m} states x {per} candidates, {s_dim} + {a_dim} inputs, against {rows} candidate rows and {width} inputs");
         }
         let d = shared_state::Dims { members, states: m, per, s_dim, a_dim, hidden };
-        if !states.device().is_cpu() || !l0.w.device().is_cpu() || !shared_state::applies(d) {
-            return self.q_infer(&repeat_rows(states, per)?, a);
-        }
-        let first = shared_state::layer(
-            &vec_of(states)?,
-            &vec_of(a)?,
-            &vec_of(l0.w.as_tensor())?,
-            &vec_of(l0.b.as_tensor())?,
-            d,
-            self.net.layers.len() > 1,
-        );
+        // The shared-state layer where it gives the plain layer's values (on the CPU, at the
+        // shapes `shared_state::applies` takes), the plain layer on repeated rows otherwise.
+        let on_cpu = states.device().is_cpu() && l0.w.device().is_cpu();
+        let first = if on_cpu && shared_state::applies(d) {
+            let (s, a, w, b) = (vec_of(states)?, vec_of(a)?, vec_of(l0.w.as_tensor())?, vec_of(l0.b.as_tensor())?);
+            shared_state::layer(&s, &a, &w, &b, d, self.net.layers.len() > 1)
+        } else {
+            None
+        };
         match first {
             Some(h) => {
                 let h = Tensor::from_vec(h, (members, m * per, hidden), states.device())?;

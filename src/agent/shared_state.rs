@@ -118,10 +118,9 @@ fn layer_fma(states: &[f32], actions: &[f32], w: &[f32], b: &[f32], d: Dims, rel
                         *acc = x.mul_add(*wv, *acc);
                     }
                 }
-                // The bias and ReLU as `bias_relu::BiasReluInPlace` adds them.
+                // The bias and ReLU as every layer ends.
                 for (x, bias) in dst.iter_mut().zip(bm) {
-                    let y = *x + *bias;
-                    *x = if relu { y.max(0f32) } else { y };
+                    *x = super::bias_relu::layer_end(*x, *bias, relu);
                 }
             }
         }
