@@ -27,6 +27,7 @@ pub(crate) mod fear;
 pub(crate) mod gate;
 pub(crate) mod long_term;
 pub(crate) mod losses;
+pub(crate) mod matmul;
 pub mod nets;
 pub mod offline;
 pub(crate) mod params;

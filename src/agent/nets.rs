@@ -11,6 +11,7 @@
 use candle_core::{CpuStorage, DType, Device, InplaceOp2, Layout, Result, Tensor, Var, D};
 
 use super::bias_relu::{bias_relu, operand, operand_mut, BiasReluInPlace};
+use super::matmul::matmul;
 pub use super::params::Params;
 use super::params::{NetSpec, Vb};
 use super::shared_state;
@@ -28,9 +29,16 @@ impl EnsembleLinear {
         Ok(EnsembleLinear { w: vb.var("weight", p)?, b: vb.var("bias", p)? })
     }
     /// x W + b, then max(., 0) when `relu` (one graph node for the bias and the ReLU,
-    /// [`bias_relu`]: candle's `broadcast_add` and `relu`, bit for bit, with a cheaper backward).
+    /// [`bias_relu`]: candle's `broadcast_add` and `relu`, bit for bit, with a cheaper backward;
+    /// the product by [`matmul`], whose backward skips the gradient of data and of detached
+    /// weights).
     pub fn forward(&self, x: &Tensor, relu: bool) -> Result<Tensor> {
-        bias_relu(&x.matmul(self.w.as_tensor())?, self.b.as_tensor(), relu)
+        bias_relu(&matmul(x, self.w.as_tensor())?, self.b.as_tensor(), relu)
+    }
+    /// [`EnsembleLinear::forward`] with the weights held fixed: the graph carries gradients to
+    /// x alone.
+    fn forward_fixed(&self, x: &Tensor, relu: bool) -> Result<Tensor> {
+        bias_relu(&matmul(x, &self.w.as_tensor().detach())?, &self.b.as_tensor().detach(), relu)
     }
 }
 
@@ -61,6 +69,15 @@ impl EnsembleMlp {
         let mut h = x.clone();
         for (i, l) in self.layers.iter().enumerate() {
             h = l.forward(&h, i + 1 < self.layers.len())?;
+        }
+        Ok(h)
+    }
+    /// [`EnsembleMlp::forward`] as a fixed function of x: the same values, gradients for x
+    /// alone (none computed for the weights, which a loss that only moves x would discard).
+    pub fn forward_fixed(&self, x: &Tensor) -> Result<Tensor> {
+        let mut h = x.clone();
+        for (i, l) in self.layers.iter().enumerate() {
+            h = l.forward_fixed(&h, i + 1 < self.layers.len())?;
         }
         Ok(h)
     }
@@ -336,6 +353,17 @@ impl Critics {
     pub fn mean_q(&self, s: &Tensor, a: &Tensor) -> Result<Tensor> {
         self.q(s, a)?.mean(0)
     }
+    /// [`Critics::q`] with the critics held fixed: the same values, differentiable in `s` and
+    /// `a` only, for an actor's loss through the critics (eq (19)'s short-term actor term, the
+    /// baselines' actors), which would discard the critics' weight gradients.
+    pub fn q_fixed(&self, s: &Tensor, a: &Tensor) -> Result<Tensor> {
+        let x = self.net.spread(&Tensor::cat(&[s, a], D::Minus1)?)?;
+        self.net.forward_fixed(&x)?.squeeze(D::Minus1)
+    }
+    /// The ensemble mean of [`Critics::q_fixed`], [B].
+    pub fn mean_q_fixed(&self, s: &Tensor, a: &Tensor) -> Result<Tensor> {
+        self.q_fixed(s, a)?.mean(0)
+    }
     /// [`Critics::mean_q`] without a gradient (the E-step's values, TD targets).
     pub fn mean_q_infer(&self, s: &Tensor, a: &Tensor) -> Result<Tensor> {
         self.q_infer(s, a)?.mean(0)
@@ -530,6 +558,30 @@ mod tests {
         let h = net.layers[0].forward(&x, false).unwrap();
         assert!(h.flatten_all().unwrap().to_vec1::<f32>().unwrap().iter().any(|v| *v < 0.0));
         assert!(b.sum_all().unwrap().backward().unwrap().get(net.layers[0].w.as_tensor()).is_none());
+    }
+
+    #[test]
+    fn critics_held_fixed_give_the_same_values_and_action_gradient_and_no_weight_gradient() {
+        // Two critics over (s, a) with s 3-wide and a 2-wide, 6 rows; a = tanh(v) for a variable
+        // v, as an actor's output: Q's values and v's gradient of mean Q are the plain forward's
+        // bit for bit, and the store holds nothing for any critic weight.
+        let dev = Device::Cpu;
+        let mut p = Params::default();
+        let mut rng = Rng::new(8);
+        let init = InitialWeights::draw(&[Critics::spec("q", 2, 3, 2, 5)], &mut rng, &dev).unwrap();
+        let critics = Critics::new(&init.vb().pp("q"), &mut p).unwrap();
+        let s = normal_tensor(&[6, 3], &mut rng, &dev).unwrap();
+        let v = Var::from_tensor(&normal_tensor(&[6, 2], &mut rng, &dev).unwrap()).unwrap();
+        let a = v.as_tensor().tanh().unwrap();
+        let (plain, fixed) = (critics.q(&s, &a).unwrap(), critics.q_fixed(&s, &a).unwrap());
+        assert_eq!(bits(&plain), bits(&fixed));
+        let gp = critics.mean_q(&s, &a).unwrap().mean_all().unwrap().backward().unwrap();
+        let gf = critics.mean_q_fixed(&s, &a).unwrap().mean_all().unwrap().backward().unwrap();
+        assert_eq!(bits(gp.get(v.as_tensor()).unwrap()), bits(gf.get(v.as_tensor()).unwrap()));
+        for l in &critics.net.layers {
+            assert!(gp.get(l.w.as_tensor()).is_some() && gp.get(l.b.as_tensor()).is_some());
+            assert!(gf.get(l.w.as_tensor()).is_none() && gf.get(l.b.as_tensor()).is_none());
+        }
     }
 
     #[test]

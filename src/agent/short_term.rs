@@ -105,7 +105,7 @@ impl ShortTermPolicy {
         let y = Tensor::from_vec(td_targets(&sb.r, &sb.done, &q_next, cfg.gamma), sb.len, dev)?;
         let critic = ensemble_mse(&self.critic.q(&s, &a)?, &y)?;
         let a_hat = self.actor.forward(&s)?;
-        let q = self.critic.mean_q(&s, &a_hat)?.mean_all()?;
+        let q = self.critic.mean_q_fixed(&s, &a_hat)?.mean_all()?;
         let imitation = mean_sq_dist(&a_hat, &a)?;
         let actor = ((q * -(1.0 - cfg.imitation_weight))? + (imitation * cfg.imitation_weight)?)?;
         Ok(ShortLoss { critic, actor })

@@ -230,7 +230,7 @@ impl FniRl {
     fn protagonist_loss(&mut self, s: &Tensor, fear: &Tensor, beta: f64) -> CResult<(Tensor, Option<Tensor>)> {
         let n = s.dim(0)?;
         let sampled = self.actor.rsample(s, &normals(&mut self.rng, &[n, A])?)?;
-        let q = self.critics.q(s, &sampled.action.clamp(-1.0, 1.0)?)?.min(0)?;
+        let q = self.critics.q_fixed(s, &sampled.action.clamp(-1.0, 1.0)?)?.min(0)?;
         let loss = fni_actor_loss(fear, &q, beta)?;
         match (self.cfg.entropy_target, sampled.log_prob) {
             (Some(_), Some(log_pi)) => Ok(((loss + (log_pi.mean_all()? * self.alpha()?)?)?, Some(log_pi))),

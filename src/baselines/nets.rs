@@ -11,6 +11,7 @@
 use candle_core::{Device, Result, Tensor, Var, D};
 
 use crate::agent::bias_relu::bias_relu;
+use crate::agent::matmul::matmul;
 use crate::agent::nets::{Critics, EnsembleMlp, Params};
 use crate::agent::params::{InitialWeights, NetSpec};
 use crate::rng::Rng;
@@ -167,7 +168,7 @@ fn member_forward(mlp: &EnsembleMlp, m: usize, x: &Tensor) -> Result<Tensor> {
     let mut h = x.clone();
     for (i, l) in mlp.layers.iter().enumerate() {
         let relu = i + 1 < mlp.layers.len();
-        h = bias_relu(&h.matmul(&l.w.as_tensor().narrow(0, m, 1)?)?, &l.b.as_tensor().narrow(0, m, 1)?, relu)?;
+        h = bias_relu(&matmul(&h, &l.w.as_tensor().narrow(0, m, 1)?)?, &l.b.as_tensor().narrow(0, m, 1)?, relu)?;
     }
     Ok(h)
 }
@@ -281,7 +282,7 @@ fn bound_log_var(raw: &Tensor, hi: &Tensor, lo: &Tensor) -> Result<Tensor> {
 fn frozen_forward(layers: &[(Tensor, Tensor)], x: &Tensor) -> Result<Tensor> {
     let mut h = x.clone();
     for (i, (w, b)) in layers.iter().enumerate() {
-        h = bias_relu(&h.matmul(w)?, b, i + 1 < layers.len())?;
+        h = bias_relu(&matmul(&h, w)?, b, i + 1 < layers.len())?;
     }
     Ok(h)
 }

@@ -103,17 +103,21 @@ pub fn breakdown(p: &RunProfile, process_seconds: f64) -> String {
 }
 
 /// Projected wall times at this run's per-step time: a 150-episode run at `steps_per_episode`,
-/// and `runs` of them at -j 1 and -j `jobs` (assuming the jobs scale linearly on separate cores).
-pub fn projection(p: &RunProfile, steps_per_episode: f64, runs: usize, jobs: usize) -> String {
+/// and the `runs` of a spec (None: it could not be read) at -j 1 and -j `jobs` (assuming the
+/// jobs scale linearly on separate cores).
+pub fn projection(p: &RunProfile, steps_per_episode: f64, runs: Option<usize>, jobs: usize) -> String {
     let per_step = p.train_seconds / p.steps.max(1) as f64;
     let run = 150.0 * steps_per_episode * per_step;
     let jobs = jobs.max(1);
-    format!(
-        "A 150-episode run at {steps_per_episode:.0} steps an episode: {:.1} min. {runs} such runs: {:.1} h at -j 1, {:.1} h at -j {jobs} (if -j {jobs} scaled linearly; measure with two of these benchmarks at once).",
-        run / 60.0,
-        runs as f64 * run / 3600.0,
-        runs as f64 * run / 3600.0 / jobs as f64
-    )
+    let one = format!("A 150-episode run at {steps_per_episode:.0} steps an episode: {:.1} min.", run / 60.0);
+    match runs {
+        Some(runs) => format!(
+            "{one} {runs} such runs: {:.1} h at -j 1, {:.1} h at -j {jobs} (if -j {jobs} scaled linearly; measure with two of these benchmarks at once).",
+            runs as f64 * run / 3600.0,
+            runs as f64 * run / 3600.0 / jobs as f64
+        ),
+        None => format!("{one} No spec's runs projected"),
+    }
 }
 
 pub fn run(args: &BenchTrainOptions, sumo_flag: Option<&Path>) -> Result<()> {
@@ -142,10 +146,10 @@ pub fn run(args: &BenchTrainOptions, sumo_flag: Option<&Path>) -> Result<()> {
     let text = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
     let prof: RunProfile = serde_json::from_str(&text).map_err(|e| Error::scene(&p, e.to_string()))?;
     let planned = match crate::experiment::spec::load(&args.project) {
-        Ok((_, r)) => r.len(),
+        Ok((_, r)) => Some(r.len()),
         Err(e) => {
             eprintln!("bench train: no projection for a spec: {e} (pass --project <spec.yaml>)");
-            0
+            None
         }
     };
     let jobs = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
@@ -162,7 +166,10 @@ pub fn run(args: &BenchTrainOptions, sumo_flag: Option<&Path>) -> Result<()> {
     );
     println!("{}", breakdown(&prof, process.elapsed().as_secs_f64()));
     let spe = prof.steps as f64 / prof.episodes.max(1) as f64;
-    let name = args.project.display();
+    let name = match planned {
+        Some(_) => args.project.display().to_string(),
+        None => format!("{} not read; pass --project <spec.yaml>", args.project.display()),
+    };
     println!("{} ({name})", projection(&prof, spe, planned, jobs));
     println!("(150-episode runs average fewer steps an episode than the first few: the learning benchmark's FULL runs on A averaged about 150; at that rate: {})", projection(&prof, 150.0, planned, jobs));
     // The step's compute floor: its matmuls at the rate of a plain one, measured now (after the
@@ -201,7 +208,10 @@ mod tests {
         assert!(b.contains("| environment step | 100 | 0.50 | 5.000 | 25.0% |"), "{b}");
         assert!(b.contains("| (not in any phase) | | 0.40 | 4.000 | 20.0% |"), "{b}");
         assert!(b.contains("writers 1.000 ms (5.0% of a step)"), "{b}");
-        let j = projection(&p, 100.0, 60, 2);
+        let j = projection(&p, 100.0, Some(60), 2);
         assert!(j.contains("5.0 min") && j.contains("5.0 h at -j 1") && j.contains("2.5 h at -j 2"), "{j}");
+        // A spec that could not be read projects no runs (not "0 such runs: 0.0 h").
+        let none = projection(&p, 100.0, None, 2);
+        assert!(none.contains("5.0 min") && !none.contains(" h at -j"), "{none}");
     }
 }
