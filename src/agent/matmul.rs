@@ -1,20 +1,23 @@
-//! x W as one graph node whose backward computes only the gradients the graph asks for: candle's
-//! matmul forward and candle's matmul backward, bit for bit, less the side nothing is tracked
-//! through. candle's own backward (0.11, `Op::Matmul`) computes both products unconditionally,
-//! `g W^T` for the input and `x^T g` for the weights, and adds each into a fresh zero tensor even
-//! when that side is input data or a detached weight. Two such sides occur in every offline
-//! update:
-//! - every network's first layer reads data (the states and actions): `g W^T` for it is thrown
-//!   away;
-//! - the short-term actor's term of eq (19), -Q(s, pi_phi(s)), differentiates the critic's value
-//!   in the action only (`super::nets::Critics::mean_q_fixed`, its weights detached): the critic's
-//!   weight gradients, `x^T g` per layer, are thrown away.
+//! x W for the networks' layers: candle's matmul, values and gradients bit for bit, with two
+//! costs of candle's left out.
+//! - **Gradients nobody asked for.** candle's backward (0.11, `Op::Matmul`) computes both
+//!   products unconditionally, `g W^T` for the input and `x^T g` for the weights, and adds each
+//!   into a fresh zero tensor even when that side is input data or a detached weight. Two such
+//!   sides occur in every offline update: every network's first layer reads data (the states
+//!   and actions), and the short-term actor's term of eq (19), -Q(s, pi_phi(s)), differentiates
+//!   the critic in the action only (`super::nets::Critics::mean_q_fixed`, its weights detached),
+//!   so the critic's `x^T g` per layer was thrown away. This op's backward computes a side's
+//!   product only when the graph tracks that side, with the very tensor ops of candle's arm.
+//! - **Zeroing the output.** candle's CPU matmul fills each output with zeros, then has gemm
+//!   overwrite it (`read_dst` false). [`gemm_f32`] makes candle's gemm call, the same arguments,
+//!   into a destination it does not fill first. Every product of the layers goes through it:
+//!   the graph-recording forwards, their backward's products and the values-only `infer`.
 //!
 //! [`matmul`] runs this op on CPU tensors of candle's matmul shapes and candle's `matmul` on
-//! anything else. Its forward is candle's CPU storage matmul called with the same arguments
-//! (`BackendStorage::matmul`, gemm or MKL as candle is built), and its backward the very
-//! tensor ops of candle's `Op::Matmul` arm, so every gradient it does give is candle's
-//! (test `matmul::tests::gradients_it_gives_are_candles_and_untracked_sides_get_none`).
+//! anything else; inside the op, layouts `gemm_f32` does not take, other dtypes and the `mkl`
+//! feature run candle's storage matmul (`BackendStorage::matmul`). Tests
+//! `matmul::tests::gradients_it_gives_are_candles_and_untracked_sides_get_none` and
+//! `shapes_it_does_not_take_are_candles` hold it to candle's values and gradients.
 //! Like candle's backward it reads x and W as they are when `backward` runs, so no optimiser may
 //! step between a forward and its backward (`Agent::update_on` takes every gradient first).
 
@@ -45,6 +48,83 @@ fn bmnk(x: &[usize], w: &[usize]) -> Option<(usize, usize, usize, usize)> {
     (k == k2 && k > 0 && m * n * batch > 0).then_some((batch, m, n, k))
 }
 
+/// candle's gemm call for an f32 product (its CPU `MatMul` without the `mkl` feature: the same
+/// strides, batch offsets, scale factors and threads, so the same values), into a destination
+/// gemm writes whole instead of one candle first fills with zeros (a memset of every output,
+/// about 1.5% of a training step's time in `perf`). None where candle would fold the batch into
+/// the rows (a batch-invariant W) or the batch strides are not the one it reads, and under
+/// `mkl`: the caller then runs candle's own.
+#[cfg(not(feature = "mkl"))]
+fn gemm_f32(
+    x: &[f32],
+    xl: &Layout,
+    w: &[f32],
+    wl: &Layout,
+    (batch, m, n, k): (usize, usize, usize, usize),
+) -> Option<Vec<f32>> {
+    let (xs, ws) = (xl.stride(), wl.stride());
+    let r = xs.len();
+    // The offset from one batch's operand to the next: candle's for rank 2 and 3.
+    let skip = |st: &[usize], whole: usize| match st.len() {
+        2 => Some(whole),
+        3 => Some(st[0]),
+        _ => None,
+    };
+    let (x_skip, w_skip) = (skip(xs, m * k)?, skip(ws, k * n)?);
+    if w_skip == 0 || (batch > 1 && x_skip == 0) {
+        return None;
+    }
+    let (x, w) = (&x[xl.start_offset()..], &w[wl.start_offset()..]);
+    let last = |i: usize| (batch - 1) * i;
+    // Every element gemm reads lies inside the storage (candle's layouts guarantee it; checked,
+    // as the pointers below are raw).
+    if last(x_skip) + (m - 1) * xs[r - 2] + (k - 1) * xs[r - 1] >= x.len()
+        || last(w_skip) + (k - 1) * ws[r - 2] + (n - 1) * ws[r - 1] >= w.len()
+    {
+        return None;
+    }
+    let threads = candle_core::utils::get_num_threads();
+    let parallelism = if threads > 1 { gemm::Parallelism::Rayon(threads) } else { gemm::Parallelism::None };
+    let mut y: Vec<f32> = Vec::with_capacity(batch * m * n);
+    for step in 0..batch {
+        // SAFETY: the destination has room for batch * m * n values, row-major m x n per batch;
+        // with read_dst false gemm writes each of them and reads none (k > 0, checked by
+        // `bmnk`), and the operands' reads were bounded above.
+        unsafe {
+            gemm::gemm(
+                m,
+                n,
+                k,
+                y.as_mut_ptr().add(step * m * n),
+                1,
+                n as isize,
+                false,
+                x.as_ptr().add(step * x_skip),
+                xs[r - 1] as isize,
+                xs[r - 2] as isize,
+                w.as_ptr().add(step * w_skip),
+                ws[r - 1] as isize,
+                ws[r - 2] as isize,
+                0f32,
+                1f32,
+                false,
+                false,
+                false,
+                parallelism,
+            );
+        }
+    }
+    // SAFETY: every one of the batch * m * n values was written by gemm above.
+    unsafe { y.set_len(batch * m * n) };
+    Some(y)
+}
+
+/// Under `mkl` candle's matmul runs MKL's sgemm: the caller runs it.
+#[cfg(feature = "mkl")]
+fn gemm_f32(_: &[f32], _: &Layout, _: &[f32], _: &Layout, _: (usize, usize, usize, usize)) -> Option<Vec<f32>> {
+    None
+}
+
 struct Matmul;
 
 impl CustomOp2 for Matmul {
@@ -58,13 +138,21 @@ impl CustomOp2 for Matmul {
         };
         let r = xl.dims().len();
         let shape = Shape::from(&xl.dims()[..r - 2]).extend(&[dims.1, dims.2]);
-        Ok((x.matmul(w, dims, xl, wl)?, shape))
+        let product = match (x, w) {
+            (CpuStorage::F32(xv), CpuStorage::F32(wv)) => gemm_f32(xv, xl, wv, wl, dims).map(CpuStorage::F32),
+            _ => None,
+        };
+        match product {
+            Some(y) => Ok((y, shape)),
+            None => Ok((x.matmul(w, dims, xl, wl)?, shape)),
+        }
     }
 
     fn bwd(&self, x: &Tensor, w: &Tensor, _y: &Tensor, grad: &Tensor) -> Result<(Option<Tensor>, Option<Tensor>)> {
         // candle's `Op::Matmul` backward, each product only for a side the graph tracks.
-        let gx = x.track_op().then(|| grad.matmul(&w.t()?)).transpose()?;
-        let gw = w.track_op().then(|| x.t()?.matmul(grad)).transpose()?;
+        // (The products themselves through this op's forward, candle's gemm call.)
+        let gx = x.track_op().then(|| matmul(grad, &w.t()?)).transpose()?;
+        let gw = w.track_op().then(|| matmul(&x.t()?, grad)).transpose()?;
         Ok((gx, gw))
     }
 }
@@ -121,9 +209,11 @@ mod tests {
         assert_eq!(both, run(&candle, xt, [w0t, w1t], &c, &[xt, w0t, w1t]));
 
         // Input data (untracked): candle stores a gradient for it, the op none; the weights' are
-        // the same bits.
+        // the same bits. Through `matmul` itself, which routes these rank-3 shapes to the op.
         let data = xt.detach();
-        let ours = run(&op, &data, [w0t, w1t], &c, &[&data, w0t, w1t]);
+        assert_eq!(bmnk(data.dims(), w0t.dims()), Some((m, rows, h, d)));
+        let routed = |x: &Tensor, w: &Tensor| matmul(x, w).unwrap();
+        let ours = run(&routed, &data, [w0t, w1t], &c, &[&data, w0t, w1t]);
         let theirs = run(&candle, &data, [w0t, w1t], &c, &[&data, w0t, w1t]);
         assert!(theirs[1].is_some() && ours[1].is_none(), "no gradient for data");
         assert_eq!((&ours[0], &ours[2..]), (&theirs[0], &theirs[2..]));
@@ -166,5 +256,51 @@ mod tests {
         let g = t(&[3, 3, 4], &mut rng);
         assert_eq!(bmnk(f.dims(), g.dims()), None);
         assert!(matmul(&f, &g).is_err());
+    }
+
+    /// `gemm_f32` on two tensors' storages, against candle's `matmul`: Some(equal bits) when it
+    /// takes the layouts, None when it leaves them to candle.
+    fn direct_is_candles(x: &Tensor, w: &Tensor) -> Option<bool> {
+        let dims = bmnk(x.dims(), w.dims()).unwrap();
+        let ((xs, xl), (ws, wl)) = (x.storage_and_layout(), w.storage_and_layout());
+        let (candle_core::Storage::Cpu(CpuStorage::F32(xv)), candle_core::Storage::Cpu(CpuStorage::F32(wv))) =
+            (&*xs, &*ws)
+        else {
+            panic!("f32 CPU tensors")
+        };
+        let y = gemm_f32(xv, xl, wv, wl, dims)?;
+        let want = candle(x, w).flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        Some(y.iter().map(|v| v.to_bits()).eq(want.iter().map(|v| v.to_bits())))
+    }
+
+    #[test]
+    fn products_into_an_unfilled_destination_are_candles_bit_for_bit() {
+        // The layouts the layers and their backward multiply: contiguous batches, 2-d, a
+        // transposed W (g W^T) and x (x^T g), a member narrowed out at an offset; then a
+        // batch-invariant W (stride 0), which candle folds into rows and `gemm_f32` leaves to it.
+        let dev = Device::Cpu;
+        let mut rng = Rng::new(13);
+        let t = |shape: &[usize], rng: &mut Rng| {
+            Tensor::from_vec(rng.normals(shape.iter().product()), shape, &dev).unwrap()
+        };
+        let takes = !cfg!(feature = "mkl");
+        let taken = |x: &Tensor, w: &Tensor| {
+            let r = direct_is_candles(x, w);
+            assert_eq!(r.is_some(), takes, "{:?} x {:?}", x.dims(), w.dims());
+            assert_ne!(r, Some(false), "{:?} x {:?}", x.dims(), w.dims());
+        };
+        // Depths past gemm's blocks (k 300) as well as the layers' own.
+        let (x, w) = (t(&[3, 70, 300], &mut rng), t(&[3, 300, 40], &mut rng));
+        taken(&x, &w);
+        taken(&t(&[9, 29], &mut rng), &t(&[29, 256], &mut rng));
+        let wt = t(&[3, 40, 300], &mut rng).t().unwrap();
+        assert!(!wt.is_contiguous());
+        taken(&x, &wt);
+        let g = t(&[3, 70, 40], &mut rng);
+        taken(&x.t().unwrap(), &g);
+        taken(&x.narrow(0, 1, 1).unwrap(), &w.narrow(0, 2, 1).unwrap());
+        let shared = t(&[1, 300, 40], &mut rng).broadcast_as((3, 300, 40)).unwrap();
+        assert_eq!(direct_is_candles(&x, &shared), None);
+        assert_eq!(bits(&matmul(&x, &shared).unwrap()), bits(&candle(&x, &shared)));
     }
 }

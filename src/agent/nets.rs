@@ -92,7 +92,7 @@ impl EnsembleMlp {
     fn infer_from(&self, first: usize, mut h: Tensor) -> Result<Tensor> {
         let last = self.layers.len() - 1;
         for (i, l) in self.layers.iter().enumerate().skip(first) {
-            h = h.matmul(&l.w.as_tensor().detach())?;
+            h = matmul(&h, &l.w.as_tensor().detach())?;
             h.inplace_op2(&l.b.as_tensor().detach(), &BiasReluInPlace { relu: i < last })?;
         }
         Ok(h)
@@ -355,7 +355,8 @@ impl Critics {
     }
     /// [`Critics::q`] with the critics held fixed: the same values, differentiable in `s` and
     /// `a` only, for an actor's loss through the critics (eq (19)'s short-term actor term, the
-    /// baselines' actors), which would discard the critics' weight gradients.
+    /// baselines' actors), whose backward then computes no critic gradient. It reads the live
+    /// weights (their storage, detached), not a snapshot.
     pub fn q_fixed(&self, s: &Tensor, a: &Tensor) -> Result<Tensor> {
         let x = self.net.spread(&Tensor::cat(&[s, a], D::Minus1)?)?;
         self.net.forward_fixed(&x)?.squeeze(D::Minus1)

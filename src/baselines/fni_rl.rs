@@ -484,7 +484,7 @@ impl Learner for FniRl {
             p = value(&ro.p_violation.mean_all()?)?;
             sigma = value(&ro.sigma.mean_all()?)?;
         }
-        let q = value(&self.critics.q(&s, &action)?.min(0)?)?;
+        let q = value(&self.critics.q_infer(&s, &action)?.min(0)?)?;
         let a = values(&action)?;
         let signals = SIGNALS.iter().copied().zip([fear, p, sigma, self.beta()?, q]).collect();
         Ok(([a[0].clamp(-1.0, 1.0), a[1].clamp(-1.0, 1.0)], signals))

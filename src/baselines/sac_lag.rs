@@ -144,8 +144,9 @@ impl SacLag {
         discounted_budget(self.cfg.cost_limit_per_step, self.cfg.cost_gamma)
     }
 
-    /// min over the twin critics [B] and the cost critic [B] at (s, a), the critics held fixed
-    /// (the actor's loss and the recorded signals move no critic).
+    /// min over the twin critics [B] and the cost critic [B] at (s, a), the critics held fixed:
+    /// no critic gradient is computed (only the actor's optimiser steps with the actor's loss;
+    /// the recorded signals are values).
     fn values_at(&self, s: &Tensor, a: &Tensor) -> CResult<(Tensor, Tensor)> {
         Ok((self.reward_critics.q_fixed(s, a)?.min(0)?, self.cost_critic.q_fixed(s, a)?.squeeze(0)?))
     }

@@ -116,7 +116,7 @@ pub fn projection(p: &RunProfile, steps_per_episode: f64, runs: Option<usize>, j
             runs as f64 * run / 3600.0,
             runs as f64 * run / 3600.0 / jobs as f64
         ),
-        None => format!("{one} No spec's runs projected"),
+        None => format!("{one} No spec's runs projected."),
     }
 }
 
@@ -148,7 +148,7 @@ pub fn run(args: &BenchTrainOptions, sumo_flag: Option<&Path>) -> Result<()> {
     let planned = match crate::experiment::spec::load(&args.project) {
         Ok((_, r)) => Some(r.len()),
         Err(e) => {
-            eprintln!("bench train: no projection for a spec: {e} (pass --project <spec.yaml>)");
+            eprintln!("bench train: no projection for a spec: {e}");
             None
         }
     };
