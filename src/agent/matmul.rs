@@ -50,10 +50,10 @@ fn bmnk(x: &[usize], w: &[usize]) -> Option<(usize, usize, usize, usize)> {
 
 /// candle's gemm call for an f32 product (its CPU `MatMul` without the `mkl` feature: the same
 /// strides, batch offsets, scale factors and threads, so the same values), into a destination
-/// gemm writes whole instead of one candle first fills with zeros (a memset of every output,
-/// about 1.5% of a training step's time in `perf`). None where candle would fold the batch into
-/// the rows (a batch-invariant W) or the batch strides are not the one it reads, and under
-/// `mkl`: the caller then runs candle's own.
+/// gemm writes whole instead of one candle first fills with zeros (memset was 2.4% of `perf`'s
+/// samples in `bench agent`, 1.2% after, docs/performance.md). None where candle would fold
+/// the batch into the rows (a batch-invariant W) or the batch strides are not the one it reads,
+/// and under `mkl`: the caller then runs candle's own.
 #[cfg(not(feature = "mkl"))]
 fn gemm_f32(
     x: &[f32],
