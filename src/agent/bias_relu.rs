@@ -186,18 +186,10 @@ impl InplaceOp2 for BiasReluInPlace {
 
 #[cfg(test)]
 mod tests {
+    use super::super::test_tensors::{bits, var};
     use super::*;
     use crate::rng::Rng;
     use candle_core::Var;
-
-    fn bits(t: &Tensor) -> Vec<u32> {
-        t.flatten_all().unwrap().to_vec1::<f32>().unwrap().iter().map(|f| f.to_bits()).collect()
-    }
-
-    fn var(shape: &[usize], rng: &mut Rng) -> Var {
-        let n = shape.iter().product();
-        Var::from_tensor(&Tensor::from_vec(rng.normals(n), shape, &Device::Cpu).unwrap()).unwrap()
-    }
 
     /// A layer end: the tensors it gets and whether it applies the ReLU.
     type End<'a> = &'a dyn Fn(&Tensor, &Tensor, bool) -> Tensor;

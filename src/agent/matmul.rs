@@ -159,18 +159,9 @@ impl CustomOp2 for Matmul {
 
 #[cfg(test)]
 mod tests {
+    use super::super::test_tensors::{bits, tensor, var};
     use super::*;
     use crate::rng::Rng;
-    use candle_core::Var;
-
-    fn bits(t: &Tensor) -> Vec<u32> {
-        t.flatten_all().unwrap().to_vec1::<f32>().unwrap().iter().map(|f| f.to_bits()).collect()
-    }
-
-    fn var(shape: &[usize], rng: &mut Rng) -> Var {
-        let n = shape.iter().product();
-        Var::from_tensor(&Tensor::from_vec(rng.normals(n), shape, &Device::Cpu).unwrap()).unwrap()
-    }
 
     /// A product.
     type Product<'a> = &'a dyn Fn(&Tensor, &Tensor) -> Tensor;
@@ -240,11 +231,8 @@ mod tests {
 
     #[test]
     fn shapes_it_does_not_take_are_candles() {
-        let dev = Device::Cpu;
         let mut rng = Rng::new(9);
-        let t = |shape: &[usize], rng: &mut Rng| {
-            Tensor::from_vec(rng.normals(shape.iter().product()), shape, &dev).unwrap()
-        };
+        let t = tensor;
         // A 2-d product is the op's (one batch), with candle's values.
         let (a, b) = (t(&[4, 3], &mut rng), t(&[3, 2], &mut rng));
         assert_eq!(bmnk(a.dims(), b.dims()), Some((1, 4, 2, 3)));
@@ -278,11 +266,8 @@ mod tests {
         // The layouts the layers and their backward multiply: contiguous batches, 2-d, a
         // transposed W (g W^T) and x (x^T g), a member narrowed out at an offset; then a
         // batch-invariant W (stride 0), which candle folds into rows and `gemm_f32` leaves to it.
-        let dev = Device::Cpu;
         let mut rng = Rng::new(13);
-        let t = |shape: &[usize], rng: &mut Rng| {
-            Tensor::from_vec(rng.normals(shape.iter().product()), shape, &dev).unwrap()
-        };
+        let t = tensor;
         let takes = !cfg!(feature = "mkl");
         let taken = |x: &Tensor, w: &Tensor| {
             let r = direct_is_candles(x, w);

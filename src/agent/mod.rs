@@ -35,6 +35,8 @@ pub(crate) mod posterior;
 pub(crate) mod projection;
 pub(crate) mod shared_state;
 pub(crate) mod short_term;
+#[cfg(test)]
+mod test_tensors;
 pub mod train;
 pub(crate) mod world_model;
 

@@ -440,6 +440,7 @@ pub fn scalar(t: &Tensor) -> Result<f32> {
 #[cfg(test)]
 mod tests {
     use super::super::params::InitialWeights;
+    use super::super::test_tensors::bits;
     use super::*;
 
     #[test]
@@ -524,10 +525,6 @@ mod tests {
         // (x W)^T = W^T x^T from transposed, non-contiguous views of both.
         let t = wt.transpose(1, 2).unwrap().matmul(&xt.transpose(1, 2).unwrap()).unwrap();
         check(&t, o, r, &|m, c, a| want(m, a, c));
-    }
-
-    fn bits(t: &Tensor) -> Vec<u32> {
-        t.flatten_all().unwrap().to_vec1::<f32>().unwrap().iter().map(|f| f.to_bits()).collect()
     }
 
     #[test]
