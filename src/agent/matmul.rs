@@ -44,16 +44,20 @@ fn bmnk(x: &[usize], w: &[usize]) -> Option<(usize, usize, usize, usize)> {
         return None;
     }
     let (m, k, k2, n) = (x[r - 2], x[r - 1], w[r - 2], w[r - 1]);
-    let batch: usize = x[..r - 2].iter().product();
-    (k == k2 && k > 0 && m * n * batch > 0).then_some((batch, m, n, k))
+    let batch = x[..r - 2].iter().try_fold(1usize, |p, d| p.checked_mul(*d))?;
+    // (An output too large to count is left to candle, as an empty one is.)
+    let outputs = batch.checked_mul(m)?.checked_mul(n)?;
+    (k == k2 && k > 0 && outputs > 0).then_some((batch, m, n, k))
 }
 
 /// candle's gemm call for an f32 product (its CPU `MatMul` without the `mkl` feature: the same
 /// strides, batch offsets, scale factors and threads, so the same values), into a destination
 /// gemm writes whole instead of one candle first fills with zeros (memset was 2.4% of `perf`'s
-/// samples in `bench agent`, 1.2% after, docs/performance.md). None where candle would fold
-/// the batch into the rows (a batch-invariant W) or the batch strides are not the one it reads,
-/// and under `mkl`: the caller then runs candle's own.
+/// samples in `bench agent`, 1.2% after, docs/performance.md). A single row or column (m or n
+/// 1) still gets a zeroed destination: gemm's gemv kernels take the destination as a `&mut`
+/// slice, which must hold initialised values. None, for the caller to run candle's own, for
+/// ranks other than 2 and 3 and for a batch stride of 0 on either side (candle folds a
+/// batch-invariant W into the rows; both are left to it for simplicity), and under `mkl`.
 #[cfg(not(feature = "mkl"))]
 fn gemm_f32(
     x: &[f32],
@@ -85,11 +89,14 @@ fn gemm_f32(
     }
     let threads = candle_core::utils::get_num_threads();
     let parallelism = if threads > 1 { gemm::Parallelism::Rayon(threads) } else { gemm::Parallelism::None };
-    let mut y: Vec<f32> = Vec::with_capacity(batch * m * n);
+    let len = batch * m * n; // no overflow: `bmnk` counted it
+    let vector = m == 1 || n == 1;
+    let mut y: Vec<f32> = if vector { vec![0f32; len] } else { Vec::with_capacity(len) };
     for step in 0..batch {
         // SAFETY: the destination has room for batch * m * n values, row-major m x n per batch;
         // with read_dst false gemm writes each of them and reads none (k > 0, checked by
-        // `bmnk`), and the operands' reads were bounded above.
+        // `bmnk`; gemm-common 0.19 sets alpha to 0 then, in its blocked, horizontal, gevv and
+        // gemv paths), and the operands' reads were bounded above.
         unsafe {
             gemm::gemm(
                 m,
@@ -114,8 +121,10 @@ fn gemm_f32(
             );
         }
     }
-    // SAFETY: every one of the batch * m * n values was written by gemm above.
-    unsafe { y.set_len(batch * m * n) };
+    if !vector {
+        // SAFETY: every one of the batch * m * n values was written by gemm above.
+        unsafe { y.set_len(len) };
+    }
     Some(y)
 }
 
@@ -274,9 +283,18 @@ mod tests {
             assert_eq!(r.is_some(), takes, "{:?} x {:?}", x.dims(), w.dims());
             assert_ne!(r, Some(false), "{:?} x {:?}", x.dims(), w.dims());
         };
-        // Depths past gemm's blocks (k 300) as well as the layers' own.
+        // The layers' own depths, and one past gemm's depth block (512 or more: 1500), whose
+        // later blocks add to what the first wrote.
         let (x, w) = (t(&[3, 70, 300], &mut rng), t(&[3, 300, 40], &mut rng));
         taken(&x, &w);
+        taken(&t(&[2, 20, 1500], &mut rng), &t(&[2, 1500, 30], &mut rng));
+        // gemm's vector kernels: one row, one column (a critic's head; its x^T g with x
+        // transposed), and depths of 1 and 2 (gevv).
+        taken(&t(&[3, 1, 300], &mut rng), &t(&[3, 300, 40], &mut rng));
+        taken(&t(&[3, 70, 300], &mut rng), &t(&[3, 300, 1], &mut rng));
+        taken(&t(&[3, 70, 256], &mut rng).t().unwrap(), &t(&[3, 70, 1], &mut rng));
+        taken(&t(&[4, 2], &mut rng), &t(&[2, 5], &mut rng));
+        taken(&t(&[4, 1], &mut rng), &t(&[1, 5], &mut rng));
         taken(&t(&[9, 29], &mut rng), &t(&[29, 256], &mut rng));
         let wt = t(&[3, 40, 300], &mut rng).t().unwrap();
         assert!(!wt.is_contiguous());
