@@ -53,9 +53,9 @@ fn bmnk(x: &[usize], w: &[usize]) -> Option<(usize, usize, usize, usize)> {
 /// candle's gemm call for an f32 product (its CPU `MatMul` without the `mkl` feature: the same
 /// strides, batch offsets, scale factors and threads, so the same values), into a destination
 /// gemm writes whole instead of one candle first fills with zeros (memset was 2.4% of `perf`'s
-/// samples in `bench agent`, 1.2% after, docs/performance.md). A single row or column (m or n
-/// 1) still gets a zeroed destination: gemm's gemv kernels take the destination as a `&mut`
-/// slice, which must hold initialised values. None, for the caller to run candle's own, for
+/// samples in `bench agent`, 1.2% after, docs/performance.md). A single row or column (m = 1
+/// or n = 1) still gets a zeroed destination: gemm's gemv kernels take the destination as a
+/// `&mut` slice, which must hold initialised values. None, for the caller to run candle's own, for
 /// ranks other than 2 and 3 and for a batch stride of 0 on either side (candle folds a
 /// batch-invariant W into the rows; both are left to it for simplicity), and under `mkl`.
 #[cfg(not(feature = "mkl"))]
