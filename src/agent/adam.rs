@@ -11,6 +11,8 @@ use candle_core::backprop::GradStore;
 use candle_core::{CpuStorage, DType, InplaceOp1, Layout, Result, Storage, Tensor, Var};
 use candle_nn::{Optimizer, ParamsAdamW};
 
+use super::kernels::operand::operand_mut;
+
 /// One parameter and its first and second moment estimates.
 struct Slot {
     var: Var,
@@ -54,13 +56,7 @@ impl InplaceOp1 for Update<'_> {
     }
 
     fn cpu_fwd(&self, storage: &mut CpuStorage, layout: &Layout) -> Result<()> {
-        let theta = match storage {
-            CpuStorage::F32(data) => match layout.contiguous_offsets() {
-                Some((start, end)) => &mut data[start..end],
-                None => candle_core::bail!("adam: a non-contiguous parameter"),
-            },
-            _ => candle_core::bail!("adam: a parameter that is not f32"),
-        };
+        let theta = operand_mut(self.name(), storage, layout)?;
         let (mut m, mut v) = (self.m.borrow_mut(), self.v.borrow_mut());
         if theta.len() != self.grad.len() || m.len() != theta.len() || v.len() != theta.len() {
             candle_core::bail!("adam: {} values against a gradient of {}", theta.len(), self.grad.len());

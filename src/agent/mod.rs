@@ -19,21 +19,19 @@
 //! Storing the transition and the offline update (eq 16-20) are in [`offline`].
 
 pub(crate) mod adam;
-pub(crate) mod bias_relu;
 pub(crate) mod buffer;
 pub(crate) mod checkpoint;
 pub mod config;
 pub(crate) mod fear;
 pub(crate) mod gate;
+pub(crate) mod kernels;
 pub(crate) mod long_term;
 pub(crate) mod losses;
-pub(crate) mod matmul;
 pub mod nets;
 pub mod offline;
 pub(crate) mod params;
 pub(crate) mod posterior;
 pub(crate) mod projection;
-pub(crate) mod shared_state;
 pub(crate) mod short_term;
 #[cfg(test)]
 mod test_tensors;

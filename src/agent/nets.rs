@@ -10,11 +10,12 @@
 
 use candle_core::{CpuStorage, DType, Device, InplaceOp2, Layout, Result, Tensor, Var, D};
 
-use super::bias_relu::{bias_relu, operand, operand_mut, BiasReluInPlace};
-use super::matmul::matmul;
+use super::kernels::bias_relu::{bias_relu, BiasReluInPlace};
+use super::kernels::matmul::matmul;
+use super::kernels::operand::{operand, operand_mut};
+use super::kernels::shared_state;
 pub use super::params::Params;
 use super::params::{NetSpec, Vb};
-use super::shared_state;
 use crate::rng::Rng;
 
 /// One layer of M independent linear maps: x [M, B, in] -> x W + b, W [M, in, out], b [M, 1, out].
@@ -28,18 +29,30 @@ impl EnsembleLinear {
     pub fn new(vb: &Vb, p: &mut Params) -> Result<Self> {
         Ok(EnsembleLinear { w: vb.var("weight", p)?, b: vb.var("bias", p)? })
     }
-    /// x W + b, then max(., 0) when `relu` (one graph node for the bias and the ReLU,
-    /// [`bias_relu`]: candle's `broadcast_add` and `relu`, bit for bit, with a cheaper backward;
-    /// the product by [`matmul`], whose backward skips the gradient of data and of detached
-    /// weights).
+    /// x W + b, then max(., 0) when `relu`: [`layer`] on this layer's weights.
     pub fn forward(&self, x: &Tensor, relu: bool) -> Result<Tensor> {
-        bias_relu(&matmul(x, self.w.as_tensor())?, self.b.as_tensor(), relu)
+        layer(x, self.w.as_tensor(), self.b.as_tensor(), relu)
     }
-    /// [`EnsembleLinear::forward`] with the weights held fixed: the graph carries gradients to
-    /// x alone.
-    fn forward_fixed(&self, x: &Tensor, relu: bool) -> Result<Tensor> {
-        bias_relu(&matmul(x, &self.w.as_tensor().detach())?, &self.b.as_tensor().detach(), relu)
+}
+
+/// One layer of a graph-recording forward: x W + b, then max(., 0) when `relu` (one graph node
+/// for the bias and the ReLU, [`bias_relu`]: candle's `broadcast_add` and `relu`, bit for bit,
+/// with a cheaper backward; the product by [`matmul`], whose backward skips the gradient of
+/// data and of detached weights).
+fn layer(x: &Tensor, w: &Tensor, b: &Tensor, relu: bool) -> Result<Tensor> {
+    bias_relu(&matmul(x, w)?, b, relu)
+}
+
+/// x through the layers `(W, b)` in order, a ReLU after each but the last: the one layer loop
+/// of every forward that records a graph, whichever weights it is given (an ensemble's own,
+/// [`EnsembleMlp::forward`]; held fixed, [`EnsembleMlp::forward_fixed`]; one member's, or a
+/// frozen copy's, in the baselines).
+pub fn relu_layers(x: &Tensor, layers: &[(Tensor, Tensor)]) -> Result<Tensor> {
+    let mut h = x.clone();
+    for (i, (w, b)) in layers.iter().enumerate() {
+        h = layer(&h, w, b, i + 1 < layers.len())?;
     }
+    Ok(h)
 }
 
 /// M MLPs with ReLU hidden layers, evaluated together.
@@ -64,22 +77,19 @@ impl EnsembleMlp {
     pub fn widths(&self) -> (usize, usize) {
         (self.layers[0].w.dims()[1], self.layers[self.layers.len() - 1].w.dims()[2])
     }
+    /// Every layer's (W, b), each as `read` gives it (the weights themselves, detached, or one
+    /// member's narrowed view), for [`relu_layers`].
+    pub fn weights(&self, read: impl Fn(&Tensor) -> Result<Tensor>) -> Result<Vec<(Tensor, Tensor)>> {
+        self.layers.iter().map(|l| Ok((read(l.w.as_tensor())?, read(l.b.as_tensor())?))).collect()
+    }
     /// x [M, B, in] -> [M, B, out].
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        let mut h = x.clone();
-        for (i, l) in self.layers.iter().enumerate() {
-            h = l.forward(&h, i + 1 < self.layers.len())?;
-        }
-        Ok(h)
+        relu_layers(x, &self.weights(|t| Ok(t.clone()))?)
     }
     /// [`EnsembleMlp::forward`] as a fixed function of x: the same values, gradients for x
     /// alone (none computed for the weights, which a loss that only moves x would discard).
     pub fn forward_fixed(&self, x: &Tensor) -> Result<Tensor> {
-        let mut h = x.clone();
-        for (i, l) in self.layers.iter().enumerate() {
-            h = l.forward_fixed(&h, i + 1 < self.layers.len())?;
-        }
-        Ok(h)
+        relu_layers(x, &self.weights(|t| Ok(t.detach()))?)
     }
     /// [`EnsembleMlp::forward`] without a gradient, for the values alone (the online step's
     /// imagination, candidates and critics, the offline update's targets): the same matmuls,

@@ -10,9 +10,7 @@
 
 use candle_core::{Device, Result, Tensor, Var, D};
 
-use crate::agent::bias_relu::bias_relu;
-use crate::agent::matmul::matmul;
-use crate::agent::nets::{Critics, EnsembleMlp, Params};
+use crate::agent::nets::{relu_layers, Critics, EnsembleMlp, Params};
 use crate::agent::params::{InitialWeights, NetSpec};
 use crate::rng::Rng;
 
@@ -165,12 +163,7 @@ pub struct WorldModel {
 
 /// x [1 or M, B, in] through member `m` of `mlp` only (layer weights narrowed to it).
 fn member_forward(mlp: &EnsembleMlp, m: usize, x: &Tensor) -> Result<Tensor> {
-    let mut h = x.clone();
-    for (i, l) in mlp.layers.iter().enumerate() {
-        let relu = i + 1 < mlp.layers.len();
-        h = bias_relu(&matmul(&h, &l.w.as_tensor().narrow(0, m, 1)?)?, &l.b.as_tensor().narrow(0, m, 1)?, relu)?;
-    }
-    Ok(h)
+    relu_layers(x, &mlp.weights(|t| t.narrow(0, m, 1))?)
 }
 
 impl WorldModel {
@@ -224,12 +217,7 @@ impl WorldModel {
     pub fn frozen_members(&self) -> Result<Vec<FrozenMember>> {
         // `force_contiguous` copies the view alone (`copy` would clone every member's storage).
         let copy = |t: &Tensor| t.force_contiguous().map(|t| t.detach());
-        let member = |mlp: &EnsembleMlp, m: usize| -> Result<Vec<(Tensor, Tensor)>> {
-            mlp.layers
-                .iter()
-                .map(|l| Ok((copy(&l.w.as_tensor().narrow(0, m, 1)?)?, copy(&l.b.as_tensor().narrow(0, m, 1)?)?)))
-                .collect()
-        };
+        let member = |mlp: &EnsembleMlp, m: usize| mlp.weights(|t| copy(&t.narrow(0, m, 1)?));
         (0..self.members)
             .map(|m| {
                 Ok(FrozenMember {
@@ -279,24 +267,16 @@ fn bound_log_var(raw: &Tensor, hi: &Tensor, lo: &Tensor) -> Result<Tensor> {
     lo.broadcast_add(&softplus(&log_var.broadcast_sub(lo)?)?)
 }
 
-fn frozen_forward(layers: &[(Tensor, Tensor)], x: &Tensor) -> Result<Tensor> {
-    let mut h = x.clone();
-    for (i, (w, b)) in layers.iter().enumerate() {
-        h = bias_relu(&matmul(&h, w)?, b, i + 1 < layers.len())?;
-    }
-    Ok(h)
-}
-
 impl FrozenMember {
     /// z [B, S], a [B, A] -> outputs [B, ..], as [`WorldModel::forward_member`].
     pub fn forward(&self, z: &Tensor, a: &Tensor) -> Result<ModelOut> {
         let x = Tensor::cat(&[z, a], D::Minus1)?.unsqueeze(0)?;
-        let h = frozen_forward(&self.trunk, &x)?.relu()?;
-        let log_var = bound_log_var(&frozen_forward(&self.log_var_head, &h)?, &self.max_log_var, &self.min_log_var)?;
+        let h = relu_layers(&x, &self.trunk)?.relu()?;
+        let log_var = bound_log_var(&relu_layers(&h, &self.log_var_head)?, &self.max_log_var, &self.min_log_var)?;
         Ok(ModelOut {
-            delta: frozen_forward(&self.mean_head, &h)?.squeeze(0)?,
+            delta: relu_layers(&h, &self.mean_head)?.squeeze(0)?,
             log_var: log_var.squeeze(0)?,
-            violation_logit: frozen_forward(&self.violation_head, &h)?.squeeze(0)?,
+            violation_logit: relu_layers(&h, &self.violation_head)?.squeeze(0)?,
         })
     }
 }

@@ -112,7 +112,7 @@ pub fn run(args: &BenchAgentOptions) -> Result<()> {
     let im_flops = super::flops::StepFlops::of(&cfg).imagination;
     // The E-step's critics as a learning step runs them: the current state and `online_batch`
     // buffer states, N_c candidates each, through the reward and cost ensembles. Timed both ways
-    // in this run: the first layer at shared states (what runs, `agent::shared_state`) and on
+    // in this run: the first layer at shared states (what runs, `agent::kernels::shared_state`) and on
     // every candidate's repeated row (the plain layer, the same values).
     let states = 1 + cfg.online_batch;
     let e_states: Vec<f32> = (0..states).flat_map(|_| random_observation(&mut rng).state).collect();
@@ -178,7 +178,7 @@ pub fn run(args: &BenchAgentOptions) -> Result<()> {
         critics * 1e3,
         critics_plain * 1e3,
         critics_plain / critics,
-        if crate::agent::shared_state::available() {
+        if crate::agent::kernels::shared_state::available() {
             "first layer at shared states"
         } else {
             "the plain layer both times (no FMA here, or the mkl feature)"

@@ -81,9 +81,9 @@ pub struct StepFlops {
 
 impl StepFlops {
     /// The count for the computation this machine runs: the E-step's critics with their first
-    /// layer at shared states where `agent::shared_state` runs (x86-64 with FMA).
+    /// layer at shared states where `agent::kernels::shared_state` runs (x86-64 with FMA).
     pub fn of(cfg: &AgentConfig) -> Self {
-        Self::with_shared_states(cfg, crate::agent::shared_state::available())
+        Self::with_shared_states(cfg, crate::agent::kernels::shared_state::available())
     }
 
     /// The count with the E-step critics' first layer at shared states (`shared`: the states'

@@ -1,4 +1,4 @@
-//! The bias and ReLU that end each layer of an [`super::nets::EnsembleMlp`], h [M, B, out] +
+//! The bias and ReLU that end each layer of an [`crate::agent::nets::EnsembleMlp`], h [M, B, out] +
 //! b [M, 1, out] then max(., 0) on hidden layers, in two forms with candle's values bit for bit:
 //! - [`BiasReluInPlace`], for the values alone (`EnsembleMlp::infer`): added into the matmul's
 //!   output in one pass, no graph.
@@ -24,6 +24,8 @@
 //! between a forward and its backward (`Agent::update_on` takes every gradient first).
 
 use candle_core::{CpuStorage, CustomOp2, DType, Device, InplaceOp2, Layout, Result, Shape, Storage, Tensor};
+
+use super::operand::{operand, operand_mut};
 
 /// act(h + b) as one differentiable op: max(h + b, 0) when `relu`, h + b otherwise. Runs the
 /// fused op on contiguous f32 CPU tensors shaped [M, B, out] and [M, 1, out], and candle's own
@@ -70,20 +72,6 @@ pub(crate) fn layer_end(x: f32, bias: f32, relu: bool) -> f32 {
     } else {
         z
     }
-}
-
-/// The f32 values of a custom op's contiguous CPU operand (`op` names the op in the error).
-pub(crate) fn operand<'a>(op: &str, s: &'a CpuStorage, l: &Layout) -> Result<&'a [f32]> {
-    let CpuStorage::F32(v) = s else { candle_core::bail!("{op}: f32 only") };
-    let Some((o1, o2)) = l.contiguous_offsets() else { candle_core::bail!("{op}: contiguous tensors only") };
-    Ok(&v[o1..o2])
-}
-
-/// [`operand`] for the operand an in-place op writes.
-pub(crate) fn operand_mut<'a>(op: &str, s: &'a mut CpuStorage, l: &Layout) -> Result<&'a mut [f32]> {
-    let CpuStorage::F32(v) = s else { candle_core::bail!("{op}: f32 only") };
-    let Some((o1, o2)) = l.contiguous_offsets() else { candle_core::bail!("{op}: contiguous tensors only") };
-    Ok(&mut v[o1..o2])
 }
 
 struct BiasRelu {
@@ -186,8 +174,8 @@ impl InplaceOp2 for BiasReluInPlace {
 
 #[cfg(test)]
 mod tests {
-    use super::super::test_tensors::{bits, var};
     use super::*;
+    use crate::agent::test_tensors::{bits, var};
     use crate::rng::Rng;
     use candle_core::Var;
 

@@ -5,7 +5,7 @@
 //!   into a fresh zero tensor even when that side is input data or a detached weight. Two such
 //!   sides occur in every offline update: every network's first layer reads data (the states
 //!   and actions), and the short-term actor's term of eq (19), -Q(s, pi_phi(s)), differentiates
-//!   the critic in the action only (`super::nets::Critics::mean_q_fixed`, its weights detached),
+//!   the critic in the action only (`crate::agent::nets::Critics::mean_q_fixed`, its weights detached),
 //!   so the critic's `x^T g` per layer was thrown away. This op's backward computes a side's
 //!   product only when the graph tracks that side, with the very tensor ops of candle's arm.
 //! - **Zeroing the output.** candle's CPU matmul fills each output with zeros, then has gemm
@@ -168,8 +168,8 @@ impl CustomOp2 for Matmul {
 
 #[cfg(test)]
 mod tests {
-    use super::super::test_tensors::{bits, tensor, var};
     use super::*;
+    use crate::agent::test_tensors::{bits, tensor, var};
     use crate::rng::Rng;
 
     /// A product.
