@@ -1,5 +1,6 @@
 //! Our TraCI client against a live SUMO: one round trip per RL step, options kept across
-//! reloads, SUMO's collisions quirk, and a killed SUMO surfacing as a typed error.
+//! reloads, SUMO's collisions quirk, a killed SUMO surfacing as a typed error, and a SUMO
+//! dying with the process that started it.
 
 use std::time::Duration;
 
@@ -194,4 +195,66 @@ fn a_taken_port_is_retried_and_a_bad_config_is_not() {
     bad.push("--no-such-option".into());
     let err = traci::SumoProcess::spawn_trying_ports(&s.sumo, &bad, &log_dir, &envs, &[]).unwrap_err();
     assert!(matches!(err, TraciError::Spawn { .. }) && err.to_string().contains("no-such-option"), "{err}");
+}
+
+/// The processes whose parent is `pid`, with their command lines (arguments joined by spaces),
+/// from /proc/<p>/stat ("pid (comm) state ppid ...") and /proc/<p>/cmdline.
+fn children_of(pid: u32) -> Vec<(u32, String)> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(p) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
+        let Ok(stat) = std::fs::read_to_string(e.path().join("stat")) else { continue };
+        let Some(close) = stat.rfind(')') else { continue };
+        let ppid = stat[close + 1..].split_whitespace().nth(1).and_then(|v| v.parse::<u32>().ok());
+        if ppid == Some(pid) {
+            let cmdline = std::fs::read(e.path().join("cmdline")).unwrap_or_default();
+            out.push((p, String::from_utf8_lossy(&cmdline).replace('\0', " ")));
+        }
+    }
+    out
+}
+
+/// Is `pid` still running (neither gone nor a zombie waiting to be reaped)?
+fn running(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .ok()
+        .and_then(|stat| stat.rfind(')').map(|c| stat[c + 1..].trim_start().chars().next()))
+        .flatten()
+        .is_some_and(|state| state != 'Z' && state != 'X')
+}
+
+#[test]
+fn a_sumo_dies_with_the_process_that_started_it() {
+    // A driver killed with SIGKILL runs no Drop. It is killed as soon as its simulating SUMO
+    // (the one with --remote-port, not the `sumo --version` check before it) has exec'd, before
+    // it has connected: without the parent-death signal that SUMO would wait in `accept` for
+    // good (the orphan the kill-and-resume sweep test once left).
+    use std::time::Instant;
+    let dir = tempdir("killed-driver");
+    let mut child = bin()
+        .current_dir(&dir)
+        .args(["bench", "train", "--episodes", "1", "--trace", "false", "--keep", "run"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(120);
+    let sumo = loop {
+        if let Some((p, _)) = children_of(child.id()).into_iter().find(|(_, cmd)| cmd.contains("--remote-port")) {
+            break p;
+        }
+        assert!(child.try_wait().unwrap().is_none(), "bench train ended before it started SUMO");
+        assert!(Instant::now() < deadline, "no SUMO within 120 s");
+        std::thread::sleep(Duration::from_millis(2));
+    };
+    assert!(std::process::Command::new("kill").args(["-9", &child.id().to_string()]).status().unwrap().success());
+    let _ = child.wait();
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while running(sumo) {
+        if Instant::now() > deadline {
+            let _ = std::process::Command::new("kill").args(["-9", &sumo.to_string()]).status();
+            panic!("SUMO {sumo} outlived the process that started it by 10 s");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
 }

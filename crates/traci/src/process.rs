@@ -1,7 +1,13 @@
 //! The SUMO child process: started on a free loopback port in a process group of its own (so a
 //! Ctrl-C to the terminal's group reaches only the program driving it, which ends its episode
 //! and stops SUMO itself), its stderr kept in a file so a lost connection can show what SUMO
-//! said last, killed and reaped on `Drop`.
+//! said last, killed and reaped on `Drop`. On Linux it is also killed when the thread that
+//! started it dies without dropping it (the kernel's parent-death signal, `PR_SET_PDEATHSIG`):
+//! a driving process killed with SIGKILL, or by the OOM killer, runs no `Drop`, and a SUMO it
+//! had started but not yet connected to would otherwise wait in `accept` for good (seen: an
+//! orphan of the kill-and-resume sweep test, still listening 36 minutes later). So a
+//! `SumoProcess` is dropped on the thread that started it (every caller here does: a run
+//! starts, drives and drops its SUMO on one thread).
 //!
 //! The port race: a free port is found by binding port 0 and releasing it, so two starts can
 //! pick the same port. The loser's SUMO reports that it cannot bind ("Address already in
@@ -67,6 +73,33 @@ fn reserve(port: u16) -> bool {
 
 fn release(port: u16) {
     RESERVED.lock().unwrap_or_else(|e| e.into_inner()).retain(|p| *p != port);
+}
+
+/// In the child, before exec: ask the kernel for SIGKILL when the thread that forked this
+/// process dies, and give up at once if the parent is already gone (then no signal would come).
+#[cfg(target_os = "linux")]
+fn die_with_parent(parent: u32) -> std::io::Result<()> {
+    extern "C" {
+        fn prctl(option: std::os::raw::c_int, ...) -> std::os::raw::c_int;
+        fn getppid() -> std::os::raw::c_int;
+    }
+    const PR_SET_PDEATHSIG: std::os::raw::c_int = 1;
+    const SIGKILL: std::os::raw::c_ulong = 9;
+    // SAFETY: prctl(PR_SET_PDEATHSIG, signal) reads one integer argument; getppid takes none.
+    if unsafe { prctl(PR_SET_PDEATHSIG, SIGKILL) } != 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    if unsafe { getppid() } as u32 != parent {
+        // ESRCH ("no such process"), the starting process; an error made without allocating.
+        return Err(std::io::Error::from_raw_os_error(3));
+    }
+    Ok(())
+}
+
+/// Elsewhere there is no parent-death signal: `Drop` alone stops SUMO.
+#[cfg(not(target_os = "linux"))]
+fn die_with_parent(_parent: u32) -> std::io::Result<()> {
+    Ok(())
 }
 
 /// How a start attempt failed.
@@ -183,7 +216,8 @@ impl SumoProcess {
             let stderr_path = log_dir.join(format!("sumo-{}-{port}.stderr", std::process::id()));
             let stderr = File::create(&stderr_path)
                 .map_err(|source| TraciError::Io { context: format!("creating {}", stderr_path.display()), source })?;
-            let child = Command::new(program)
+            let mut command = Command::new(program);
+            command
                 .args(args)
                 .arg("--remote-port")
                 .arg(port.to_string())
@@ -191,14 +225,17 @@ impl SumoProcess {
                 .stdin(Stdio::null())
                 .stdout(Stdio::null())
                 .stderr(stderr)
-                .process_group(0)
-                .spawn()
-                .map_err(|e| {
-                    if reserved {
-                        release(port);
-                    }
-                    TraciError::Spawn { program: program_s.clone(), reason: e.to_string(), stderr_tail: String::new() }
-                })?;
+                .process_group(0);
+            let parent = std::process::id();
+            // SAFETY: the hook runs in the forked child before exec and calls only prctl and
+            // getppid, which are async-signal-safe; it allocates nothing.
+            unsafe { command.pre_exec(move || die_with_parent(parent)) };
+            let child = command.spawn().map_err(|e| {
+                if reserved {
+                    release(port);
+                }
+                TraciError::Spawn { program: program_s.clone(), reason: e.to_string(), stderr_tail: String::new() }
+            })?;
             let mut proc = SumoProcess { child, port, stderr_path, program: program_s.clone(), reserved };
             match proc.connect() {
                 Ok(stream) => return Ok((proc, stream)),
