@@ -231,11 +231,13 @@ fn a_sumo_dies_with_the_process_that_started_it() {
     // good (the orphan the kill-and-resume sweep test once left).
     use std::time::Instant;
     let dir = tempdir("killed-driver");
+    let log = std::fs::File::create(dir.join("bench.log")).unwrap();
     let mut child = bin()
         .current_dir(&dir)
-        .args(["bench", "train", "--episodes", "1", "--trace", "false", "--keep", "run"])
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
+        .args(["bench", "train", "--episodes", "1", "--trace", "false", "--keep", "run", "--sumo"])
+        .arg(&sumo().sumo)
+        .stdout(log.try_clone().unwrap())
+        .stderr(log)
         .spawn()
         .unwrap();
     let deadline = Instant::now() + Duration::from_secs(120);
@@ -243,11 +245,19 @@ fn a_sumo_dies_with_the_process_that_started_it() {
         if let Some((p, _)) = children_of(child.id()).into_iter().find(|(_, cmd)| cmd.contains("--remote-port")) {
             break p;
         }
-        assert!(child.try_wait().unwrap().is_none(), "bench train ended before it started SUMO");
-        assert!(Instant::now() < deadline, "no SUMO within 120 s");
-        std::thread::sleep(Duration::from_millis(2));
+        let why = if child.try_wait().unwrap().is_some() {
+            "bench train ended before it started SUMO"
+        } else if Instant::now() > deadline {
+            let _ = child.kill();
+            "no SUMO within 120 s"
+        } else {
+            std::thread::sleep(Duration::from_millis(2));
+            continue;
+        };
+        let _ = child.wait();
+        panic!("{why}: {}", std::fs::read_to_string(dir.join("bench.log")).unwrap_or_default());
     };
-    assert!(std::process::Command::new("kill").args(["-9", &child.id().to_string()]).status().unwrap().success());
+    child.kill().unwrap(); // SIGKILL
     let _ = child.wait();
     let deadline = Instant::now() + Duration::from_secs(10);
     while running(sumo) {

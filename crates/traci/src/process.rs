@@ -5,9 +5,9 @@
 //! started it dies without dropping it (the kernel's parent-death signal, `PR_SET_PDEATHSIG`):
 //! a driving process killed with SIGKILL, or by the OOM killer, runs no `Drop`, and a SUMO it
 //! had started but not yet connected to would otherwise wait in `accept` for good (seen: an
-//! orphan of the kill-and-resume sweep test, still listening 36 minutes later). So a
-//! `SumoProcess` is dropped on the thread that started it (every caller here does: a run
-//! starts, drives and drops its SUMO on one thread).
+//! orphan of the kill-and-resume sweep test, still listening 41 minutes later). So the thread
+//! that starts a `SumoProcess` must outlive its use: every caller here starts, drives and drops
+//! its SUMO on one thread (a run on its sweep worker), though nothing in the types enforces it.
 //!
 //! The port race: a free port is found by binding port 0 and releasing it, so two starts can
 //! pick the same port. The loser's SUMO reports that it cannot bind ("Address already in
@@ -228,7 +228,7 @@ impl SumoProcess {
                 .process_group(0);
             let parent = std::process::id();
             // SAFETY: the hook runs in the forked child before exec and calls only prctl and
-            // getppid, which are async-signal-safe; it allocates nothing.
+            // getppid, thin system-call wrappers that take no lock; it allocates nothing.
             unsafe { command.pre_exec(move || die_with_parent(parent)) };
             let child = command.spawn().map_err(|e| {
                 if reserved {
