@@ -50,3 +50,49 @@ pub fn tempdir(name: &str) -> std::path::PathBuf {
     std::fs::create_dir_all(&d).unwrap();
     d
 }
+
+/// A child process as /proc shows it.
+#[derive(Debug)]
+pub struct ChildProc {
+    pub pid: u32,
+    /// Its process group.
+    pub pgrp: u32,
+    /// Its command name ("sumo").
+    pub comm: String,
+    /// Its arguments, joined by spaces.
+    pub cmdline: String,
+}
+
+/// The child processes of `parent`, from /proc/<p>/stat ("pid (comm) state ppid pgrp ...") and
+/// /proc/<p>/cmdline.
+pub fn children_of(parent: u32) -> Vec<ChildProc> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(stat) = std::fs::read_to_string(e.path().join("stat")) else { continue };
+        // The name may hold spaces, so split at the last ')'.
+        let (Some(open), Some(close)) = (stat.find('('), stat.rfind(')')) else { continue };
+        let rest: Vec<&str> = stat[close + 1..].split_whitespace().collect();
+        let (Ok(pid), Some(Ok(ppid)), Some(Ok(pgrp))) = (
+            stat[..open].trim().parse::<u32>(),
+            rest.get(1).map(|s| s.parse::<u32>()),
+            rest.get(2).map(|s| s.parse::<u32>()),
+        ) else {
+            continue;
+        };
+        if ppid == parent {
+            let cmdline = std::fs::read(e.path().join("cmdline")).unwrap_or_default();
+            let cmdline = String::from_utf8_lossy(&cmdline).replace('\0', " ");
+            out.push(ChildProc { pid, pgrp, comm: stat[open + 1..close].to_string(), cmdline });
+        }
+    }
+    out
+}
+
+/// Is `pid` still running (neither gone nor a zombie waiting to be reaped)?
+pub fn running(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .ok()
+        .and_then(|stat| stat.rfind(')').map(|c| stat[c + 1..].trim_start().chars().next()))
+        .flatten()
+        .is_some_and(|state| state != 'Z' && state != 'X')
+}

@@ -156,7 +156,7 @@ fn ctrl_c_to_the_process_group_mid_episode_exits_130_and_keeps_completed_runs() 
     // (SUMO would start "trying to exit gracefully" on it) and the episode ends normally.
     let sumos = children_of(pgid);
     assert!(
-        !sumos.is_empty() && sumos.iter().all(|(pid, pgrp, comm)| comm == "sumo" && pgrp == pid && *pgrp != pgid),
+        !sumos.is_empty() && sumos.iter().all(|c| c.comm == "sumo" && c.pgrp == c.pid && c.pgrp != pgid),
         "{sumos:?}"
     );
     assert!(Command::new("kill").args(["-s", "INT", "--", &format!("-{pgid}")]).status().unwrap().success());
@@ -178,28 +178,6 @@ fn ctrl_c_to_the_process_group_mid_episode_exits_130_and_keeps_completed_runs() 
     assert!(plan.contains("2 runs in results/int: 0 new, 1 done, 0 failed, 0 running, 1 stale"), "{plan}");
 }
 
-/// The child processes of `parent` as (pid, process group, command name), from /proc.
-fn children_of(parent: u32) -> Vec<(u32, u32, String)> {
-    let mut out = Vec::new();
-    for e in std::fs::read_dir("/proc").unwrap().flatten() {
-        let Ok(stat) = std::fs::read_to_string(e.path().join("stat")) else { continue };
-        // "pid (comm) state ppid pgrp ...": the name may hold spaces, so split at the last ')'.
-        let (Some(open), Some(close)) = (stat.find('('), stat.rfind(')')) else { continue };
-        let rest: Vec<&str> = stat[close + 1..].split_whitespace().collect();
-        let (Ok(pid), Some(Ok(ppid)), Some(Ok(pgrp))) = (
-            stat[..open].trim().parse::<u32>(),
-            rest.get(1).map(|s| s.parse::<u32>()),
-            rest.get(2).map(|s| s.parse::<u32>()),
-        ) else {
-            continue;
-        };
-        if ppid == parent {
-            out.push((pid, pgrp, stat[open + 1..close].to_string()));
-        }
-    }
-    out
-}
-
 /// Kills the sweep's SUMO once a run (not an old failed one) has finished an episode.
 fn kill_sumo_mid_run(sweep_pid: u32, results: &Path) {
     let started = || {
@@ -211,7 +189,7 @@ fn kill_sumo_mid_run(sweep_pid: u32, results: &Path) {
     while !started() {
         std::thread::sleep(Duration::from_millis(20));
     }
-    let sumos: Vec<u32> = children_of(sweep_pid).into_iter().filter(|c| c.2 == "sumo").map(|c| c.0).collect();
+    let sumos: Vec<u32> = children_of(sweep_pid).into_iter().filter(|c| c.comm == "sumo").map(|c| c.pid).collect();
     assert_eq!(sumos.len(), 1, "one run, one SUMO");
     assert!(Command::new("kill").args(["-9", &sumos[0].to_string()]).status().unwrap().success());
 }

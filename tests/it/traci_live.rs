@@ -197,32 +197,6 @@ fn a_taken_port_is_retried_and_a_bad_config_is_not() {
     assert!(matches!(err, TraciError::Spawn { .. }) && err.to_string().contains("no-such-option"), "{err}");
 }
 
-/// The processes whose parent is `pid`, with their command lines (arguments joined by spaces),
-/// from /proc/<p>/stat ("pid (comm) state ppid ...") and /proc/<p>/cmdline.
-fn children_of(pid: u32) -> Vec<(u32, String)> {
-    let mut out = Vec::new();
-    for e in std::fs::read_dir("/proc").unwrap().flatten() {
-        let Ok(p) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
-        let Ok(stat) = std::fs::read_to_string(e.path().join("stat")) else { continue };
-        let Some(close) = stat.rfind(')') else { continue };
-        let ppid = stat[close + 1..].split_whitespace().nth(1).and_then(|v| v.parse::<u32>().ok());
-        if ppid == Some(pid) {
-            let cmdline = std::fs::read(e.path().join("cmdline")).unwrap_or_default();
-            out.push((p, String::from_utf8_lossy(&cmdline).replace('\0', " ")));
-        }
-    }
-    out
-}
-
-/// Is `pid` still running (neither gone nor a zombie waiting to be reaped)?
-fn running(pid: u32) -> bool {
-    std::fs::read_to_string(format!("/proc/{pid}/stat"))
-        .ok()
-        .and_then(|stat| stat.rfind(')').map(|c| stat[c + 1..].trim_start().chars().next()))
-        .flatten()
-        .is_some_and(|state| state != 'Z' && state != 'X')
-}
-
 #[test]
 fn a_sumo_dies_with_the_process_that_started_it() {
     // A driver killed with SIGKILL runs no Drop. It is killed as soon as its simulating SUMO
@@ -242,8 +216,8 @@ fn a_sumo_dies_with_the_process_that_started_it() {
         .unwrap();
     let deadline = Instant::now() + Duration::from_secs(120);
     let sumo = loop {
-        if let Some((p, _)) = children_of(child.id()).into_iter().find(|(_, cmd)| cmd.contains("--remote-port")) {
-            break p;
+        if let Some(c) = children_of(child.id()).into_iter().find(|c| c.cmdline.contains("--remote-port")) {
+            break c.pid;
         }
         let why = if child.try_wait().unwrap().is_some() {
             "bench train ended before it started SUMO"
